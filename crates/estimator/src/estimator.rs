@@ -1,0 +1,846 @@
+//! The per-axis estimator: recursive windowed LSE on both channels, gain and
+//! phase on a long horizon, frequency-locked loop, causal stripping.
+//!
+//! # Stripping, in RLG counts
+//!
+//! With `Theta_k = sum_i (vf_i - b_i)` the bias-corrected V/F dither angle
+//! since the start of the segment and `delta_k` its per-period increments,
+//! the dither angle in RLG counts is reconstructed as
+//!
+//! ```text
+//! R_k = K Theta_k + u (delta_k - delta_{-1}) + v (delta_{k-1} - delta_{-2})
+//! ```
+//!
+//! where `K = |G|`, `G = E[c_rlg c_vf*] / E[|c_vf|^2]` the complex V/F-to-RLG
+//! gain at the dither frequency (magnitude: the paper's amplitude ratio;
+//! argument: the V/F phase lag), and `u + v e^{-j Omega} = (G - K)/(1 - e^{-j Omega})`
+//! makes `R` carry exactly the gain `G` at the dither frequency and `K` at DC
+//! (bias residue and quantisation are not phase-shifted, so they cannot
+//! drift). `delta_{-1}, delta_{-2}` are the (unobserved) increments before the
+//! segment start, continued backwards by the sinusoid recursion
+//! `delta_{k-1} = 2 cos(Omega) delta_k - delta_{k+1}`.
+//!
+//! The output increment is `dtheta_k = w_rlg (rlg_k - (R_k - R_{k-1}))`, so
+//! `sum dtheta = w_rlg (sum rlg - R_k)` **exactly**: no pulse is ever lost,
+//! and any later improvement of `K`, `G` or `Theta` corrects the integrated
+//! angle at once instead of accumulating (invariant tested by proptest).
+//!
+//! # Bias without lag or jitter build-up
+//!
+//! `b_k` is the fitted V/F bias at the newest period (ramp column: no causal
+//! lag of a drifting bias), re-estimated every sample so that its jitter
+//! telescopes in `Theta`. During warm-up, samples are buffered; at
+//! convergence `Theta` is recomputed by replaying the buffer through a
+//! rectangular fit at the acquired frequency (first window: left-edge
+//! estimates, then causal ones), so warm-up errors do not stay in the angle.
+
+use crate::config::{EstimatorConfig, WindowKind};
+use crate::fit::{Fit, Fitted, Row4};
+use crate::lse::{RLG, VF};
+use crate::osc::Osc;
+
+/// One axis' raw sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AxisInput {
+    /// Sample index at the end of the interval (unwrapped).
+    pub seq: u64,
+    /// Periods covered by the increments (>= 1).
+    pub span: u32,
+    /// Periods before this sample whose pulses are lost (CSV gap).
+    pub missing: u32,
+    /// RLG pulse increment.
+    pub rlg: i32,
+    /// V/F pulse increment.
+    pub vf: i32,
+}
+
+/// Estimator state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// Not yet converged since (re)start.
+    Warming,
+    /// Converged and healthy: output valid.
+    Converged,
+    /// Was converged, now unhealthy; stripping continues with frozen gain,
+    /// phase and frequency.
+    Degraded,
+}
+
+/// Why the state is what it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// Healthy.
+    Ok,
+    /// Fewer rows than the window.
+    WindowFilling,
+    /// Frequency loop and gain average settling.
+    Settling,
+    /// Both channels lost their dither (dither stopped: lock-in risk).
+    DitherLost,
+    /// V/F channel lost its dither while the RLG still has it (V/F failed).
+    VfLost,
+    /// `K` out of the accepted range around nominal.
+    GainOutOfRange,
+    /// Dither frequency at the tracking limit.
+    FrequencyAtLimit,
+    /// Window not solvable (singular normal matrix).
+    IllConditioned,
+}
+
+impl Reason {
+    /// Short lower-case name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Reason::Ok => "ok",
+            Reason::WindowFilling => "window-filling",
+            Reason::Settling => "settling",
+            Reason::DitherLost => "dither-lost",
+            Reason::VfLost => "vf-lost",
+            Reason::GainOutOfRange => "gain-out-of-range",
+            Reason::FrequencyAtLimit => "frequency-at-limit",
+            Reason::IllConditioned => "ill-conditioned",
+        }
+    }
+}
+
+/// Parameters to warm-start from (a restarted worker).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    /// Gain, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias, counts per period.
+    pub bias_counts: f64,
+    /// Dither frequency, Hz.
+    pub freq_hz: f64,
+    /// V/F phase lag at the dither frequency, rad.
+    pub phase_rad: f64,
+}
+
+/// Per-sample result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisOutput {
+    /// Stripped angle increment, rad.
+    pub dtheta_rad: f64,
+    /// Stripped increment, RLG counts.
+    pub dtheta_counts: f64,
+    /// Converged and healthy.
+    pub valid: bool,
+    /// First sample after a (re)start.
+    pub restarted: bool,
+    /// State.
+    pub state: State,
+    /// Reason for the state.
+    pub reason: Reason,
+    /// Gain `K`, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias at the newest period, counts per period.
+    pub bias_counts: f64,
+    /// Tracked dither frequency, Hz.
+    pub freq_hz: f64,
+    /// Estimated V/F phase lag, rad.
+    pub phase_rad: f64,
+    /// RMS residual of the V/F fit, counts.
+    pub residual_counts: f64,
+    /// V/F dither amplitude (per-sample increment), counts.
+    pub amp_vf_counts: f64,
+    /// RLG dither amplitude (per-sample increment), counts.
+    pub amp_rlg_counts: f64,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Entry {
+    vf: f64,
+    rlg: f64,
+    span: u32,
+    missing: u32,
+    bias: f64,
+}
+
+/// The per-axis estimator. Allocates only in [`AxisEstimator::new`]; `update`
+/// never fails and never allocates.
+#[derive(Debug, Clone)]
+pub struct AxisEstimator {
+    cfg: EstimatorConfig,
+    fit: Fit,
+    replay_fit: Fit,
+    osc: Osc,
+    // warm-up buffer
+    wbuf: Vec<Entry>,
+    wfit_idx: Vec<u32>,
+    theta_frozen: f64,
+    // gain/phase average
+    p_re: f64,
+    p_im: f64,
+    q: f64,
+    g2: (f64, f64),
+    g: (f64, f64),
+    lam_k: f64,
+    // frequency loop
+    prev_c: Option<(f64, f64)>,
+    mu_f: f64,
+    omega_lo: f64,
+    omega_hi: f64,
+    ef_smooth: f64,
+    // reconstruction
+    theta: f64,
+    d_last: f64,
+    d_prev: f64,
+    corr_off: f64,
+    /// Zero-lag double exponential smoothing of the per-period bias,
+    /// `b_s = 2 e1 - e2`, `e1 = EMA(b)`, `e2 = EMA(e1)`: unit DC gain and zero
+    /// group delay at DC (a ramp passes without lag, so the integrated angle
+    /// keeps its telescoping bound), while the estimate's jitter near the
+    /// dither frequency (AM leakage) is attenuated ~25x before it reaches the
+    /// output.
+    bsm: (f64, f64),
+    bsm_init: bool,
+    bsm_alpha: f64,
+    a0: f64,
+    k0a0: f64,
+    refine: Option<(f64, f64, Option<f64>)>,
+    r_prev: f64,
+    k_gain: f64,
+    tap_u: f64,
+    tap_v: f64,
+    // state
+    state: State,
+    reason: Reason,
+    started: bool,
+    period: u64,
+    start_period: u64,
+    restarted: bool,
+    warm: Option<WarmStart>,
+    amp_ref: (f64, f64),
+    healthy_run: usize,
+    last: Fitted,
+    bias_now: f64,
+    amp: (f64, f64),
+}
+
+#[inline]
+fn cmul_conj(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 * b.0 + a.1 * b.1, a.1 * b.0 - a.0 * b.1)
+}
+
+impl AxisEstimator {
+    /// A cold-started estimator.
+    pub fn new(cfg: EstimatorConfig) -> Self {
+        let s = &cfg.settings;
+        let n = cfg.n_window;
+        let wcap =
+            ((2.0 * s.converge_s + 4.0 * s.window_s + 1.0) * s.rate_hz).ceil() as usize + 2 * n;
+        let mut me = Self {
+            fit: Fit::new(s.window, n, s.ramp),
+            replay_fit: Fit::new(WindowKind::Rectangular, n, s.ramp),
+            osc: Osc::new(cfg.omega0),
+            wbuf: Vec::with_capacity(wcap),
+            wfit_idx: Vec::with_capacity(wcap),
+            theta_frozen: 0.0,
+            p_re: 0.0,
+            p_im: 0.0,
+            q: 0.0,
+            g2: (0.0, 0.0),
+            g: (0.0, 0.0),
+            lam_k: (-cfg.dt_s / s.gain_tau_s).exp(),
+            prev_c: None,
+            mu_f: 1.0 / (s.freq_tau_s * s.rate_hz),
+            omega_lo: cfg.omega0 * (1.0 - s.max_freq_offset_hz / s.dither_hz),
+            omega_hi: cfg.omega0 * (1.0 + s.max_freq_offset_hz / s.dither_hz),
+            ef_smooth: 0.0,
+            theta: 0.0,
+            d_last: 0.0,
+            d_prev: 0.0,
+            corr_off: 0.0,
+            bsm: (0.0, 0.0),
+            bsm_init: false,
+            bsm_alpha: 1.0 / (0.02 * s.rate_hz),
+            a0: 0.0,
+            k0a0: 0.0,
+            refine: None,
+            r_prev: 0.0,
+            k_gain: cfg.k_nominal,
+            tap_u: 0.0,
+            tap_v: 0.0,
+            state: State::Warming,
+            reason: Reason::WindowFilling,
+            started: false,
+            period: 0,
+            start_period: 0,
+            restarted: true,
+            warm: None,
+            amp_ref: (0.0, 0.0),
+            healthy_run: 0,
+            last: Fitted::default(),
+            bias_now: 0.0,
+            amp: (0.0, 0.0),
+            cfg,
+        };
+        me.restart(None);
+        me
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.cfg
+    }
+
+    /// Restarts the estimator, cold (`None`) or from given parameters. The
+    /// next output has `restarted` set; the integrated angle stays continuous.
+    pub fn restart(&mut self, warm: Option<WarmStart>) {
+        let s = &self.cfg.settings;
+        self.warm = warm;
+        let omega = match warm {
+            Some(w) if w.freq_hz.is_finite() => 2.0 * std::f64::consts::PI * w.freq_hz / s.rate_hz,
+            _ => self.cfg.omega0,
+        };
+        self.osc = Osc::new(omega.clamp(self.omega_lo, self.omega_hi));
+        self.fit.reset(self.period);
+        self.replay_fit.reset(self.period);
+        self.wbuf.clear();
+        self.wfit_idx.clear();
+        self.theta_frozen = 0.0;
+        self.p_re = 0.0;
+        self.p_im = 0.0;
+        self.q = 0.0;
+        self.g2 = (0.0, 0.0);
+        self.g = (0.0, 0.0);
+        self.prev_c = None;
+        self.ef_smooth = 0.0;
+        self.theta = 0.0;
+        self.d_last = 0.0;
+        self.d_prev = 0.0;
+        self.corr_off = 0.0;
+        self.bsm_init = false;
+        self.a0 = 0.0;
+        self.k0a0 = 0.0;
+        self.refine = None;
+        self.r_prev = 0.0;
+        self.k_gain = match warm {
+            Some(w) if w.k_gain.is_finite() && w.k_gain > 0.0 => w.k_gain,
+            _ => self.cfg.k_nominal,
+        };
+        self.tap_u = 0.0;
+        self.tap_v = 0.0;
+        self.state = State::Warming;
+        self.reason = Reason::WindowFilling;
+        self.started = false;
+        self.restarted = true;
+        self.amp_ref = (0.0, 0.0);
+        self.healthy_run = 0;
+        self.bias_now = warm
+            .map(|w| w.bias_counts)
+            .filter(|b| b.is_finite())
+            .unwrap_or(0.0);
+    }
+
+    /// The reconstructed dither angle `R_k`, RLG counts: `sum dtheta_counts =
+    /// sum rlg - R_k` since the last (re)start.
+    pub fn reconstruction_counts(&self) -> f64 {
+        self.r_prev
+    }
+
+    /// Current state.
+    pub fn state(&self) -> State {
+        self.state
+    }
+
+    /// Builds the row of a sample: advances the oscillator over the missing
+    /// periods and the covered ones, summing the covered phasors.
+    #[inline]
+    fn build_row(osc: &mut Osc, n: usize, end: u64, s: &Entry, rlg: f64) -> Row4 {
+        osc.skip(s.missing as u64);
+        let (mut hc, mut hs) = (0.0, 0.0);
+        for _ in 0..s.span {
+            osc.step();
+            hc += osc.re;
+            hs += osc.im;
+        }
+        let m = s.span as f64;
+        Row4 {
+            h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / n as f64],
+            end,
+            z: [s.vf, rlg],
+        }
+    }
+
+    /// Updates with one sample and returns the stripped increment.
+    ///
+    /// Never fails; an input with `span == 0` is treated as `span == 1`.
+    pub fn update(&mut self, input: AxisInput) -> AxisOutput {
+        let n = self.cfg.n_window;
+        let span = input.span.max(1);
+        if !self.started {
+            self.started = true;
+            self.period = input.seq.saturating_sub(span as u64 + input.missing as u64);
+            self.start_period = self.period;
+            self.fit.reset(self.period);
+        }
+        let mut missing = input.missing as u64;
+        let expect = self.period + missing + span as u64;
+        if input.seq > expect {
+            missing += input.seq - expect;
+        }
+        let mut entry = Entry {
+            vf: input.vf as f64,
+            rlg: input.rlg as f64,
+            span,
+            missing: missing.min(u32::MAX as u64) as u32,
+            bias: 0.0,
+        };
+        let end = self.period + missing + span as u64;
+        self.period = end;
+        let row = Self::build_row(&mut self.osc, n, end, &entry, input.rlg as f64);
+        let m = row.h[2];
+        let tau_rel = row.h[3];
+        let in_fit = (span as usize) <= (n / 4).max(1);
+        if in_fit {
+            self.fit.push(row);
+        }
+        let sol = if self.fit.len() > 4 {
+            self.fit.solve().ok()
+        } else {
+            None
+        };
+        let full = self.fit.is_full();
+        // The bias that enters Theta always comes from a rectangular window:
+        // with exponential forgetting the live fit (gain, phase, frequency)
+        // is exponential, and the rectangular replay window keeps sliding
+        // beside it for the bias (see `WindowKind::Exponential`).
+        let bias_sol = if self.cfg.settings.window == WindowKind::Exponential
+            && self.state != State::Warming
+        {
+            if in_fit {
+                self.replay_fit.push(row);
+            }
+            if self.replay_fit.is_full() {
+                self.replay_fit.solve().ok()
+            } else {
+                None
+            }
+        } else {
+            sol
+        };
+        if let (Some(f), true) = (sol, full) {
+            self.last = f;
+            self.bias_now = f.x[VF][2];
+        }
+        if let Some(f) = bias_sol {
+            self.bias_now = f.x[VF][2];
+        }
+
+        // --- bias-corrected V/F and the segment logic (CSV gaps) ---
+        let b_sum = match (bias_sol, full) {
+            (Some(f), true) if self.state != State::Warming => {
+                // zero-lag smoothing of the per-period bias (see `bsm`)
+                let x3 = f.x[VF][2];
+                if !self.bsm_init {
+                    self.bsm = (x3, x3);
+                    self.bsm_init = true;
+                }
+                let a = self.bsm_alpha;
+                self.bsm.0 += a * (x3 - self.bsm.0);
+                self.bsm.1 += a * (self.bsm.0 - self.bsm.1);
+                let b = 2.0 * self.bsm.0 - self.bsm.1;
+                self.bias_now = b;
+                b * m + tau_rel * f.x[VF][3]
+            }
+            (Some(f), true) => f.bias_sum(VF, m, tau_rel),
+            _ => self.bias_now * m,
+        };
+        let delta = entry.vf - b_sum;
+        let post = self.state != State::Warming;
+        let (cw, _) = self.osc.cs();
+        if post {
+            if let Some((p1, p2, first)) = self.refine.take() {
+                match first {
+                    None if span == 1 && missing == 0 => {
+                        self.refine = Some((p1, p2, Some(self.d_last)))
+                    }
+                    Some(da) if span == 1 && missing == 0 => {
+                        // backward recursion from delta_a, delta_{a+1}
+                        let dm1 = 2.0 * cw * da - delta;
+                        let dm2 = 2.0 * cw * dm1 - da;
+                        self.corr_off += self.tap_u * (p1 - dm1) + self.tap_v * (p2 - dm2);
+                    }
+                    _ => {}
+                }
+            }
+            if missing > 0 {
+                // close the segment, open a new one with predicted increments
+                self.corr_off += self.tap_u * self.d_last + self.tap_v * self.d_prev;
+                let (p1, p2) = if missing as usize <= n {
+                    let (mut a, mut b) = (self.d_prev, self.d_last);
+                    for _ in 0..missing {
+                        let c = 2.0 * cw * b - a;
+                        a = b;
+                        b = c;
+                    }
+                    (b, a)
+                } else {
+                    (0.0, 0.0)
+                };
+                self.corr_off -= self.tap_u * p1 + self.tap_v * p2;
+                self.d_last = p1;
+                self.d_prev = p2;
+                self.refine = Some((p1, p2, None));
+            }
+        }
+        self.theta += delta;
+        if span == 1 {
+            self.d_prev = self.d_last;
+            self.d_last = delta;
+        } else {
+            // split the covered increment by the sinusoid recursion
+            let (mut a, mut b) = (self.d_prev, self.d_last);
+            let mut sum = 0.0;
+            for _ in 0..span {
+                let c = 2.0 * cw * b - a;
+                a = b;
+                b = c;
+                sum += c;
+            }
+            let e = (delta - sum) / span as f64;
+            self.d_last = b + e;
+            self.d_prev = a + e;
+        }
+        if self.state == State::Warming {
+            if self.wbuf.len() == self.wbuf.capacity() {
+                // buffer full before convergence: freeze the oldest half
+                let half = self.wbuf.len() / 2;
+                let mut frozen = 0.0;
+                for e in self.wbuf.drain(..half) {
+                    frozen += e.vf - self.bias_now * e.span as f64;
+                }
+                self.theta_frozen += frozen;
+                self.wfit_idx.clear();
+            }
+            entry.bias = b_sum;
+            self.wbuf.push(entry);
+        }
+
+        // --- gain, phase, frequency ---
+        let periods = (missing + span as u64) as f64;
+        if let (Some(f), true) = (sol, full) {
+            let cv = f.phasor(VF);
+            let cr = f.phasor(RLG);
+            self.amp = (
+                (cv.0 * cv.0 + cv.1 * cv.1).sqrt(),
+                (cr.0 * cr.0 + cr.1 * cr.1).sqrt(),
+            );
+            if !self.frozen() {
+                let lam = if periods == 1.0 {
+                    self.lam_k
+                } else {
+                    self.lam_k.powf(periods)
+                };
+                let x = cmul_conj(cr, cv);
+                if self.q == 0.0 {
+                    if let Some(w) = self.warm {
+                        // warm start: prior worth one gain time constant
+                        let q0 = (cv.0 * cv.0 + cv.1 * cv.1)
+                            * self.cfg.settings.gain_tau_s
+                            * self.cfg.settings.rate_hz;
+                        self.q = q0;
+                        self.p_re = w.k_gain * w.phase_rad.cos() * q0;
+                        self.p_im = w.k_gain * w.phase_rad.sin() * q0;
+                    }
+                }
+                self.p_re = lam * self.p_re + x.0;
+                self.p_im = lam * self.p_im + x.1;
+                self.q = lam * self.q + cv.0 * cv.0 + cv.1 * cv.1;
+                if self.cfg.settings.track_frequency {
+                    if let Some(pc) = self.prev_c {
+                        let r = cmul_conj(cv, pc);
+                        let e = r.1.atan2(r.0) / periods;
+                        let w =
+                            (self.osc.omega() + self.mu_f * e).clamp(self.omega_lo, self.omega_hi);
+                        self.osc.set_omega(w);
+                        let a = 1.0 / (0.05 * self.cfg.settings.rate_hz);
+                        self.ef_smooth += a * (e - self.ef_smooth);
+                    }
+                    self.prev_c = Some(cv);
+                }
+                if self.q > 0.0 {
+                    // G1 = P/Q (|c_vf|^2-weighted EMA of the complex gain);
+                    // G = 2 G1 - EMA(G1): zero lag for a gain that drifts
+                    // linearly (temperature), same noise horizon
+                    let g1 = (self.p_re / self.q, self.p_im / self.q);
+                    let a = 1.0 - lam;
+                    if self.g2.0 == 0.0 && self.g2.1 == 0.0 {
+                        self.g2 = g1;
+                    }
+                    self.g2.0 += a * (g1.0 - self.g2.0);
+                    self.g2.1 += a * (g1.1 - self.g2.1);
+                    let g = (2.0 * g1.0 - self.g2.0, 2.0 * g1.1 - self.g2.1);
+                    self.g = g;
+                    self.set_gain(g);
+                }
+            }
+        }
+
+        self.step_state(sol.is_some(), full);
+
+        // --- reconstruction and output ---
+        let r = if self.state == State::Warming {
+            self.k_gain * (self.theta + self.theta_frozen)
+        } else {
+            self.k_gain * (self.theta + self.a0) - self.k0a0
+                + self.tap_u * self.d_last
+                + self.tap_v * self.d_prev
+                + self.corr_off
+        };
+        let dcounts = input.rlg as f64 - (r - self.r_prev);
+        self.r_prev = r;
+        let restarted = std::mem::take(&mut self.restarted);
+        let s = &self.cfg.settings;
+        let rows = self.last.rows.max(1) as f64;
+        AxisOutput {
+            dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
+            dtheta_counts: dcounts,
+            valid: self.state == State::Converged,
+            restarted,
+            state: self.state,
+            reason: self.reason,
+            k_gain: self.k_gain,
+            bias_counts: self.bias_now,
+            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            phase_rad: self.phase(),
+            residual_counts: (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
+            amp_vf_counts: self.amp.0,
+            amp_rlg_counts: self.amp.1,
+        }
+    }
+
+    fn phase(&self) -> f64 {
+        if self.q > 0.0 {
+            self.g.1.atan2(self.g.0)
+        } else {
+            self.warm.map(|w| w.phase_rad).unwrap_or(0.0)
+        }
+    }
+
+    /// Sets `K = |G|` and the two taps `u + v e^{-j Omega} = (G - K)/(1 - e^{-j Omega})`.
+    fn set_gain(&mut self, g: (f64, f64)) {
+        let k = (g.0 * g.0 + g.1 * g.1).sqrt();
+        if !(k.is_finite() && k > 0.0) {
+            return;
+        }
+        self.k_gain = k;
+        if !self.cfg.settings.phase_compensation {
+            self.tap_u = 0.0;
+            self.tap_v = 0.0;
+            return;
+        }
+        let (cw, sw) = self.osc.cs();
+        let (dr, di) = (1.0 - cw, sw);
+        let (nr, ni) = (g.0 - k, g.1);
+        let den = dr * dr + di * di;
+        let (wr, wi) = ((nr * dr + ni * di) / den, (ni * dr - nr * di) / den);
+        let v = -wi / sw;
+        self.tap_v = v;
+        self.tap_u = wr - v * cw;
+    }
+
+    /// Gain, phase and frequency are frozen while the data cannot be trusted
+    /// (dither or V/F lost, window singular); other degradations keep
+    /// estimating so that they can recover.
+    fn frozen(&self) -> bool {
+        self.state == State::Degraded
+            && matches!(
+                self.reason,
+                Reason::DitherLost | Reason::VfLost | Reason::IllConditioned
+            )
+    }
+
+    fn health(&self, solved: bool) -> Reason {
+        let s = &self.cfg.settings;
+        if !solved {
+            return Reason::IllConditioned;
+        }
+        let (av, ar) = self.amp;
+        let f = s.min_dither_fraction;
+        if av < f * self.amp_ref.0 {
+            return if ar < f * self.amp_ref.1 {
+                Reason::DitherLost
+            } else {
+                Reason::VfLost
+            };
+        }
+        if ar < f * self.amp_ref.1 {
+            return Reason::DitherLost;
+        }
+        let kn = self.cfg.k_nominal;
+        if !((1.0 - s.max_gain_error) * kn..=(1.0 + s.max_gain_error) * kn).contains(&self.k_gain) {
+            return Reason::GainOutOfRange;
+        }
+        let w = self.osc.omega();
+        if s.track_frequency && (w <= self.omega_lo || w >= self.omega_hi) {
+            return Reason::FrequencyAtLimit;
+        }
+        Reason::Ok
+    }
+
+    fn step_state(&mut self, solved: bool, full: bool) {
+        let s = &self.cfg.settings;
+        let n = self.cfg.n_window;
+        match self.state {
+            State::Warming => {
+                if !full {
+                    self.reason = Reason::WindowFilling;
+                    return;
+                }
+                let elapsed = (self.period - self.start_period) as f64 / s.rate_hz;
+                let ef_hz = self.ef_smooth.abs() * s.rate_hz / std::f64::consts::TAU;
+                let ready = if self.warm.is_some() {
+                    solved
+                } else {
+                    solved
+                        && self.wbuf.len() >= 2 * n
+                        && elapsed >= s.converge_s
+                        && (!s.track_frequency || ef_hz < 0.01)
+                };
+                if !ready {
+                    self.reason = Reason::Settling;
+                    return;
+                }
+                self.amp_ref = (0.0, 0.0);
+                self.converge();
+            }
+            State::Converged => {
+                // reference amplitudes: slow averages (10 s), seeded at the
+                // first converged sample, frozen while degraded
+                let a = 1.0 / (10.0 * s.rate_hz);
+                if self.amp_ref.0 == 0.0 {
+                    self.amp_ref = self.amp;
+                } else {
+                    self.amp_ref.0 += a * (self.amp.0 - self.amp_ref.0);
+                    self.amp_ref.1 += a * (self.amp.1 - self.amp_ref.1);
+                }
+                let h = self.health(solved);
+                if h != Reason::Ok {
+                    self.state = State::Degraded;
+                    self.reason = h;
+                    self.healthy_run = 0;
+                }
+            }
+            State::Degraded => {
+                let h = self.health(solved);
+                if h == Reason::Ok {
+                    self.healthy_run += 1;
+                    if self.healthy_run >= n {
+                        self.state = State::Converged;
+                        self.reason = Reason::Ok;
+                        self.prev_c = None;
+                    }
+                } else {
+                    self.healthy_run = 0;
+                    self.reason = h;
+                }
+            }
+        }
+    }
+
+    /// Declares convergence: recomputes `Theta` over the warm-up (cold
+    /// start), anchors the segment start and fixes the start constants.
+    ///
+    /// With `a_k` the absolute V/F dither angle (zero mean, V/F counts),
+    /// `Theta_k = a_k - a_0` and the RLG dither angle since the start is
+    /// `K_k a_k - K_0 a_0`, so `R_k = K_k (Theta_k + a_0) - K_0 a_0`: a gain that
+    /// drifts after the start does not scale the start offset. `a_0 = -mean
+    /// Theta` over the warm-up (the dither angle averages to zero over cycles).
+    fn converge(&mut self) {
+        let n = self.cfg.n_window;
+        let (cw, _) = self.osc.cs();
+        if self.warm.is_none() {
+            // replay at the acquired frequency: left-edge bias for the first
+            // window's rows, causal bias for the rest
+            let omega = self.osc.omega();
+            let mut osc = Osc::new(omega);
+            let rf = &mut self.replay_fit;
+            rf.reset(self.start_period);
+            self.wfit_idx.clear();
+            let mut period = self.start_period;
+            let mut assigned = 0usize;
+            let mut db = 0.0;
+            for i in 0..self.wbuf.len() {
+                let e = self.wbuf[i];
+                period += e.missing as u64 + e.span as u64;
+                let row = Self::build_row(&mut osc, n, period, &e, e.rlg);
+                let in_fit = (e.span as usize) <= (n / 4).max(1);
+                if in_fit {
+                    rf.push(row);
+                    self.wfit_idx.push(i as u32);
+                }
+                let sol = if rf.is_full() { rf.solve().ok() } else { None };
+                if let Some(f) = sol {
+                    db = f.x[VF][2];
+                    if self.wfit_idx.len() >= n || !in_fit {
+                        self.wbuf[i].bias = f.bias_sum(VF, row.h[2], row.h[3]);
+                    }
+                    if assigned + 1 < n && self.wfit_idx.len() >= n {
+                        let j = self.wfit_idx[self.wfit_idx.len() - n] as usize;
+                        if let Some((tau, m)) = rf.oldest_tau_m() {
+                            self.wbuf[j].bias = f.bias_sum(VF, m, tau);
+                        }
+                        assigned += 1;
+                    }
+                } else if !in_fit {
+                    self.wbuf[i].bias = db * e.span as f64;
+                }
+            }
+            // continue live from the replayed window (same bias estimator on
+            // both sides of the junction, no rows from before the frequency
+            // was acquired), in the replay's phase reference
+            if rf.is_full() {
+                self.fit.copy_from(rf, self.cfg.settings.window);
+                self.osc = osc;
+                self.prev_c = None;
+            }
+        }
+        // Theta in order, its mean, first and last increments
+        let mut theta = self.theta_frozen;
+        let mut sum_theta = 0.0;
+        let mut first = [0.0f64; 2];
+        let (mut d_prev, mut d_last) = (0.0, 0.0);
+        for (i, e) in self.wbuf.iter().enumerate() {
+            let d = e.vf - e.bias;
+            theta += d;
+            sum_theta += theta;
+            if i < 2 {
+                first[i] = d;
+            }
+            d_prev = d_last;
+            d_last = d;
+        }
+        let len = self.wbuf.len();
+        let first_ok = len >= 2
+            && self.theta_frozen == 0.0
+            && self.wbuf[0].span == 1
+            && self.wbuf[1].span == 1
+            && self.wbuf[1].missing == 0;
+        if self.warm.is_none() {
+            self.theta = theta;
+            self.d_last = d_last;
+            self.d_prev = d_prev;
+        }
+        self.a0 = if len > 0 {
+            -sum_theta / len as f64
+        } else {
+            0.0
+        };
+        self.k0a0 = self.k_gain * self.a0;
+        self.corr_off = if first_ok {
+            let dm1 = 2.0 * cw * first[0] - first[1];
+            let dm2 = 2.0 * cw * dm1 - first[0];
+            -(self.tap_u * dm1 + self.tap_v * dm2)
+        } else {
+            0.0
+        };
+        self.theta_frozen = 0.0;
+        self.refine = None;
+        self.wbuf.clear();
+        self.wfit_idx.clear();
+        self.state = State::Converged;
+        self.reason = Reason::Ok;
+    }
+}

@@ -1,0 +1,160 @@
+//! [`Fit`]: the sliding fit with or without the ramp column behind one type.
+
+use crate::config::WindowKind;
+use crate::lse::{Row, SlidingFit, SolveError, CHANNELS};
+
+/// A solved window, padded to four columns (`x[c][3] = 0` without ramp).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Fitted {
+    /// `[x1, x2, bias, ramp]` per channel, counts per period.
+    pub x: [[f64; 4]; CHANNELS],
+    /// Residual sum of squares per channel, counts^2.
+    pub rss: [f64; CHANNELS],
+    /// Rows in the fit.
+    pub rows: usize,
+}
+
+impl Fitted {
+    /// Complex amplitude `c = x1 - j x2` of channel `c` (signal `Re(c e^{jp})`).
+    #[inline]
+    pub fn phasor(&self, c: usize) -> (f64, f64) {
+        (self.x[c][0], -self.x[c][1])
+    }
+
+    /// Bias of channel `c` summed over `m` periods whose ramp values sum to
+    /// `tau_sum` (window units): `m x3 + tau_sum x4`.
+    #[inline]
+    pub fn bias_sum(&self, c: usize, m: f64, tau_sum: f64) -> f64 {
+        m * self.x[c][2] + tau_sum * self.x[c][3]
+    }
+}
+
+/// The fit, three columns (paper) or four (ramp).
+#[derive(Debug, Clone)]
+pub enum Fit {
+    /// `[cos, sin, 1]`.
+    Plain(SlidingFit<3>),
+    /// `[cos, sin, 1, tau]`.
+    Ramp(SlidingFit<4>),
+}
+
+/// A row in four-column form; the plain fit drops `h[3]`.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Row4 {
+    /// `[sum cos, sum sin, m, tau_rel]`.
+    pub h: [f64; 4],
+    /// Last period of the row.
+    pub end: u64,
+    /// V/F and RLG counts.
+    pub z: [f64; CHANNELS],
+}
+
+impl Fit {
+    /// A fit of `n` rows, with or without the ramp column.
+    pub fn new(kind: WindowKind, n: usize, ramp: bool) -> Self {
+        if ramp {
+            Fit::Ramp(SlidingFit::new(kind, n))
+        } else {
+            Fit::Plain(SlidingFit::new(kind, n))
+        }
+    }
+
+    /// Adds a row (see [`SlidingFit::push`]).
+    #[inline]
+    pub fn push(&mut self, r: Row4) {
+        match self {
+            Fit::Plain(f) => {
+                f.push(Row {
+                    h: [r.h[0], r.h[1], r.h[2]],
+                    end: r.end,
+                    z: r.z,
+                });
+            }
+            Fit::Ramp(f) => {
+                f.push(Row {
+                    h: r.h,
+                    end: r.end,
+                    z: r.z,
+                });
+            }
+        }
+    }
+
+    /// Solves the window.
+    #[inline]
+    pub fn solve(&self) -> Result<Fitted, SolveError> {
+        match self {
+            Fit::Plain(f) => f.solve().map(|s| Fitted {
+                x: [
+                    [s.x[0][0], s.x[0][1], s.x[0][2], 0.0],
+                    [s.x[1][0], s.x[1][1], s.x[1][2], 0.0],
+                ],
+                rss: s.rss,
+                rows: s.rows,
+            }),
+            Fit::Ramp(f) => f.solve().map(|s| Fitted {
+                x: s.x,
+                rss: s.rss,
+                rows: s.rows,
+            }),
+        }
+    }
+
+    /// True once the window holds `n` rows.
+    #[inline]
+    pub fn is_full(&self) -> bool {
+        match self {
+            Fit::Plain(f) => f.is_full(),
+            Fit::Ramp(f) => f.is_full(),
+        }
+    }
+
+    /// Rows in the window.
+    #[inline]
+    pub fn len(&self) -> usize {
+        match self {
+            Fit::Plain(f) => f.len(),
+            Fit::Ramp(f) => f.len(),
+        }
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Window length in rows.
+    pub fn n(&self) -> usize {
+        match self {
+            Fit::Plain(f) => f.n(),
+            Fit::Ramp(f) => f.n(),
+        }
+    }
+
+    /// Empties the window, ramp origin at period `now`.
+    pub fn reset(&mut self, now: u64) {
+        match self {
+            Fit::Plain(f) => f.reset(now),
+            Fit::Ramp(f) => f.reset(now),
+        }
+    }
+
+    /// Becomes a copy of `other` (same shape) with window kind `kind`,
+    /// without allocating.
+    pub fn copy_from(&mut self, other: &Fit, kind: WindowKind) {
+        match (self, other) {
+            (Fit::Plain(a), Fit::Plain(b)) => a.copy_from(b, kind),
+            (Fit::Ramp(a), Fit::Ramp(b)) => a.copy_from(b, kind),
+            _ => debug_assert!(false, "fits of different shape"),
+        }
+    }
+
+    /// Ramp sum and span of the oldest row, relative to now.
+    #[inline]
+    pub fn oldest_tau_m(&self) -> Option<(f64, f64)> {
+        match self {
+            Fit::Plain(f) => f.oldest().map(|r| (0.0, r.h[2])),
+            Fit::Ramp(f) => f.oldest().map(|r| (f.ramp_sum(r), r.h[2])),
+        }
+    }
+}

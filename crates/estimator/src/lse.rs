@@ -1,0 +1,411 @@
+//! Recursive windowed least squares of the dither model, both channels of an
+//! axis sharing one normal matrix.
+//!
+//! Math note. Row k of the regressor (paper eq. 9-10, extended) is
+//! `h_k = [cos p_k, sin p_k, 1, tau_k]` where `p_k` is the model dither phase
+//! of the period ending at k and `tau_k = (k - k_now) / n` is a ramp in units
+//! of the window length, zero at the newest period. A row that covers `m`
+//! periods (latched counters after a lost frame) is the exact sum of the `m`
+//! period rows. With `P = 3` the ramp column is dropped: the paper's model.
+//!
+//! The window keeps `M = sum h h^T` and `r_c = sum h z_c` for the channels
+//! `c in {vf, rlg}`; `x_c = M^-1 r_c` (paper eq. 11) is one Cholesky
+//! factorisation and two triangular solves. Sliding one period:
+//!
+//! * the ramp origin moves: every row becomes `T h` with `T = I - delta e_3 e_2^T`
+//!   (`delta = periods / n`), so `M <- T M T^T`, `r <- T r` (O(1));
+//! * the new row is added and (rectangular window) the oldest removed, or
+//!   (exponential forgetting) `M <- lambda^periods M` first.
+//!
+//! Invariant: `M`, `r` equal the sums over the rows in the window, up to
+//! rounding; the rectangular window recomputes them from its ring buffer every
+//! `n` rows, so rounding drift stays bounded (amortised O(1)).
+
+use crate::config::WindowKind;
+
+/// Number of right-hand sides: V/F and RLG.
+pub const CHANNELS: usize = 2;
+/// Channel index of the V/F counter.
+pub const VF: usize = 0;
+/// Channel index of the RLG counter.
+pub const RLG: usize = 1;
+
+/// One stored row of the window.
+#[derive(Debug, Clone, Copy)]
+pub struct Row<const P: usize> {
+    /// `[sum cos, sum sin, m, tau_rel]`, `tau_rel` relative to the row's own
+    /// last period (`-(m(m-1)/2)/n`).
+    pub h: [f64; P],
+    /// Period index of the row's last period.
+    pub end: u64,
+    /// Observations: V/F and RLG counts of the row.
+    pub z: [f64; CHANNELS],
+}
+
+impl<const P: usize> Default for Row<P> {
+    fn default() -> Self {
+        Self {
+            h: [0.0; P],
+            end: 0,
+            z: [0.0; CHANNELS],
+        }
+    }
+}
+
+impl<const P: usize> Row<P> {
+    /// The row's regressor with the ramp relative to period `now`.
+    #[inline]
+    fn h_at(&self, now: u64, inv_n: f64) -> [f64; P] {
+        let mut h = self.h;
+        if P == 4 {
+            // periods end-m+1..=end, each (p - now)/n
+            h[3] += h[2] * ((self.end as f64) - (now as f64)) * inv_n;
+        }
+        h
+    }
+}
+
+/// Solution of the window for both channels.
+#[derive(Debug, Clone, Copy)]
+pub struct Solution<const P: usize> {
+    /// `x_c` per channel: `[x1, x2, bias, ramp]` in counts per period.
+    pub x: [[f64; P]; CHANNELS],
+    /// Residual sum of squares per channel, counts^2.
+    pub rss: [f64; CHANNELS],
+    /// Rows in the fit.
+    pub rows: usize,
+}
+
+/// Why a window could not be solved.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveError {
+    /// Fewer rows than unknowns + 1.
+    TooFewRows,
+    /// The normal matrix is not numerically positive definite.
+    IllConditioned,
+}
+
+/// The sliding fit. `P` = 3 (paper) or 4 (with ramp). Allocates only in
+/// [`SlidingFit::new`].
+#[derive(Debug, Clone)]
+pub struct SlidingFit<const P: usize> {
+    kind: WindowKind,
+    n: usize,
+    inv_n: f64,
+    lambda: f64,
+    m: [[f64; P]; P],
+    r: [[f64; P]; CHANNELS],
+    zz: [f64; CHANNELS],
+    ring: Vec<Row<P>>,
+    head: usize,
+    len: usize,
+    since_refresh: usize,
+    now: u64,
+    weight: f64,
+}
+
+impl<const P: usize> SlidingFit<P> {
+    /// A window of `n` rows (or effective memory `n` for exponential forgetting).
+    pub fn new(kind: WindowKind, n: usize) -> Self {
+        assert!(P == 3 || P == 4, "regressor has 3 or 4 columns");
+        let n = n.max(P + 1);
+        Self {
+            kind,
+            n,
+            inv_n: 1.0 / n as f64,
+            lambda: 1.0 - 1.0 / n as f64,
+            m: [[0.0; P]; P],
+            r: [[0.0; P]; CHANNELS],
+            zz: [0.0; CHANNELS],
+            ring: vec![Row::default(); n],
+            head: 0,
+            len: 0,
+            since_refresh: 0,
+            now: 0,
+            weight: 0.0,
+        }
+    }
+
+    /// Window length in rows.
+    pub fn n(&self) -> usize {
+        self.n
+    }
+
+    /// Rows currently in the window (rectangular), or `min(rows seen, n)`.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when no row was added yet.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// True once the window holds `n` rows.
+    pub fn is_full(&self) -> bool {
+        self.len >= self.n
+    }
+
+    /// Period index of the newest row.
+    pub fn now(&self) -> u64 {
+        self.now
+    }
+
+    /// The oldest row still in the ring (rectangular windows keep the last
+    /// `n` rows; exponential ones keep them too, for warm-up bookkeeping).
+    pub fn oldest(&self) -> Option<&Row<P>> {
+        (self.len > 0).then(|| &self.ring[(self.head + self.n - self.len) % self.n])
+    }
+
+    /// Ramp value (`tau`, window units) of period `p` relative to now.
+    #[inline]
+    pub fn tau_of(&self, p: u64) -> f64 {
+        ((p as f64) - (self.now as f64)) * self.inv_n
+    }
+
+    /// Moves the ramp origin forward by `periods` and applies forgetting.
+    #[inline]
+    fn advance(&mut self, periods: u64) {
+        if P == 4 {
+            let d = periods as f64 * self.inv_n;
+            // M <- T M T^T with T = I - d e3 e2^T; r <- T r
+            for j in 0..P {
+                self.m[3][j] -= d * self.m[2][j];
+            }
+            for j in 0..P {
+                self.m[j][3] -= d * self.m[j][2];
+            }
+            for c in 0..CHANNELS {
+                self.r[c][3] -= d * self.r[c][2];
+            }
+        }
+        if self.kind == WindowKind::Exponential {
+            let l = if periods == 1 {
+                self.lambda
+            } else {
+                self.lambda.powi(periods.min(i32::MAX as u64) as i32)
+            };
+            for row in self.m.iter_mut() {
+                for v in row.iter_mut() {
+                    *v *= l;
+                }
+            }
+            for rc in self.r.iter_mut() {
+                for v in rc.iter_mut() {
+                    *v *= l;
+                }
+            }
+            for v in self.zz.iter_mut() {
+                *v *= l;
+            }
+            self.weight *= l;
+        }
+        self.now += periods;
+    }
+
+    #[inline]
+    fn accumulate(&mut self, h: &[f64; P], z: &[f64; CHANNELS], sign: f64) {
+        for i in 0..P {
+            let hi = sign * h[i];
+            for j in 0..P {
+                self.m[i][j] += hi * h[j];
+            }
+            for c in 0..CHANNELS {
+                self.r[c][i] += hi * z[c];
+            }
+        }
+        for c in 0..CHANNELS {
+            self.zz[c] += sign * z[c] * z[c];
+        }
+        self.weight += sign;
+    }
+
+    /// Advances to period `end` (the new row's last period, `> now`), removes
+    /// the oldest row if the rectangular window is full and adds `row`.
+    /// Returns the removed row, if any.
+    pub fn push(&mut self, row: Row<P>) -> Option<Row<P>> {
+        let periods = row.end.saturating_sub(self.now).max(1);
+        self.advance(periods);
+        self.now = row.end;
+        let mut removed = None;
+        if self.len == self.n {
+            let old = self.ring[self.head];
+            if self.kind == WindowKind::Rectangular {
+                let h = old.h_at(self.now, self.inv_n);
+                self.accumulate(&h, &old.z, -1.0);
+            }
+            removed = Some(old);
+        } else {
+            self.len += 1;
+        }
+        self.ring[self.head] = row;
+        self.head = (self.head + 1) % self.n;
+        let h = row.h_at(self.now, self.inv_n);
+        self.accumulate(&h, &row.z, 1.0);
+        if self.kind == WindowKind::Rectangular {
+            self.since_refresh += 1;
+            if self.since_refresh >= self.n {
+                self.refresh();
+            }
+        }
+        removed
+    }
+
+    /// Recomputes `M`, `r` from the ring (rectangular windows only): bounds
+    /// the rounding drift of the running sums.
+    pub fn refresh(&mut self) {
+        if self.kind != WindowKind::Rectangular {
+            return;
+        }
+        self.m = [[0.0; P]; P];
+        self.r = [[0.0; P]; CHANNELS];
+        self.zz = [0.0; CHANNELS];
+        self.weight = 0.0;
+        for i in 0..self.len {
+            let row = self.ring[(self.head + self.n - self.len + i) % self.n];
+            let h = row.h_at(self.now, self.inv_n);
+            self.accumulate(&h, &row.z, 1.0);
+        }
+        self.since_refresh = 0;
+    }
+
+    /// Solves `M x_c = r_c` for both channels (Cholesky, `M = L L^T`).
+    pub fn solve(&self) -> Result<Solution<P>, SolveError> {
+        if self.len < P + 1 {
+            return Err(SolveError::TooFewRows);
+        }
+        let mut l = [[0.0f64; P]; P];
+        for i in 0..P {
+            for j in 0..=i {
+                let mut s = self.m[i][j];
+                for k in 0..j {
+                    s -= l[i][k] * l[j][k];
+                }
+                if i == j {
+                    // relative pivot test: guards against a singular window
+                    if s.is_nan() || s <= 1e-12 * self.m[i][i].abs().max(1e-300) {
+                        return Err(SolveError::IllConditioned);
+                    }
+                    l[i][i] = s.sqrt();
+                } else {
+                    l[i][j] = s / l[j][j];
+                }
+            }
+        }
+        let mut x = [[0.0f64; P]; CHANNELS];
+        for c in 0..CHANNELS {
+            let mut y = [0.0f64; P];
+            for i in 0..P {
+                let mut s = self.r[c][i];
+                for k in 0..i {
+                    s -= l[i][k] * y[k];
+                }
+                y[i] = s / l[i][i];
+            }
+            for i in (0..P).rev() {
+                let mut s = y[i];
+                for k in i + 1..P {
+                    s -= l[k][i] * x[c][k];
+                }
+                x[c][i] = s / l[i][i];
+            }
+        }
+        // RSS = z^T z - x^T r (x solves M x = r)
+        let mut rss = [0.0; CHANNELS];
+        for c in 0..CHANNELS {
+            let mut xr = 0.0;
+            for i in 0..P {
+                xr += x[c][i] * self.r[c][i];
+            }
+            rss[c] = (self.zz[c] - xr).max(0.0);
+        }
+        Ok(Solution {
+            x,
+            rss,
+            rows: self.len,
+        })
+    }
+
+    /// Rows of the window in order, oldest first, with regressors relative to
+    /// now (for the batch oracle and tests; allocates).
+    pub fn rows_now(&self) -> Vec<([f64; P], [f64; CHANNELS], u64)> {
+        (0..self.len)
+            .map(|i| {
+                let row = self.ring[(self.head + self.n - self.len + i) % self.n];
+                (row.h_at(self.now, self.inv_n), row.z, self.now - row.end)
+            })
+            .collect()
+    }
+
+    /// Sum of the ramp column over a stored row's periods, relative to now.
+    #[inline]
+    pub fn ramp_sum(&self, row: &Row<P>) -> f64 {
+        if P == 4 {
+            row.h_at(self.now, self.inv_n)[3]
+        } else {
+            0.0
+        }
+    }
+
+    /// Becomes a copy of `other` (same `n`) with window kind `kind`, without
+    /// allocating: used to hand a replayed warm-up window to the live fit.
+    pub fn copy_from(&mut self, other: &Self, kind: WindowKind) {
+        debug_assert_eq!(self.n, other.n);
+        self.kind = kind;
+        self.m = other.m;
+        self.r = other.r;
+        self.zz = other.zz;
+        self.ring.copy_from_slice(&other.ring);
+        self.head = other.head;
+        self.len = other.len;
+        self.since_refresh = other.since_refresh;
+        self.now = other.now;
+        self.weight = other.weight;
+    }
+
+    /// Empties the window.
+    pub fn reset(&mut self, now: u64) {
+        self.m = [[0.0; P]; P];
+        self.r = [[0.0; P]; CHANNELS];
+        self.zz = [0.0; CHANNELS];
+        self.weight = 0.0;
+        self.head = 0;
+        self.len = 0;
+        self.since_refresh = 0;
+        self.now = now;
+    }
+
+    /// Forgetting factor per period (exponential windows).
+    pub fn lambda(&self) -> f64 {
+        self.lambda
+    }
+
+    /// Window kind.
+    pub fn kind(&self) -> WindowKind {
+        self.kind
+    }
+}
+
+/// The paper's batch solve `x = (H^T H)^-1 H^T z` (eq. 11) with nalgebra:
+/// the test oracle for [`SlidingFit`]. `w` are row weights (all 1 for the
+/// rectangular window).
+pub fn batch_solve<const P: usize>(
+    rows: &[([f64; P], [f64; CHANNELS], u64)],
+    w: &[f64],
+) -> Option<[[f64; P]; CHANNELS]> {
+    use nalgebra::{DMatrix, DVector};
+    let n = rows.len();
+    let h = DMatrix::<f64>::from_fn(n, P, |i, j| rows[i].0[j] * w[i].sqrt());
+    // thin QR (Householder): H = Q R, x = R^-1 Q^T z, backward stable
+    let qr = h.qr();
+    let (q, r) = (qr.q(), qr.r());
+    let mut out = [[0.0; P]; CHANNELS];
+    for (c, o) in out.iter_mut().enumerate() {
+        let z = DVector::<f64>::from_fn(n, |i, _| rows[i].1[c] * w[i].sqrt());
+        let x = r.solve_upper_triangular(&(q.transpose() * z))?;
+        for j in 0..P {
+            o[j] = x[j];
+        }
+    }
+    Some(out)
+}

@@ -1,0 +1,217 @@
+//! Scenario harness: runs a simulator preset through a stripping method and
+//! measures the integrated-angle error against the simulator's truth.
+#![allow(dead_code)]
+
+use gyro_sim::{SimConfig, Simulator, Truth};
+use rlg_estimator::baselines::{AxisStripper, OracleStrip, TrueParams};
+use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
+
+/// Error figures of one axis, in RLG pulses.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct AxisErr {
+    /// Max |integrated error| after warm-up.
+    pub max: f64,
+    /// RMS integrated error after warm-up.
+    pub rms: f64,
+    /// Integrated error at the end.
+    pub last: f64,
+    /// Samples after warm-up not flagged valid.
+    pub invalid: u64,
+    /// Residual dither amplitude of the stripped increments at the true
+    /// dither frequency (Goertzel over 1 s blocks, mean), counts.
+    pub residual_dither: f64,
+}
+
+/// The estimator configuration a user of this simulated gyro would write.
+pub fn settings(cfg: &SimConfig, axis: usize) -> EstimatorSettings {
+    let a = &cfg.axes[axis];
+    let mut s = EstimatorSettings::with_defaults(
+        cfg.rate_hz,
+        a.nominal_dither_hz,
+        a.rlg_pulse_arcsec,
+        a.vf_pulse_arcsec,
+    );
+    if let Some(w) = std::env::var("WIN").ok().and_then(|v| v.parse().ok()) {
+        s.window_s = w;
+    }
+    if let Some(w) = std::env::var("GTAU").ok().and_then(|v| v.parse().ok()) {
+        s.gain_tau_s = w;
+    }
+    if std::env::var("NORAMP").is_ok() {
+        s.ramp = false;
+    }
+    if std::env::var("NOPHASE").is_ok() {
+        s.phase_compensation = false;
+    }
+    if std::env::var("NOTRACK").is_ok() {
+        s.track_frequency = false;
+    }
+    if std::env::var("EXP").is_ok() {
+        s.window = rlg_estimator::WindowKind::Exponential;
+    }
+    s
+}
+
+pub fn est_config(cfg: &SimConfig, axis: usize) -> EstimatorConfig {
+    EstimatorConfig::new(settings(cfg, axis)).expect("valid settings")
+}
+
+pub fn input(s: &rlg_wire::RawSample, axis: usize) -> AxisInput {
+    AxisInput {
+        seq: s.seq,
+        span: s.span,
+        missing: s.missing,
+        rlg: s.rlg[axis],
+        vf: s.vf[axis],
+    }
+}
+
+/// A method under test: strips one axis' sample (truth for oracles only).
+pub type Method<'a> = Box<dyn FnMut(usize, AxisInput, &Truth) -> (f64, bool) + 'a>;
+
+pub fn estimator(cfgs: [EstimatorConfig; 3]) -> Method<'static> {
+    let mut e = cfgs.map(AxisEstimator::new);
+    Box::new(move |a, i, _| {
+        let o = e[a].update(i);
+        (o.dtheta_counts, o.valid)
+    })
+}
+
+pub fn boxed<S: AxisStripper + 'static>(mut s: [S; 3]) -> Method<'static> {
+    Box::new(move |a, i, _| {
+        let o = s[a].strip(i);
+        (o.dtheta_counts, o.valid)
+    })
+}
+
+pub fn oracle(cfgs: [EstimatorConfig; 3]) -> Method<'static> {
+    let mut s = cfgs.map(|c| OracleStrip::new(&c));
+    Box::new(move |a, i, t| {
+        let o = s[a].strip_with(
+            i,
+            TrueParams {
+                k_gain: t.k[a],
+                bias_counts: t.vf_bias_counts[a],
+                phase_rad: t.phase_lag_rad[a],
+                freq_hz: t.dither_hz[a],
+            },
+        );
+        (o.dtheta_counts, o.valid)
+    })
+}
+
+/// Goertzel amplitude of `x` at `w` rad/sample: `|2/n sum x_k e^{-j w k}|`.
+pub fn tone_amplitude(x: &[f64], w: f64) -> f64 {
+    let (mut re, mut im) = (0.0, 0.0);
+    for (k, v) in x.iter().enumerate() {
+        let p = w * k as f64;
+        re += v * p.cos();
+        im -= v * p.sin();
+    }
+    2.0 * (re * re + im * im).sqrt() / x.len() as f64
+}
+
+/// Runs `cfg` through `m`; errors after `warmup_s`. `every` is called with
+/// (axis, t_s, error in pulses) for every sample after warm-up.
+pub fn run(cfg: &SimConfig, m: Method<'_>, warmup_s: f64) -> [AxisErr; 3] {
+    run_merged(cfg, m, warmup_s, 0.0, 0)
+}
+
+/// Like [`run`], but with probability `merge_p` a sample is merged with the
+/// next one (latched counters after a lost CAN frame: one sample covering
+/// `span = 2` periods with all their pulses).
+pub fn run_merged(
+    cfg: &SimConfig,
+    mut m: Method<'_>,
+    warmup_s: f64,
+    merge_p: f64,
+    seed: u64,
+) -> [AxisErr; 3] {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let mut pending: Option<rlg_wire::RawSample> = None;
+    let sim = Simulator::new(cfg)
+        .expect("valid sim config")
+        .filter_map(move |(s, t)| {
+            let s = match pending.take() {
+                Some(mut p) if s.missing == 0 => {
+                    p.seq = s.seq;
+                    p.t_s = s.t_s;
+                    p.span += s.span;
+                    for a in 0..3 {
+                        p.rlg[a] += s.rlg[a];
+                        p.vf[a] += s.vf[a];
+                    }
+                    p
+                }
+                _ => s,
+            };
+            if merge_p > 0.0 && s.seq > 20_000 && rng.random_bool(merge_p) {
+                pending = Some(s);
+                None
+            } else {
+                Some((s, t))
+            }
+        });
+    let w_rlg: [f64; 3] =
+        std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
+    let mut sum = [0.0f64; 3];
+    let mut out = [AxisErr::default(); 3];
+    let mut sq = [0.0f64; 3];
+    let mut n = 0u64;
+    let block = cfg.rate_hz as usize;
+    let mut buf: [Vec<f64>; 3] = Default::default();
+    let mut wsum = [0.0f64; 3];
+    let mut blocks = 0usize;
+    let mut amp_sum = [0.0f64; 3];
+    for (s, t) in sim {
+        let mut after = t.t_s >= warmup_s;
+        for a in 0..3 {
+            let (d, valid) = m(a, input(&s, a), &t);
+            sum[a] += d;
+            let err = sum[a] - t.case_angle_rad[a] / w_rlg[a];
+            if after {
+                out[a].max = out[a].max.max(err.abs());
+                sq[a] += err * err;
+                out[a].last = err;
+                if !valid {
+                    out[a].invalid += 1;
+                }
+                buf[a].push(d);
+                wsum[a] += std::f64::consts::TAU * t.dither_hz[a] / cfg.rate_hz;
+            }
+        }
+        if after {
+            n += 1;
+        }
+        if buf[0].len() == block {
+            blocks += 1;
+            for a in 0..3 {
+                let w = wsum[a] / block as f64;
+                let amp = tone_amplitude(&buf[a], w);
+                if std::env::var("BLOCKS").is_ok() && a == 0 {
+                    eprintln!("block {blocks} axis 0 residual {amp:.4}");
+                }
+                amp_sum[a] += amp;
+                buf[a].clear();
+                wsum[a] = 0.0;
+            }
+        }
+        after = false;
+        let _ = after;
+    }
+    for a in 0..3 {
+        out[a].rms = (sq[a] / n.max(1) as f64).sqrt();
+        out[a].residual_dither = amp_sum[a] / blocks.max(1) as f64;
+    }
+    out
+}
+
+pub fn report(name: &str, e: &[AxisErr; 3]) {
+    for (a, x) in e.iter().enumerate() {
+        eprintln!(
+            "{name:>16} axis {a}: max {:8.3} rms {:8.3} last {:8.3} pulses, invalid {}, residual dither {:.4} counts",
+            x.max, x.rms, x.last, x.invalid, x.residual_dither
+        );
+    }
+}

@@ -1,0 +1,661 @@
+//! Simulator configuration: per-axis gyro physics, case motion, stream faults.
+//!
+//! Every struct is `#[serde(default, deny_unknown_fields)]`: a TOML/JSON file
+//! needs to name only the keys that differ from the documented defaults, and a
+//! misspelt key is an error.
+
+use serde::{Deserialize, Serialize};
+
+use crate::SimError;
+
+/// Upper bound on the true dither frequency's rate of change, Hz/s (linear
+/// drift plus random walk together).
+pub const MAX_DITHER_FREQ_RATE_HZ_PER_S: f64 = 0.05;
+
+/// Magnitude of the earth rotation rate, deg/h.
+pub const EARTH_RATE_DEG_H: f64 = 15.041;
+
+/// Physics of one gyro axis: dither spring, RLG counter, V/F pickoff chain and
+/// optional faults.
+///
+/// Dither (block-vs-case angle, rad):
+///
+/// ```text
+/// theta_d(t) = A_m * sin(phi(t)),   phi(t) = 2*pi * integral_0^t f(s) ds + phi0
+/// f(t)       = nominal_dither_hz + freq_offset_hz + freq_drift_hz * t / T + r(t)
+/// A          = dither_peak_rate / (2*pi*f(0))          (mean angle amplitude)
+/// A_m        = A * (1 + amp_jitter * u_m),  u_m ~ U[-1, 1]
+/// ```
+///
+/// `T` is the drift horizon ([`SimConfig::drift_horizon_s`], by default the
+/// run duration), `r(t)` a bounded, piecewise-linear random walk
+/// (knots every second, step `freq_rw_hz_per_sqrt_s * sqrt(1 s)`, reflected at
+/// `+-freq_rw_bound_hz`) and `|df/dt| <= 0.05 Hz/s` always
+/// ([`MAX_DITHER_FREQ_RATE_HZ_PER_S`]). A new amplitude `A_m` is drawn for each
+/// dither cycle `m = floor(phi / 2pi)`, i.e. at the upward zero crossings of
+/// `sin(phi)`, so the angle is continuous.
+///
+/// RLG counter (exact latched quantization, `w_rlg = rlg_pulse_arcsec` in rad):
+///
+/// ```text
+/// C_rlg(t) = floor((theta_c(t) + theta_d(t) - theta_d(0)) / w_rlg + c0_rlg)
+/// ```
+///
+/// V/F counter (`w_vf = vf_pulse_arcsec` nominal weight, in rad):
+///
+/// ```text
+/// C_vf(t) = floor((u(t) - u(0)) / w_vf + c0_vf),   u(t) = g(t) * theta_d(t - tau) + O(t)
+/// g(t)    = vf_gain * (1 + gain_drift * (1 - exp(-t/gain_drift_tau_s)) / (1 - exp(-T/gain_drift_tau_s)))
+/// tau     = vf_phase_lag_deg / (360 * f(t))            (pure delay)
+/// O(t)    = integral_0^t o(s) ds,
+/// o(t)    = offset_final + (offset_initial - offset_final) * exp(-t/offset_warmup_tau_s) + w(t)
+/// ```
+///
+/// with `w(t)` a piecewise-linear random walk (knots every second, step
+/// `offset_rw_dps_per_sqrt_s * sqrt(1 s)`). The counters are referenced to
+/// t = 0, so both read 0 at t = 0 whatever `c0` in `[0, 1)`; `c0` is the
+/// fractional fringe/pulse phase at t = 0 and the default 0.5 makes the
+/// counters round to nearest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AxisPhysics {
+    /// Nominal dither frequency, Hz (what the user's config says). Default 500.
+    pub nominal_dither_hz: f64,
+    /// True minus nominal dither frequency at t = 0, Hz. Default 0.
+    pub freq_offset_hz: f64,
+    /// Linear frequency drift, Hz in total over the run. Default 0.
+    pub freq_drift_hz: f64,
+    /// Frequency random walk intensity, Hz/sqrt(s). Default 0.002.
+    pub freq_rw_hz_per_sqrt_s: f64,
+    /// Bound of the frequency random walk, Hz. Default 0.1.
+    pub freq_rw_bound_hz: f64,
+    /// Mean peak dither rate, deg/s. Default 100.
+    pub dither_peak_rate_dps: f64,
+    /// Relative cycle-to-cycle amplitude jitter (uniform +-), in [0, 1). Default 0.2.
+    pub amp_jitter: f64,
+    /// How the amplitude passes from one cycle's draw to the next. `false`
+    /// (default): smoothly over the cycle, `A(phi) = A_{m-1} + (A_m - A_{m-1})
+    /// (1 - cos(pi frac))/2` with `frac` the fraction of cycle `m` done, so
+    /// angle and rate stay continuous (a resonant spring cannot jump its
+    /// rate). `true`: abruptly at the upward zero crossing (continuous angle,
+    /// rate jumps): a harsher test of phase-mismatch compensation.
+    pub amp_step: bool,
+    /// Initial dither phase `phi0`, rad; `None` (default) draws it from the seed.
+    pub dither_phase0_rad: Option<f64>,
+    /// RLG pulse weight, arcsec (trusted). Default 1.5.
+    pub rlg_pulse_arcsec: f64,
+    /// RLG counter fractional phase at t = 0, in [0, 1). Default 0.5 (round to nearest).
+    pub c0_rlg: f64,
+    /// Nominal V/F pulse weight, arcsec. Default 1.5.
+    pub vf_pulse_arcsec: f64,
+    /// True V/F gain factor at t = 0 relative to the nominal weight. Default 1.
+    pub vf_gain: f64,
+    /// Total relative gain change over the run (e.g. 0.015), warm-up shaped. Default 0.
+    pub gain_drift: f64,
+    /// Time constant of the gain warm-up shape, s. Default 600.
+    pub gain_drift_tau_s: f64,
+    /// V/F phase lag, degrees of dither phase (a pure delay). Default 1.
+    pub vf_phase_lag_deg: f64,
+    /// V/F offset at t = 0, deg/s equivalent. Default 0.1.
+    pub offset_initial_dps: f64,
+    /// V/F offset after warm-up, deg/s equivalent. Default 0.1.
+    pub offset_final_dps: f64,
+    /// Offset warm-up time constant, s. Default 300.
+    pub offset_warmup_tau_s: f64,
+    /// Offset random walk, deg/s/sqrt(s). Default 0.
+    pub offset_rw_dps_per_sqrt_s: f64,
+    /// V/F counter fractional phase at t = 0, in [0, 1). Default 0.5.
+    pub c0_vf: f64,
+    /// Fault: the V/F counter stops at this time, s (later increments are 0). Default none.
+    pub vf_stop_s: Option<f64>,
+    /// Fault: the dither stops at the end of the dither cycle running at the
+    /// first sample at or after this time, s; the RLG then locks in. Default none.
+    pub dither_stop_s: Option<f64>,
+    /// Lock-in threshold, deg/s, used only once the dither has stopped: a
+    /// sample interval whose mean case rate is below it adds no RLG pulses.
+    /// Default 0.1.
+    pub lock_in_dps: f64,
+}
+
+impl Default for AxisPhysics {
+    fn default() -> Self {
+        Self {
+            nominal_dither_hz: 500.0,
+            freq_offset_hz: 0.0,
+            freq_drift_hz: 0.0,
+            freq_rw_hz_per_sqrt_s: 0.002,
+            freq_rw_bound_hz: 0.1,
+            dither_peak_rate_dps: 100.0,
+            amp_jitter: 0.2,
+            amp_step: false,
+            dither_phase0_rad: None,
+            rlg_pulse_arcsec: 1.5,
+            c0_rlg: 0.5,
+            vf_pulse_arcsec: 1.5,
+            vf_gain: 1.0,
+            gain_drift: 0.0,
+            gain_drift_tau_s: 600.0,
+            vf_phase_lag_deg: 1.0,
+            offset_initial_dps: 0.1,
+            offset_final_dps: 0.1,
+            offset_warmup_tau_s: 300.0,
+            offset_rw_dps_per_sqrt_s: 0.0,
+            c0_vf: 0.5,
+            vf_stop_s: None,
+            dither_stop_s: None,
+            lock_in_dps: 0.1,
+        }
+    }
+}
+
+impl AxisPhysics {
+    /// True dither frequency at t = 0, Hz.
+    pub fn initial_dither_hz(&self) -> f64 {
+        self.nominal_dither_hz + self.freq_offset_hz
+    }
+
+    /// Mean dither angle amplitude `A = peak_rate / (2 pi f(0))`, rad.
+    pub fn mean_amplitude_rad(&self) -> f64 {
+        self.dither_peak_rate_dps.to_radians() / (std::f64::consts::TAU * self.initial_dither_hz())
+    }
+}
+
+/// Micro-motion of a "static" case: a sum of small sinusoids per axis whose
+/// frequencies and phases are drawn from the seed.
+///
+/// ```text
+/// theta_micro(t) = sum_j a_j * (sin(2 pi f_j t + p_j) - sin(p_j))
+/// ```
+///
+/// with `a_j = amplitude / sqrt(components) * U[0.5, 1.5]`,
+/// `f_j ~ U[freq_min_hz, freq_max_hz]`, `p_j ~ U[0, 2 pi)`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MicroMotion {
+    /// Per-axis amplitude, arcsec. Default [2, 3, 2.5].
+    pub amplitude_arcsec: [f64; 3],
+    /// Lowest component frequency, Hz. Default 1.
+    pub freq_min_hz: f64,
+    /// Highest component frequency, Hz. Default 5.
+    pub freq_max_hz: f64,
+    /// Number of sinusoids per axis (0..=8). Default 3.
+    pub components: u32,
+}
+
+impl Default for MicroMotion {
+    fn default() -> Self {
+        Self {
+            amplitude_arcsec: [2.0, 3.0, 2.5],
+            freq_min_hz: 1.0,
+            freq_max_hz: 5.0,
+            components: 3,
+        }
+    }
+}
+
+/// Repeated turns on each axis in turn (x, y, z, x, ...), each with a
+/// raised-cosine rate profile, with rests between.
+///
+/// Turn `n` of axis `i` starts at `start_s + i*(duration_s + rest_s) + n*P`,
+/// `P = 3*(duration_s + rest_s)`; during a turn (local time `x` in `[0, D]`):
+///
+/// ```text
+/// rate(x)  = (angle/D) * (1 - cos(2 pi x / D))
+/// angle(x) = angle * (x/D - sin(2 pi x / D) / (2 pi))
+/// ```
+///
+/// With `alternate` the turns go +angle, -angle, +angle, ... so the case
+/// returns to its start every second turn.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Turns {
+    /// Per-axis turn angle, degrees. Default [90, 90, 90].
+    pub angle_deg: [f64; 3],
+    /// Duration of one turn, s (peak rate = 2 angle / duration). Default 0.8.
+    pub duration_s: f64,
+    /// Rest after each turn, s. Default 3.
+    pub rest_s: f64,
+    /// Time of the first turn (x axis), s. Default 1.
+    pub start_s: f64,
+    /// Alternate the turn direction on each axis. Default true.
+    pub alternate: bool,
+}
+
+impl Default for Turns {
+    fn default() -> Self {
+        Self {
+            angle_deg: [90.0; 3],
+            duration_s: 0.8,
+            rest_s: 3.0,
+            start_s: 1.0,
+            alternate: true,
+        }
+    }
+}
+
+/// Sinusoidal angular vibration of the case on every axis:
+/// `theta_vib(t) = a * (sin(2 pi f t + p) - sin(p))`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Vibration {
+    /// Per-axis angle amplitude, degrees. Default [2, 3, 2.5].
+    pub amplitude_deg: [f64; 3],
+    /// Per-axis frequency, Hz. Default [6, 7.5, 9].
+    pub freq_hz: [f64; 3],
+    /// Per-axis phase, rad; `None` (default) draws them from the seed.
+    pub phase_rad: Option<[f64; 3]>,
+}
+
+impl Default for Vibration {
+    fn default() -> Self {
+        Self {
+            amplitude_deg: [2.0, 3.0, 2.5],
+            freq_hz: [6.0, 7.5, 9.0],
+            phase_rad: None,
+        }
+    }
+}
+
+/// Case motion shared by the three axes (each component has per-axis
+/// amplitudes). The case angle of axis `i`, rad, cumulative from t = 0, is
+///
+/// ```text
+/// theta_c(t) = earth_rate * earth_dir_cos[i] * t + theta_micro(t) + theta_turns(t) + theta_vib(t)
+/// ```
+///
+/// all in closed form. The default is a static case ([`MotionProfile::stationary`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MotionProfile {
+    /// Earth rate magnitude, deg/h. Default 15.041.
+    pub earth_rate_deg_h: f64,
+    /// Direction cosines of the earth rate vector on the case axes (norm <= 1).
+    /// Default roughly a level IMU at 37 deg latitude, yawed:
+    /// [0.55, -0.55, 0.6285] (norm 1).
+    pub earth_dir_cos: [f64; 3],
+    /// Micro-motion (always present; zero amplitudes switch it off).
+    pub micro: MicroMotion,
+    /// Turns, if any. Default none.
+    pub turns: Option<Turns>,
+    /// Vibration, if any. Default none.
+    pub vibration: Option<Vibration>,
+}
+
+impl Default for MotionProfile {
+    fn default() -> Self {
+        Self::stationary()
+    }
+}
+
+impl MotionProfile {
+    /// Static case: earth rate projection plus micro-motion.
+    pub fn stationary() -> Self {
+        Self {
+            earth_rate_deg_h: EARTH_RATE_DEG_H,
+            earth_dir_cos: [0.55, -0.55, 0.628_490_3],
+            micro: MicroMotion::default(),
+            turns: None,
+            vibration: None,
+        }
+    }
+
+    /// Static case plus repeated 90 deg turns (0.8 s each, 3 s rest).
+    pub fn turns() -> Self {
+        Self {
+            turns: Some(Turns::default()),
+            ..Self::stationary()
+        }
+    }
+
+    /// Static case plus 6-9 Hz vibration of 2-3 deg.
+    pub fn vibration() -> Self {
+        Self {
+            vibration: Some(Vibration::default()),
+            ..Self::stationary()
+        }
+    }
+
+    /// Static case plus turns plus vibration.
+    pub fn combined() -> Self {
+        Self {
+            turns: Some(Turns::default()),
+            vibration: Some(Vibration::default()),
+            ..Self::stationary()
+        }
+    }
+
+    /// Motion-free case (no earth rate, no micro-motion): for tests.
+    pub fn none() -> Self {
+        Self {
+            earth_rate_deg_h: 0.0,
+            micro: MicroMotion {
+                amplitude_arcsec: [0.0; 3],
+                ..MicroMotion::default()
+            },
+            ..Self::stationary()
+        }
+    }
+
+    /// Upper bound of the case rate magnitude on any axis, rad/s.
+    pub(crate) fn max_rate_rad_s(&self) -> f64 {
+        let mut r = self.earth_rate_deg_h.abs().to_radians() / 3600.0;
+        let micro_max = self
+            .micro
+            .amplitude_arcsec
+            .iter()
+            .fold(0.0f64, |a, b| a.max(b.abs()));
+        r += 1.5
+            * (self.micro.components as f64).sqrt()
+            * (micro_max / 3600.0).to_radians()
+            * std::f64::consts::TAU
+            * self.micro.freq_max_hz.abs();
+        if let Some(t) = &self.turns {
+            let a = t.angle_deg.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            r += 2.0 * a.to_radians() / t.duration_s;
+        }
+        if let Some(v) = &self.vibration {
+            r += (0..3)
+                .map(|i| {
+                    v.amplitude_deg[i].abs().to_radians()
+                        * std::f64::consts::TAU
+                        * v.freq_hz[i].abs()
+                })
+                .fold(0.0f64, f64::max);
+        }
+        r
+    }
+}
+
+/// Faults of the sample stream (not of a gyro).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct StreamFaults {
+    /// Fraction of rows dropped (CSV gaps: `seq` jumps, the dropped pulses
+    /// are lost), in [0, 0.5]. Sample 0 is never dropped. Default 0.
+    pub drop_fraction: f64,
+    /// Dropped rows come in bursts of 1..=`drop_burst_max` rows (uniform). Default 1.
+    pub drop_burst_max: u32,
+}
+
+impl Default for StreamFaults {
+    fn default() -> Self {
+        Self {
+            drop_fraction: 0.0,
+            drop_burst_max: 1,
+        }
+    }
+}
+
+/// Complete simulator configuration.
+///
+/// Sample `k` (`seq = k`) covers the interval `(t_{k-1}, t_k]` with
+/// `t_k = (k+1) / rate_hz` and `t_{-1} = 0`; the run has
+/// `floor(duration_s * rate_hz)` sample periods.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// INS sample rate, Hz. Default 2000.
+    pub rate_hz: f64,
+    /// Run duration, s (finite). Default 60.
+    pub duration_s: f64,
+    /// Seed of every random process. Default 0.
+    pub seed: u64,
+    /// Case motion.
+    pub motion: MotionProfile,
+    /// Gyro physics of axes x, y, z. Default: error-free gyros at 412, 523, 617 Hz.
+    pub axes: [AxisPhysics; 3],
+    /// Time `T` over which the "total over the run" drifts
+    /// (`freq_drift_hz`, `gain_drift`) are reached, s; the drift laws go on
+    /// unchanged past it. `None` (default) means `duration_s`. The presets
+    /// set it to their own duration, so a shortened preset run is an exact
+    /// prefix of the full one.
+    pub drift_horizon_s: Option<f64>,
+    /// Stream faults (dropped rows).
+    pub faults: StreamFaults,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        let ax = |f: f64| AxisPhysics {
+            nominal_dither_hz: f,
+            ..AxisPhysics::default()
+        };
+        Self {
+            rate_hz: 2000.0,
+            duration_s: 60.0,
+            seed: 0,
+            motion: MotionProfile::stationary(),
+            axes: [ax(412.0), ax(523.0), ax(617.0)],
+            drift_horizon_s: None,
+            faults: StreamFaults::default(),
+        }
+    }
+}
+
+/// Name of axis `i` for error keys.
+pub(crate) const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
+
+struct Checker;
+
+impl Checker {
+    fn ok(cond: bool, key: &str, value: f64, reason: &'static str) -> Result<(), SimError> {
+        if cond {
+            Ok(())
+        } else {
+            Err(SimError::InvalidParameter {
+                key: key.to_string(),
+                value: format!("{value}"),
+                reason,
+            })
+        }
+    }
+    fn finite(key: &str, v: f64) -> Result<(), SimError> {
+        Self::ok(v.is_finite(), key, v, "must be a finite number")
+    }
+    fn positive(key: &str, v: f64) -> Result<(), SimError> {
+        Self::ok(v.is_finite() && v > 0.0, key, v, "must be finite and > 0")
+    }
+    fn non_negative(key: &str, v: f64) -> Result<(), SimError> {
+        Self::ok(v.is_finite() && v >= 0.0, key, v, "must be finite and >= 0")
+    }
+    fn unit_interval(key: &str, v: f64) -> Result<(), SimError> {
+        Self::ok((0.0..1.0).contains(&v), key, v, "must lie in [0, 1)")
+    }
+}
+
+impl SimConfig {
+    /// Number of sample periods of the run, `floor(duration_s * rate_hz)`
+    /// (tolerant of rounding: 0.3 s at 10 Hz is 3 samples).
+    pub fn sample_count(&self) -> u64 {
+        let n = (self.duration_s * self.rate_hz * (1.0 + 1e-12)).floor();
+        if n.is_finite() && n > 0.0 {
+            n as u64
+        } else {
+            0
+        }
+    }
+
+    /// The drift horizon `T` in s: `drift_horizon_s`, else `duration_s`.
+    pub fn drift_horizon(&self) -> f64 {
+        self.drift_horizon_s.unwrap_or(self.duration_s)
+    }
+
+    /// Checks every parameter; the error names the offending key
+    /// (`axes[1].vf_gain`, `motion.turns.duration_s`, ...).
+    pub fn validate(&self) -> Result<(), SimError> {
+        use Checker as C;
+        C::positive("rate_hz", self.rate_hz)?;
+        C::ok(
+            self.rate_hz >= 10.0,
+            "rate_hz",
+            self.rate_hz,
+            "must be >= 10 Hz",
+        )?;
+        C::positive("duration_s", self.duration_s)?;
+        let n = self.duration_s * self.rate_hz;
+        C::ok(
+            (1.0..=9.0e15).contains(&(n * (1.0 + 1e-12))),
+            "duration_s",
+            self.duration_s,
+            "must give at least one and at most 9e15 samples",
+        )?;
+        if let Some(h) = self.drift_horizon_s {
+            C::positive("drift_horizon_s", h)?;
+        }
+        self.validate_motion()?;
+        let f = &self.faults;
+        C::ok(
+            (0.0..=0.5).contains(&f.drop_fraction),
+            "faults.drop_fraction",
+            f.drop_fraction,
+            "must lie in [0, 0.5]",
+        )?;
+        C::ok(
+            (1..=1_000_000).contains(&f.drop_burst_max),
+            "faults.drop_burst_max",
+            f.drop_burst_max as f64,
+            "must lie in 1..=1000000",
+        )?;
+        let case_rate = self.motion.max_rate_rad_s();
+        for (i, a) in self.axes.iter().enumerate() {
+            self.validate_axis(i, a, case_rate)?;
+        }
+        Ok(())
+    }
+
+    fn validate_motion(&self) -> Result<(), SimError> {
+        use Checker as C;
+        let m = &self.motion;
+        C::finite("motion.earth_rate_deg_h", m.earth_rate_deg_h)?;
+        let mut norm2 = 0.0;
+        for (i, c) in m.earth_dir_cos.iter().enumerate() {
+            C::finite(&format!("motion.earth_dir_cos[{i}]"), *c)?;
+            norm2 += c * c;
+        }
+        C::ok(
+            norm2 <= 1.0 + 1e-6,
+            "motion.earth_dir_cos",
+            norm2.sqrt(),
+            "direction cosines must have norm <= 1",
+        )?;
+        for (i, a) in m.micro.amplitude_arcsec.iter().enumerate() {
+            C::non_negative(&format!("motion.micro.amplitude_arcsec[{i}]"), *a)?;
+        }
+        C::positive("motion.micro.freq_min_hz", m.micro.freq_min_hz)?;
+        C::ok(
+            m.micro.freq_max_hz.is_finite() && m.micro.freq_max_hz >= m.micro.freq_min_hz,
+            "motion.micro.freq_max_hz",
+            m.micro.freq_max_hz,
+            "must be finite and >= motion.micro.freq_min_hz",
+        )?;
+        C::ok(
+            m.micro.components <= 8,
+            "motion.micro.components",
+            m.micro.components as f64,
+            "must lie in 0..=8",
+        )?;
+        if let Some(t) = &m.turns {
+            for (i, a) in t.angle_deg.iter().enumerate() {
+                C::finite(&format!("motion.turns.angle_deg[{i}]"), *a)?;
+            }
+            C::positive("motion.turns.duration_s", t.duration_s)?;
+            C::non_negative("motion.turns.rest_s", t.rest_s)?;
+            C::non_negative("motion.turns.start_s", t.start_s)?;
+        }
+        if let Some(v) = &m.vibration {
+            for i in 0..3 {
+                C::finite(
+                    &format!("motion.vibration.amplitude_deg[{i}]"),
+                    v.amplitude_deg[i],
+                )?;
+                C::non_negative(&format!("motion.vibration.freq_hz[{i}]"), v.freq_hz[i])?;
+                if let Some(p) = &v.phase_rad {
+                    C::finite(&format!("motion.vibration.phase_rad[{i}]"), p[i])?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_axis(&self, i: usize, a: &AxisPhysics, case_rate: f64) -> Result<(), SimError> {
+        use Checker as C;
+        let k = |name: &str| format!("axes[{i}].{name}");
+        C::ok(
+            a.nominal_dither_hz.is_finite()
+                && a.nominal_dither_hz > 0.0
+                && a.nominal_dither_hz < self.rate_hz / 2.0,
+            &k("nominal_dither_hz"),
+            a.nominal_dither_hz,
+            "must lie strictly between 0 and rate_hz / 2",
+        )?;
+        C::finite(&k("freq_offset_hz"), a.freq_offset_hz)?;
+        C::finite(&k("freq_drift_hz"), a.freq_drift_hz)?;
+        C::ok(
+            a.freq_drift_hz.abs() / self.drift_horizon() < MAX_DITHER_FREQ_RATE_HZ_PER_S,
+            &k("freq_drift_hz"),
+            a.freq_drift_hz,
+            "drift over the drift horizon must stay below 0.05 Hz/s",
+        )?;
+        C::non_negative(&k("freq_rw_hz_per_sqrt_s"), a.freq_rw_hz_per_sqrt_s)?;
+        C::non_negative(&k("freq_rw_bound_hz"), a.freq_rw_bound_hz)?;
+        let drift_end = a.freq_drift_hz.abs() * (self.duration_s / self.drift_horizon()).max(1.0);
+        let f_min = a.initial_dither_hz() - drift_end - a.freq_rw_bound_hz;
+        C::ok(
+            f_min >= 0.5 * a.nominal_dither_hz,
+            &k("freq_offset_hz"),
+            a.freq_offset_hz,
+            "offset, drift and random-walk bound together must keep the true \
+             frequency above half the nominal one",
+        )?;
+        C::non_negative(&k("dither_peak_rate_dps"), a.dither_peak_rate_dps)?;
+        C::unit_interval(&k("amp_jitter"), a.amp_jitter)?;
+        if let Some(p) = a.dither_phase0_rad {
+            C::finite(&k("dither_phase0_rad"), p)?;
+        }
+        C::positive(&k("rlg_pulse_arcsec"), a.rlg_pulse_arcsec)?;
+        C::unit_interval(&k("c0_rlg"), a.c0_rlg)?;
+        C::positive(&k("vf_pulse_arcsec"), a.vf_pulse_arcsec)?;
+        C::positive(&k("vf_gain"), a.vf_gain)?;
+        C::ok(
+            a.gain_drift.is_finite() && a.gain_drift > -0.5 && a.gain_drift < 1.0,
+            &k("gain_drift"),
+            a.gain_drift,
+            "must lie in (-0.5, 1)",
+        )?;
+        C::positive(&k("gain_drift_tau_s"), a.gain_drift_tau_s)?;
+        C::ok(
+            (0.0..90.0).contains(&a.vf_phase_lag_deg),
+            &k("vf_phase_lag_deg"),
+            a.vf_phase_lag_deg,
+            "must lie in [0, 90)",
+        )?;
+        C::finite(&k("offset_initial_dps"), a.offset_initial_dps)?;
+        C::finite(&k("offset_final_dps"), a.offset_final_dps)?;
+        C::positive(&k("offset_warmup_tau_s"), a.offset_warmup_tau_s)?;
+        C::non_negative(&k("offset_rw_dps_per_sqrt_s"), a.offset_rw_dps_per_sqrt_s)?;
+        C::unit_interval(&k("c0_vf"), a.c0_vf)?;
+        if let Some(t) = a.vf_stop_s {
+            C::non_negative(&k("vf_stop_s"), t)?;
+        }
+        if let Some(t) = a.dither_stop_s {
+            C::non_negative(&k("dither_stop_s"), t)?;
+        }
+        C::non_negative(&k("lock_in_dps"), a.lock_in_dps)?;
+        // Counts per sample must fit comfortably in i32.
+        let dither_rate = a.dither_peak_rate_dps.to_radians() * (1.0 + a.amp_jitter) * 1.5;
+        let w_min = a.rlg_pulse_arcsec.min(a.vf_pulse_arcsec) / 3600.0;
+        let offset = a
+            .offset_initial_dps
+            .abs()
+            .max(a.offset_final_dps.abs())
+            .to_radians();
+        let counts = (dither_rate + case_rate + offset) * 2.0 / (self.rate_hz * w_min.to_radians());
+        C::ok(
+            counts < 1.0e9,
+            &k("rlg_pulse_arcsec"),
+            a.rlg_pulse_arcsec,
+            "pulse increments per sample could overflow i32",
+        )?;
+        Ok(())
+    }
+}

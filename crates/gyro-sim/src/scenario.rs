@@ -1,0 +1,297 @@
+//! Named presets and the nominal rlgd configuration of a simulated gyro.
+
+use std::fmt::{self, Write as _};
+
+use rand::Rng;
+
+use crate::config::{
+    AxisPhysics, MotionProfile, SimConfig, StreamFaults, Turns, Vibration, AXIS_NAMES,
+};
+use crate::rng::{rng, Stream};
+use crate::SimError;
+
+/// Named simulator presets (`paper`, `maneuver`, `vibration`, `static`,
+/// `demo`, `random`). All run at 2 kHz except `random`.
+///
+/// The gyro of every preset but `random` is the "paper" gyro
+/// ([`Scenario::paper_axes`]):
+///
+/// | axis | nominal / true offset / drift (Hz) | V/F gain, drift | lag (deg) | V/F offset (deg/s), warm-up tau | RLG / V/F pulse (arcsec) |
+/// |---|---|---|---|---|---|
+/// | x | 412 / +1.7 / -0.5 | 1.07, +1.5 % | 1.8 | +0.25 -> +0.15, 300 s | 1.5 / 1.2 |
+/// | y | 523 / -1.2 / -0.5 | 0.93, -1.2 % | 0.7 | -0.08 -> -0.18, 500 s | 1.5 / 1.2 |
+/// | z | 617 / +1.5 / +0.5 | 1.09, +1.8 % | 1.3 | +0.12 -> +0.30, 400 s | 1.2 / 1.0 |
+///
+/// plus a frequency random walk of 0.003 Hz/sqrt(s) bounded at 0.1 Hz, an
+/// offset random walk of 2-3e-4 deg/s/sqrt(s), 100 deg/s peak dither rate and
+/// 20 % amplitude jitter. Drifts are totals over the preset's duration
+/// (`drift_horizon_s` is set to it), so shorter presets drift faster, and a
+/// preset run shortened by changing `duration_s` is an exact prefix of the
+/// full run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Scenario {
+    /// 2000 s static (earth rate + micro-motion): the paper's test.
+    Paper,
+    /// 60 s: 90 deg turns in 0.8 s on each axis in turn, plus 6-9 Hz
+    /// vibration of 2-3 deg.
+    Maneuver,
+    /// 120 s of 5-10 Hz vibration of 2-4 deg.
+    Vibration,
+    /// 60 s static.
+    Static,
+    /// 24 h of moderate motion (turns every 10 s, 0.5 deg vibration): for the daemon.
+    Demo,
+    /// 120 s of combined motion with a gyro drawn from the seed within the
+    /// ICD ranges (dither 300-800 Hz, offsets +-2 Hz, gain +-10 %, lag
+    /// 0.5-2 deg, V/F offset 0.05-0.3 deg/s, rate 1-4 kHz).
+    Random,
+}
+
+impl Scenario {
+    /// Every preset, in [`Scenario::names`] order.
+    pub const ALL: [Scenario; 6] = [
+        Scenario::Paper,
+        Scenario::Maneuver,
+        Scenario::Vibration,
+        Scenario::Static,
+        Scenario::Demo,
+        Scenario::Random,
+    ];
+
+    /// The preset names.
+    pub fn names() -> &'static [&'static str] {
+        &["paper", "maneuver", "vibration", "static", "demo", "random"]
+    }
+
+    /// This preset's name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scenario::Paper => "paper",
+            Scenario::Maneuver => "maneuver",
+            Scenario::Vibration => "vibration",
+            Scenario::Static => "static",
+            Scenario::Demo => "demo",
+            Scenario::Random => "random",
+        }
+    }
+
+    /// Looks a preset up by name (ASCII case-insensitive).
+    pub fn from_name(name: &str) -> Result<Self, SimError> {
+        Self::ALL
+            .iter()
+            .copied()
+            .find(|s| s.name().eq_ignore_ascii_case(name.trim()))
+            .ok_or_else(|| SimError::UnknownScenario {
+                name: name.to_string(),
+                known: Self::names().join(", "),
+            })
+    }
+
+    /// The "paper" gyro of the presets (table above).
+    pub fn paper_axes() -> [AxisPhysics; 3] {
+        let base = AxisPhysics {
+            freq_rw_hz_per_sqrt_s: 0.003,
+            freq_rw_bound_hz: 0.1,
+            dither_peak_rate_dps: 100.0,
+            amp_jitter: 0.2,
+            gain_drift_tau_s: 600.0,
+            ..AxisPhysics::default()
+        };
+        [
+            AxisPhysics {
+                nominal_dither_hz: 412.0,
+                freq_offset_hz: 1.7,
+                freq_drift_hz: -0.5,
+                vf_gain: 1.07,
+                gain_drift: 0.015,
+                vf_phase_lag_deg: 1.8,
+                offset_initial_dps: 0.25,
+                offset_final_dps: 0.15,
+                offset_warmup_tau_s: 300.0,
+                offset_rw_dps_per_sqrt_s: 2.0e-4,
+                rlg_pulse_arcsec: 1.5,
+                vf_pulse_arcsec: 1.2,
+                ..base.clone()
+            },
+            AxisPhysics {
+                nominal_dither_hz: 523.0,
+                freq_offset_hz: -1.2,
+                freq_drift_hz: -0.5,
+                vf_gain: 0.93,
+                gain_drift: -0.012,
+                vf_phase_lag_deg: 0.7,
+                offset_initial_dps: -0.08,
+                offset_final_dps: -0.18,
+                offset_warmup_tau_s: 500.0,
+                offset_rw_dps_per_sqrt_s: 3.0e-4,
+                rlg_pulse_arcsec: 1.5,
+                vf_pulse_arcsec: 1.2,
+                ..base.clone()
+            },
+            AxisPhysics {
+                nominal_dither_hz: 617.0,
+                freq_offset_hz: 1.5,
+                freq_drift_hz: 0.5,
+                vf_gain: 1.09,
+                gain_drift: 0.018,
+                vf_phase_lag_deg: 1.3,
+                offset_initial_dps: 0.12,
+                offset_final_dps: 0.30,
+                offset_warmup_tau_s: 400.0,
+                offset_rw_dps_per_sqrt_s: 2.5e-4,
+                rlg_pulse_arcsec: 1.2,
+                vf_pulse_arcsec: 1.0,
+                ..base
+            },
+        ]
+    }
+
+    /// The preset's configuration with the given seed.
+    pub fn config(&self, seed: u64) -> SimConfig {
+        let base = SimConfig {
+            rate_hz: 2000.0,
+            duration_s: 60.0,
+            seed,
+            motion: MotionProfile::stationary(),
+            axes: Self::paper_axes(),
+            drift_horizon_s: None,
+            faults: StreamFaults::default(),
+        };
+        let mut cfg = match self {
+            Scenario::Paper => SimConfig {
+                duration_s: 2000.0,
+                ..base
+            },
+            Scenario::Static => base,
+            Scenario::Maneuver => SimConfig {
+                motion: MotionProfile::combined(),
+                ..base
+            },
+            Scenario::Vibration => SimConfig {
+                duration_s: 120.0,
+                motion: MotionProfile {
+                    vibration: Some(Vibration {
+                        amplitude_deg: [3.0, 2.0, 4.0],
+                        freq_hz: [5.0, 7.5, 10.0],
+                        phase_rad: None,
+                    }),
+                    ..MotionProfile::stationary()
+                },
+                ..base
+            },
+            Scenario::Demo => SimConfig {
+                duration_s: 86_400.0,
+                motion: MotionProfile {
+                    turns: Some(Turns {
+                        rest_s: 10.0,
+                        start_s: 5.0,
+                        ..Turns::default()
+                    }),
+                    vibration: Some(Vibration {
+                        amplitude_deg: [0.5, 0.4, 0.6],
+                        freq_hz: [6.0, 7.0, 8.0],
+                        phase_rad: None,
+                    }),
+                    ..MotionProfile::stationary()
+                },
+                ..base
+            },
+            Scenario::Random => random_config(seed),
+        };
+        cfg.drift_horizon_s = Some(cfg.duration_s);
+        cfg
+    }
+}
+
+/// Draws a gyro within the ICD ranges.
+fn random_config(seed: u64) -> SimConfig {
+    let mut r = rng(seed, Stream::Scenario, 0);
+    let rate_hz: f64 = [1000.0, 2000.0, 2000.0, 3000.0, 4000.0][r.random_range(0..5usize)];
+    let f_hi = (0.4 * rate_hz).min(800.0);
+    // Three nominal frequencies at least 20 Hz apart (rejection sampling
+    // with a deterministic fallback).
+    let mut f = [0.0f64; 3];
+    'draw: for _ in 0..1000 {
+        for fi in f.iter_mut() {
+            *fi = (r.random_range(300.0..f_hi) as f64).round();
+        }
+        if (f[0] - f[1]).abs() >= 20.0 && (f[0] - f[2]).abs() >= 20.0 && (f[1] - f[2]).abs() >= 20.0
+        {
+            break 'draw;
+        }
+        f = [310.0, 340.0, 370.0];
+    }
+    let pulses = [1.0, 1.2, 1.5, 2.0];
+    let axes = f.map(|nominal| {
+        let sign = |r: &mut rand_pcg::Pcg64| if r.random::<bool>() { 1.0 } else { -1.0 };
+        let off_i: f64 = sign(&mut r) * r.random_range(0.05..0.3);
+        let off_f: f64 = (off_i + r.random_range(-0.1..0.1)).clamp(-0.3, 0.3);
+        AxisPhysics {
+            nominal_dither_hz: nominal,
+            freq_offset_hz: r.random_range(-1.8..1.8),
+            freq_drift_hz: r.random_range(-0.2..0.2),
+            freq_rw_hz_per_sqrt_s: r.random_range(0.0..0.005),
+            freq_rw_bound_hz: 0.1,
+            dither_peak_rate_dps: r.random_range(70.0..130.0),
+            amp_jitter: r.random_range(0.1..0.25),
+            rlg_pulse_arcsec: pulses[r.random_range(0..pulses.len())],
+            vf_pulse_arcsec: pulses[r.random_range(0..pulses.len())],
+            vf_gain: r.random_range(0.9..1.1),
+            gain_drift: r.random_range(-0.02..0.02),
+            gain_drift_tau_s: r.random_range(100.0..1000.0),
+            vf_phase_lag_deg: r.random_range(0.5..2.0),
+            offset_initial_dps: off_i,
+            offset_final_dps: off_f,
+            offset_warmup_tau_s: r.random_range(100.0..600.0),
+            offset_rw_dps_per_sqrt_s: r.random_range(0.0..5.0e-4),
+            c0_rlg: r.random_range(0.0..1.0),
+            c0_vf: r.random_range(0.0..1.0),
+            ..AxisPhysics::default()
+        }
+    });
+    SimConfig {
+        rate_hz,
+        duration_s: 120.0,
+        seed,
+        motion: MotionProfile::combined(),
+        axes,
+        drift_horizon_s: None,
+        faults: StreamFaults::default(),
+    }
+}
+
+impl fmt::Display for Scenario {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Scenario {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::from_name(s)
+    }
+}
+
+/// The rlgd configuration (ICD §2) a user of this gyro would have: the
+/// sample rate and, per axis, the NOMINAL dither frequency and the nominal
+/// pulse weights. None of the true errors (frequency offset, gain, bias,
+/// lag) appear in it.
+pub fn nominal_config_toml(cfg: &SimConfig) -> String {
+    let mut s = String::new();
+    // `{:?}` always prints a decimal point or exponent, so TOML reads floats.
+    let _ = writeln!(
+        s,
+        "# rlgd configuration of a simulated gyro (nominal values; seed {})",
+        cfg.seed
+    );
+    let _ = writeln!(s, "[sampling]\nrate_hz = {:?}", cfg.rate_hz);
+    for (name, a) in AXIS_NAMES.iter().zip(&cfg.axes) {
+        let _ = writeln!(
+            s,
+            "\n[axis.{name}]\ndither_hz = {:?}\nrlg_pulse_arcsec = {:?}\nvf_pulse_arcsec = {:?}",
+            a.nominal_dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec
+        );
+    }
+    s
+}

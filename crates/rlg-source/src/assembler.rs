@@ -1,0 +1,509 @@
+//! [`CounterAssembler`]: pairs RLG and V/F counter frames into samples and
+//! turns latched counters into increments (ICD §6).
+
+use rlg_wire::{sample_flags, DecodedFrame, FrameError, FrameKind, FrameLayout, RawSample};
+
+use crate::SourceStats;
+
+/// Slots of the pairing window (the reorder window is at most `SLOTS - 1`).
+const SLOTS: usize = 16;
+/// Capacity of the output queue; one push releases at most `SLOTS + 1` samples.
+const OUT_CAP: usize = 2 * SLOTS;
+
+/// Tuning of a [`CounterAssembler`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AssemblerConfig {
+    /// Largest counter increment one sample period can physically carry
+    /// (e.g. max rate / pulse weight / sample rate, dither included). A
+    /// sample whose `span * max_counts_per_period` could exceed the signed
+    /// half-range of a counter (32767 for 16 bits) gets
+    /// [`sample_flags::COUNTER_AMBIGUITY`].
+    pub max_counts_per_period: u32,
+    /// How many sample periods a sample waits for a missing partner frame
+    /// while newer samples complete (frames reordered within this window
+    /// are still paired). 0 = emit at once, never wait. Clamped to 15.
+    pub reorder_window: u32,
+    /// A frame whose `seq` lies more than this many periods behind the
+    /// newest one means the sender restarted: once a complete pair at the
+    /// new `seq` arrives the assembler resynchronises. Clamped to
+    /// `[reorder_window + 1, 2^(seq_bits - 1)]`.
+    pub resync_threshold: u32,
+}
+
+impl AssemblerConfig {
+    /// Defaults for a given `max_counts_per_period`: reorder window 4,
+    /// resync threshold 1024 periods.
+    pub fn new(max_counts_per_period: u32) -> Self {
+        Self {
+            max_counts_per_period,
+            reorder_window: 4,
+            resync_threshold: 1024,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Half {
+    t_s: f64,
+    counters: [u32; 3],
+    bits: [u8; 3],
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct Slot {
+    used: bool,
+    seq: u64,
+    rlg: Option<Half>,
+    vf: Option<Half>,
+    /// Time of the later-arriving frame of the pair.
+    t_s: f64,
+    /// Already emitted / used as baseline.
+    done: bool,
+}
+
+impl Slot {
+    fn complete(&self) -> bool {
+        self.rlg.is_some() && self.vf.is_some()
+    }
+
+    fn halves(&self) -> u64 {
+        u64::from(self.rlg.is_some()) + u64::from(self.vf.is_some())
+    }
+
+    fn half_mut(&mut self, kind: FrameKind) -> &mut Option<Half> {
+        match kind {
+            FrameKind::Rlg => &mut self.rlg,
+            FrameKind::Vf => &mut self.vf,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Baseline {
+    seq: u64,
+    rlg: Half,
+    vf: Half,
+}
+
+/// Pending restart candidate: frames far behind the newest `seq`.
+#[derive(Debug, Clone, Copy, Default)]
+struct Candidate {
+    raw: u32,
+    slot: Slot,
+}
+
+/// Pairs `RLG_COUNTERS` / `VF_COUNTERS` frames by `seq` and emits
+/// [`RawSample`]s of counter increments. Pure (no I/O), allocation-free,
+/// shared by the candump and live SocketCAN sources.
+///
+/// * `seq` (wrapping, `seq_bits` wide) is unwrapped into `u64` starting
+///   from the first frame's value.
+/// * A sample's time is the timestamp of the later-arriving frame of its
+///   pair.
+/// * The first complete sample only sets the counter baseline; each later
+///   one emits increments `(now - prev) mod 2^bits` read as signed, with
+///   `span` = `seq` distance to the previous complete sample (`span > 1`:
+///   [`sample_flags::SPAN`]; latched counters keep every pulse).
+/// * Duplicated frames are counted and ignored; frames reordered within
+///   the reorder window are paired; a frame whose partner never arrives is
+///   counted in `lost_frames`; `seq` going back further than the resync
+///   threshold starts a new baseline, and the next sample carries
+///   [`sample_flags::RESYNC`] | [`sample_flags::GAP`] with `missing` = the
+///   periods whose pulses are unknown. The unwrapped `seq` stays monotonic
+///   across a resync.
+///
+/// Feed frames with [`push`](Self::push) or [`push_can`](Self::push_can),
+/// take samples with [`pop`](Self::pop), call [`finish`](Self::finish) at end
+/// of input.
+#[derive(Debug, Clone)]
+pub struct CounterAssembler {
+    layout: FrameLayout,
+    cfg: AssemblerConfig,
+    seq_bits: u8,
+    seq_mask: u32,
+    /// Newest (unwrapped, raw) seq seen.
+    head: Option<(u64, u32)>,
+    /// Lowest seq not yet resolved.
+    next_emit: u64,
+    slots: [Slot; SLOTS],
+    baseline: Option<Baseline>,
+    /// `missing` for the next emitted sample after a resync.
+    resync_missing: Option<u64>,
+    candidate: Option<Candidate>,
+    out: [RawSample; OUT_CAP],
+    out_head: usize,
+    out_len: usize,
+    stats: SourceStats,
+}
+
+impl CounterAssembler {
+    /// Creates an assembler for frames of `layout`.
+    pub fn new(layout: FrameLayout, cfg: AssemblerConfig) -> Self {
+        let seq_bits = layout.seq_bits().clamp(1, 32);
+        let half = 1u64 << (seq_bits - 1);
+        let mut cfg = cfg;
+        cfg.reorder_window = cfg.reorder_window.min(SLOTS as u32 - 1);
+        let lo = u64::from(cfg.reorder_window) + 1;
+        cfg.resync_threshold = u64::from(cfg.resync_threshold).clamp(lo.min(half), half) as u32;
+        Self {
+            layout,
+            cfg,
+            seq_bits,
+            seq_mask: mask(seq_bits),
+            head: None,
+            next_emit: 0,
+            slots: [Slot::default(); SLOTS],
+            baseline: None,
+            resync_missing: None,
+            candidate: None,
+            out: [RawSample::default(); OUT_CAP],
+            out_head: 0,
+            out_len: 0,
+            stats: SourceStats::default(),
+        }
+    }
+
+    /// The effective configuration (after clamping).
+    pub fn config(&self) -> &AssemblerConfig {
+        &self.cfg
+    }
+
+    /// The frame layout.
+    pub fn layout(&self) -> &FrameLayout {
+        &self.layout
+    }
+
+    /// Counters so far.
+    pub fn stats(&self) -> &SourceStats {
+        &self.stats
+    }
+
+    /// Counters, for the owning source to add line- or socket-level events.
+    pub fn stats_mut(&mut self) -> &mut SourceStats {
+        &mut self.stats
+    }
+
+    /// Decodes a raw CAN frame with the layout and pushes it; unknown ids
+    /// and wrong payload lengths are counted and skipped.
+    pub fn push_can(&mut self, t_s: f64, id: u32, data: &[u8]) {
+        self.stats.frames += 1;
+        match self.layout.decode(id, data) {
+            Ok(Some(f)) => self.push_frame(t_s, &f),
+            Ok(None) => self.stats.unknown_ids += 1,
+            Err(FrameError::WrongDlc { .. }) => self.stats.bad_dlc += 1,
+        }
+    }
+
+    /// Pushes one decoded frame received at `t_s`.
+    pub fn push(&mut self, t_s: f64, frame: &DecodedFrame) {
+        self.stats.frames += 1;
+        self.push_frame(t_s, frame);
+    }
+
+    fn push_frame(&mut self, t_s: f64, f: &DecodedFrame) {
+        let raw = f.seq & self.seq_mask;
+        let half = Half {
+            t_s,
+            counters: f.counters,
+            bits: f.bits.map(|b| b.min(32)),
+        };
+        let Some((head, head_raw)) = self.head else {
+            self.head = Some((u64::from(raw), raw));
+            self.next_emit = u64::from(raw);
+            self.insert(u64::from(raw), f.kind, half);
+            return;
+        };
+        let diff = self.signed_seq(raw.wrapping_sub(head_raw));
+        if diff < 0 && diff.unsigned_abs() > u64::from(self.cfg.resync_threshold) {
+            self.push_candidate(raw, f.kind, half);
+            return;
+        }
+        if let Some(c) = self.candidate.take() {
+            self.stats.lost_frames += c.slot.halves();
+        }
+        if diff > 0 {
+            let s = head + diff as u64;
+            let limit = s.saturating_sub(u64::from(self.cfg.reorder_window));
+            self.resolve_until(limit);
+            self.head = Some((s, raw));
+            self.insert(s, f.kind, half);
+        } else {
+            match head.checked_sub(diff.unsigned_abs()) {
+                Some(s) if s >= self.next_emit => {
+                    if s < head {
+                        self.stats.reordered += 1;
+                    }
+                    self.insert(s, f.kind, half);
+                }
+                Some(s) => self.late(s, f.kind),
+                None => self.stats.late_frames += 1,
+            }
+        }
+        self.drain_ready();
+    }
+
+    /// A frame for a sample already resolved: duplicate or too late.
+    fn late(&mut self, s: u64, kind: FrameKind) {
+        let slot = &mut self.slots[(s % SLOTS as u64) as usize];
+        if slot.used && slot.seq == s && slot.half_mut(kind).is_some() {
+            self.stats.duplicates += 1;
+        } else {
+            self.stats.late_frames += 1;
+        }
+    }
+
+    fn insert(&mut self, s: u64, kind: FrameKind, half: Half) {
+        let slot = &mut self.slots[(s % SLOTS as u64) as usize];
+        if !slot.used || slot.seq != s {
+            *slot = Slot {
+                used: true,
+                seq: s,
+                ..Slot::default()
+            };
+        }
+        let h = slot.half_mut(kind);
+        if h.is_some() {
+            self.stats.duplicates += 1;
+            return;
+        }
+        *h = Some(half);
+        if slot.complete() {
+            slot.t_s = half.t_s;
+        }
+    }
+
+    /// Emits complete samples from `next_emit` on, in order.
+    fn drain_ready(&mut self) {
+        while let Some((head, _)) = self.head {
+            if self.next_emit > head {
+                break;
+            }
+            let i = (self.next_emit % SLOTS as u64) as usize;
+            let slot = self.slots[i];
+            if !(slot.used && slot.seq == self.next_emit && slot.complete()) {
+                break;
+            }
+            self.slots[i].done = true;
+            self.emit(&slot);
+            self.next_emit += 1;
+        }
+    }
+
+    /// Resolves every seq below `limit`: emits complete samples, counts
+    /// partial ones as lost frames.
+    fn resolve_until(&mut self, limit: u64) {
+        // Used slots lie in [next_emit, head]; jump over empty stretches.
+        let end = limit.min(self.next_emit.saturating_add(SLOTS as u64));
+        while self.next_emit < end {
+            let i = (self.next_emit % SLOTS as u64) as usize;
+            let slot = self.slots[i];
+            if slot.used && slot.seq == self.next_emit && !slot.done {
+                if slot.complete() {
+                    self.slots[i].done = true;
+                    self.emit(&slot);
+                } else {
+                    self.stats.lost_frames += slot.halves();
+                    self.slots[i].done = true;
+                }
+            }
+            self.next_emit += 1;
+        }
+        self.next_emit = self.next_emit.max(limit);
+    }
+
+    fn push_candidate(&mut self, raw: u32, kind: FrameKind, half: Half) {
+        let mut c = match self.candidate.take() {
+            Some(c) if c.raw == raw => c,
+            Some(c) => {
+                self.stats.lost_frames += c.slot.halves();
+                Candidate {
+                    raw,
+                    slot: Slot {
+                        used: true,
+                        ..Slot::default()
+                    },
+                }
+            }
+            None => Candidate {
+                raw,
+                slot: Slot {
+                    used: true,
+                    ..Slot::default()
+                },
+            },
+        };
+        let h = c.slot.half_mut(kind);
+        if h.is_some() {
+            self.stats.duplicates += 1;
+        } else {
+            *h = Some(half);
+        }
+        if !c.slot.complete() {
+            self.candidate = Some(c);
+            return;
+        }
+        c.slot.t_s = half.t_s;
+        // Restart: flush what is pending, then take the pair as new baseline.
+        let head = self.head.map_or(0, |h| h.0);
+        self.resolve_until(head.saturating_add(1));
+        let new_seq = head.saturating_add(1);
+        self.stats.resyncs += 1;
+        self.resync_missing = self.baseline.map(|b| new_seq - b.seq.min(new_seq));
+        c.slot.seq = new_seq;
+        c.slot.done = true;
+        if let (Some(rlg), Some(vf)) = (c.slot.rlg, c.slot.vf) {
+            self.baseline = Some(Baseline {
+                seq: new_seq,
+                rlg,
+                vf,
+            });
+        }
+        self.head = Some((new_seq, raw));
+        self.next_emit = new_seq.saturating_add(1);
+        self.slots[(new_seq % SLOTS as u64) as usize] = c.slot;
+    }
+
+    /// End of input: emits every complete pending sample; partial ones
+    /// count as lost frames.
+    pub fn finish(&mut self) {
+        if let Some(c) = self.candidate.take() {
+            self.stats.lost_frames += c.slot.halves();
+        }
+        if let Some((head, _)) = self.head {
+            self.resolve_until(head.saturating_add(1));
+        }
+    }
+
+    /// Takes the next assembled sample.
+    pub fn pop(&mut self) -> Option<RawSample> {
+        if self.out_len == 0 {
+            return None;
+        }
+        let s = self.out[self.out_head];
+        self.out_head = (self.out_head + 1) % OUT_CAP;
+        self.out_len -= 1;
+        Some(s)
+    }
+
+    /// Number of samples waiting in [`pop`](Self::pop).
+    pub fn pending(&self) -> usize {
+        self.out_len
+    }
+
+    fn emit(&mut self, slot: &Slot) {
+        let (Some(rlg), Some(vf)) = (slot.rlg, slot.vf) else {
+            return;
+        };
+        let now = Baseline {
+            seq: slot.seq,
+            rlg,
+            vf,
+        };
+        let Some(prev) = self.baseline.replace(now) else {
+            return;
+        };
+        let span64 = slot.seq.saturating_sub(prev.seq).max(1);
+        let span = u32::try_from(span64).unwrap_or(u32::MAX);
+        let mut flags = 0u16;
+        if span64 > 1 {
+            flags |= sample_flags::SPAN;
+        }
+        let mut min_bits = 32u8;
+        let mut inc = |a: &Half, b: &Half| -> [i32; 3] {
+            min_bits = a.bits.iter().fold(min_bits, |m, &b| m.min(b));
+            std::array::from_fn(|k| wrap_diff(a.counters[k], b.counters[k], a.bits[k]))
+        };
+        let rlg_inc = inc(&now.rlg, &prev.rlg);
+        let vf_inc = inc(&now.vf, &prev.vf);
+        let half_range = if min_bits == 0 {
+            0
+        } else {
+            (1u64 << (min_bits - 1)) - 1
+        };
+        if span64.saturating_mul(u64::from(self.cfg.max_counts_per_period)) > half_range {
+            flags |= sample_flags::COUNTER_AMBIGUITY;
+            self.stats.ambiguous += 1;
+        }
+        let mut missing = 0u32;
+        if let Some(m) = self.resync_missing.take() {
+            flags |= sample_flags::RESYNC;
+            missing = u32::try_from(m).unwrap_or(u32::MAX);
+            if missing > 0 {
+                flags |= sample_flags::GAP;
+                self.stats.gaps += 1;
+                self.stats.missing += u64::from(missing);
+            }
+        }
+        if span64 > 1 {
+            self.stats.spans += 1;
+        }
+        let sample = RawSample {
+            seq: slot.seq,
+            t_s: slot.t_s,
+            span,
+            missing,
+            rlg: rlg_inc,
+            vf: vf_inc,
+            flags,
+        };
+        self.stats.samples += 1;
+        if self.out_len == OUT_CAP {
+            // Cannot happen with SLOTS-bounded releases; keep the newest.
+            self.out_head = (self.out_head + 1) % OUT_CAP;
+            self.out_len -= 1;
+        }
+        let tail = (self.out_head + self.out_len) % OUT_CAP;
+        self.out[tail] = sample;
+        self.out_len += 1;
+    }
+
+    /// `v` (a `seq_bits`-wide difference) read as signed.
+    fn signed_seq(&self, v: u32) -> i64 {
+        let v = u64::from(v & self.seq_mask);
+        let bits = self.seq_bits;
+        if v >> (bits - 1) != 0 {
+            v as i64 - (1i64 << bits)
+        } else {
+            v as i64
+        }
+    }
+}
+
+fn mask(bits: u8) -> u32 {
+    if bits >= 32 {
+        u32::MAX
+    } else {
+        (1u32 << bits) - 1
+    }
+}
+
+/// `(now - prev) mod 2^bits` read as a signed `bits`-wide number.
+fn wrap_diff(now: u32, prev: u32, bits: u8) -> i32 {
+    if bits == 0 {
+        return 0;
+    }
+    let bits = bits.min(32);
+    let d = u64::from(now.wrapping_sub(prev) & mask(bits));
+    let v = if d >> (bits - 1) != 0 {
+        d as i64 - (1i64 << bits)
+    } else {
+        d as i64
+    };
+    v as i32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wrap_diff_edges() {
+        assert_eq!(wrap_diff(1, 0xFFFF, 16), 2);
+        assert_eq!(wrap_diff(0xFFFF, 1, 16), -2);
+        assert_eq!(wrap_diff(0x8000, 0, 16), -32768);
+        assert_eq!(wrap_diff(0x7FFF, 0, 16), 32767);
+        assert_eq!(wrap_diff(0, u32::MAX, 32), 1);
+        assert_eq!(wrap_diff(0x8000_0000, 0, 32), i32::MIN);
+        assert_eq!(wrap_diff(5, 3, 0), 0);
+    }
+}

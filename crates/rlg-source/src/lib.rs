@@ -1,0 +1,108 @@
+//! rlgd sample sources: everything that turns recordings (and, later, the
+//! live bus) into a stream of [`RawSample`]s, with no estimation.
+//!
+//! * [`SampleSource`]: the trait every source implements, with
+//!   [`SourceStats`] counters.
+//! * [`CsvSource`]: raw sample CSV (ICD §3) via [`rlg_wire::RawCsvReader`].
+//! * [`CandumpSource`]: `candump -l` logs (ICD §6) via
+//!   [`rlg_wire::CandumpReader`], [`rlg_wire::FrameLayout::decode`] and
+//!   [`CounterAssembler`].
+//! * [`CounterAssembler`]: pure frame pairing and counter unwrapping,
+//!   shared with the live SocketCAN source.
+//!
+//! ```
+//! use rlg_source::{AssemblerConfig, CandumpSource, SampleSource};
+//! use rlg_wire::FrameLayout;
+//!
+//! let log = "(1.000000) can0 100#0000000000000000\n(1.000000) can0 101#0000000000000000\n\
+//!            (1.000500) can0 100#0100760012000C00\n(1.000500) can0 101#0100750012000C00\n";
+//! let mut src = CandumpSource::new(log.as_bytes(), "demo.log", FrameLayout::default_layout(),
+//!                                  AssemblerConfig::new(400), false);
+//! let s = src.next_sample().unwrap().unwrap(); // the first pair only set the baseline
+//! assert_eq!((s.seq, s.span, s.rlg, s.vf), (1, 1, [0x76, 0x12, 0x0C], [0x75, 0x12, 0x0C]));
+//! assert!(src.next_sample().is_none());
+//! ```
+#![warn(missing_docs)]
+#![forbid(unsafe_code)]
+
+mod assembler;
+mod sources;
+
+pub use assembler::{AssemblerConfig, CounterAssembler};
+pub use rlg_wire::RawSample;
+pub use sources::{CandumpSource, CsvSource};
+
+use thiserror::Error;
+
+/// Error of a sample source; the message names the input and its line.
+#[derive(Debug, Error)]
+pub enum SourceError {
+    /// The input could not be opened.
+    #[error("{name}: cannot open: {source}")]
+    Open {
+        /// Input name (file path).
+        name: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Malformed raw CSV.
+    #[error("{name}: {source}")]
+    Csv {
+        /// Input name (file path).
+        name: String,
+        /// The error, naming line and column.
+        source: rlg_wire::CsvError,
+    },
+    /// Malformed candump log.
+    #[error("{name}: {source}")]
+    Candump {
+        /// Input name (file path).
+        name: String,
+        /// The error, naming the line.
+        source: rlg_wire::CandumpError,
+    },
+}
+
+/// Event counters of a source (all cumulative).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SourceStats {
+    /// Samples delivered.
+    pub samples: u64,
+    /// Samples flagged [`rlg_wire::sample_flags::GAP`] (pulses missing before them).
+    pub gaps: u64,
+    /// Sample periods whose pulses are missing (sum of `missing`).
+    pub missing: u64,
+    /// Samples covering `span > 1` periods (lost CAN frames).
+    pub spans: u64,
+    /// CAN frames seen (candump records / socket frames of any id).
+    pub frames: u64,
+    /// Frames whose partner never arrived.
+    pub lost_frames: u64,
+    /// Frames arriving after their sample was already resolved.
+    pub late_frames: u64,
+    /// Frames with an id not in the layout.
+    pub unknown_ids: u64,
+    /// Frames of a layout id with the wrong payload length.
+    pub bad_dlc: u64,
+    /// Remote and error frames (skipped).
+    pub other_frames: u64,
+    /// Duplicated frames (ignored).
+    pub duplicates: u64,
+    /// Frames that arrived after a frame of a newer sample (still paired).
+    pub reordered: u64,
+    /// Samples flagged [`rlg_wire::sample_flags::COUNTER_AMBIGUITY`].
+    pub ambiguous: u64,
+    /// Resynchronisations (sender restarted, `seq` went back).
+    pub resyncs: u64,
+    /// Malformed lines skipped in lenient mode.
+    pub malformed_lines: u64,
+}
+
+/// A source of raw samples (file or bus).
+pub trait SampleSource {
+    /// The next sample; `None` at end of input (and after a fatal error).
+    fn next_sample(&mut self) -> Option<Result<RawSample, SourceError>>;
+
+    /// Counters so far.
+    fn stats(&self) -> &SourceStats;
+}

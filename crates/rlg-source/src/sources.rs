@@ -1,0 +1,171 @@
+//! File sources: raw CSV and candump logs.
+
+use std::fs::File;
+use std::io::Read;
+use std::path::Path;
+
+use rlg_wire::{sample_flags, CandumpReader, FrameLayout, RawCsvReader, RawSample, RecordFrame};
+
+use crate::{AssemblerConfig, CounterAssembler, SampleSource, SourceError, SourceStats};
+
+/// Raw sample CSV (ICD §3). The first error ends the stream.
+pub struct CsvSource<R: Read> {
+    rdr: RawCsvReader<R>,
+    name: String,
+    stats: SourceStats,
+}
+
+impl CsvSource<File> {
+    /// Opens a CSV file and reads its header.
+    pub fn open(path: impl AsRef<Path>) -> Result<Self, SourceError> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let f = File::open(path).map_err(|source| SourceError::Open {
+            name: name.clone(),
+            source,
+        })?;
+        Self::new(f, name)
+    }
+}
+
+impl<R: Read> CsvSource<R> {
+    /// Wraps a reader; `name` labels errors (usually the file path).
+    pub fn new(rdr: R, name: impl Into<String>) -> Result<Self, SourceError> {
+        let name = name.into();
+        match RawCsvReader::new(rdr) {
+            Ok(rdr) => Ok(Self {
+                rdr,
+                name,
+                stats: SourceStats::default(),
+            }),
+            Err(source) => Err(SourceError::Csv { name, source }),
+        }
+    }
+}
+
+impl<R: Read> SampleSource for CsvSource<R> {
+    fn next_sample(&mut self) -> Option<Result<RawSample, SourceError>> {
+        match self.rdr.read_sample() {
+            Ok(Some(s)) => {
+                self.stats.samples += 1;
+                if s.flags & sample_flags::GAP != 0 {
+                    self.stats.gaps += 1;
+                    self.stats.missing += u64::from(s.missing);
+                }
+                Some(Ok(s))
+            }
+            Ok(None) => None,
+            Err(source) => Some(Err(SourceError::Csv {
+                name: self.name.clone(),
+                source,
+            })),
+        }
+    }
+
+    fn stats(&self) -> &SourceStats {
+        &self.stats
+    }
+}
+
+/// Candump log (ICD §6): lines → frames → [`CounterAssembler`] → samples.
+///
+/// Unknown ids, wrong payload lengths, remote/error frames, duplicates
+/// and lost frames are counted, not fatal. A malformed line is an error
+/// naming the line (ending the stream) unless `lenient`, in which case it
+/// is counted in `malformed_lines` and skipped. Read errors always end
+/// the stream.
+pub struct CandumpSource<R: Read> {
+    rdr: CandumpReader<R>,
+    asm: CounterAssembler,
+    name: String,
+    lenient: bool,
+    eof: bool,
+}
+
+impl CandumpSource<File> {
+    /// Opens a candump log file.
+    pub fn open(
+        path: impl AsRef<Path>,
+        layout: FrameLayout,
+        cfg: AssemblerConfig,
+        lenient: bool,
+    ) -> Result<Self, SourceError> {
+        let path = path.as_ref();
+        let name = path.display().to_string();
+        let f = File::open(path).map_err(|source| SourceError::Open {
+            name: name.clone(),
+            source,
+        })?;
+        Ok(Self::new(f, name, layout, cfg, lenient))
+    }
+}
+
+impl<R: Read> CandumpSource<R> {
+    /// Wraps a reader; `name` labels errors (usually the file path).
+    pub fn new(
+        rdr: R,
+        name: impl Into<String>,
+        layout: FrameLayout,
+        cfg: AssemblerConfig,
+        lenient: bool,
+    ) -> Self {
+        Self {
+            rdr: CandumpReader::new(rdr),
+            asm: CounterAssembler::new(layout, cfg),
+            name: name.into(),
+            lenient,
+            eof: false,
+        }
+    }
+
+    /// The assembler (configuration, layout).
+    pub fn assembler(&self) -> &CounterAssembler {
+        &self.asm
+    }
+}
+
+impl<R: Read> SampleSource for CandumpSource<R> {
+    fn next_sample(&mut self) -> Option<Result<RawSample, SourceError>> {
+        loop {
+            if let Some(s) = self.asm.pop() {
+                return Some(Ok(s));
+            }
+            if self.eof {
+                return None;
+            }
+            match self.rdr.read_record() {
+                Ok(Some(rec)) => match rec.frame {
+                    RecordFrame::Data | RecordFrame::Fd => {
+                        self.asm.push_can(rec.t_s, rec.id, rec.data())
+                    }
+                    RecordFrame::Remote | RecordFrame::Error => {
+                        let st = self.asm.stats_mut();
+                        st.frames += 1;
+                        st.other_frames += 1;
+                    }
+                },
+                Ok(None) => {
+                    self.eof = true;
+                    self.asm.finish();
+                }
+                Err(e) if self.lenient && e.is_line_error() => {
+                    self.asm.stats_mut().malformed_lines += 1;
+                }
+                Err(source) => {
+                    self.eof = true;
+                    // Samples already assembled before the error are dropped:
+                    // the stream ends with the error.
+                    while self.asm.pop().is_some() {}
+                    return Some(Err(SourceError::Candump {
+                        name: self.name.clone(),
+                        source,
+                    }));
+                }
+            }
+        }
+    }
+
+    fn stats(&self) -> &SourceStats {
+        self.asm.stats()
+    }
+}

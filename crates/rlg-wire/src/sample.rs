@@ -1,0 +1,62 @@
+//! The raw sample: one INS-rate latch of the three RLG and three V/F counters.
+
+/// Bit flags of a [`RawSample`] (`RawSample::flags`).
+pub mod sample_flags {
+    /// Rows/samples are missing before this one (`RawSample::missing` > 0):
+    /// their pulses are *not* in this sample (CSV semantics, ICD §3).
+    pub const GAP: u16 = 1 << 0;
+    /// A latched-counter source lost frames: this sample covers
+    /// `span > 1` periods and carries all their pulses (ICD §6).
+    pub const SPAN: u16 = 1 << 1;
+    /// A counter increment across a gap was beyond +-32767 counts: the
+    /// pulses of this sample are ambiguous modulo 2^16 (ICD §6).
+    pub const COUNTER_AMBIGUITY: u16 = 1 << 2;
+    /// The source re-synchronised (e.g. `seq` went backwards): the
+    /// estimator should treat this as a fresh start of the phase model.
+    pub const RESYNC: u16 = 1 << 3;
+}
+
+/// One raw sample of all three axes, as produced by every source (CSV, candump,
+/// SocketCAN, simulator) and consumed by the estimator.
+///
+/// Conventions (ICD §3, §6):
+/// * `seq` is the unwrapped sample index at the *end* of the interval,
+///   +1 per sample period.
+/// * `rlg`, `vf` are signed pulse increments accumulated during the interval.
+/// * `span` is the number of sample periods whose pulses this sample carries
+///   (1 normally; more after lost CAN frames, where latched counters keep
+///   every pulse).
+/// * `missing` is the number of sample periods before this one whose pulses
+///   are **not** carried anywhere (CSV rows missing after a `seq` jump).
+///   Invariant: `seq == prev.seq + missing + span` for consecutive samples.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RawSample {
+    /// Sample index at the end of the interval.
+    pub seq: u64,
+    /// Latch time at the end of the interval, seconds (source clock).
+    pub t_s: f64,
+    /// Sample periods covered by the increments (>= 1).
+    pub span: u32,
+    /// Sample periods before this sample whose pulses are lost.
+    pub missing: u32,
+    /// RLG pulse increments, axes x, y, z.
+    pub rlg: [i32; 3],
+    /// V/F pulse increments, axes x, y, z.
+    pub vf: [i32; 3],
+    /// [`sample_flags`] bits.
+    pub flags: u16,
+}
+
+/// One stripped output row (ICD §4), the offline twin of the `rlg/rate`
+/// message.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StrippedRow {
+    /// Sample index at the end of the interval.
+    pub seq: u64,
+    /// Latch time at the end of the interval, seconds.
+    pub t_s: f64,
+    /// Stripped angle increment, rad, per axis.
+    pub dtheta_rad: [f64; 3],
+    /// Bit i: axis i converged and healthy.
+    pub valid: u8,
+}
