@@ -9,6 +9,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let a: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(0);
     let mut cfg = scen.config(7);
     cfg.duration_s = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(10.0);
+    if let Some(d) = std::env::var("DROP").ok().and_then(|v| v.parse().ok()) {
+        cfg.faults.drop_fraction = d;
+    }
     let ax = &cfg.axes[a];
     let mut s = EstimatorSettings::with_defaults(
         cfg.rate_hz,
@@ -19,10 +22,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if args.get(4).is_some_and(|v| v == "exp") {
         s.window = WindowKind::Exponential;
     }
+    if std::env::var("NOTRACK").is_ok() {
+        s.track_frequency = false;
+    }
+    if std::env::var("NOPHASE").is_ok() {
+        s.phase_compensation = false;
+    }
     let mut e = AxisEstimator::new(EstimatorConfig::new(s)?);
     let w = ax.rlg_pulse_arcsec * std::f64::consts::PI / 648000.0;
     let (mut sum, mut bsum_est, mut bsum_true) = (0.0, 0.0, 0.0);
     let every = (cfg.rate_hz / 4.0) as u64;
+    let mut last_err = 0.0;
+    let mut after = 0;
     for (smp, t) in Simulator::new(&cfg)? {
         let o = e.update(AxisInput {
             seq: smp.seq,
@@ -34,6 +45,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         sum += o.dtheta_counts;
         bsum_est += o.bias_counts;
         bsum_true += t.vf_bias_counts[a];
+
+        if smp.missing > 0 {
+            after = 4;
+        }
+        if after > 0 {
+            after -= 1;
+            println!(
+                "seq {} missing {} span {} err {:.3} -> {:.3} state {:?}",
+                smp.seq,
+                smp.missing,
+                smp.span,
+                last_err,
+                sum - t.case_angle_rad[a] / w,
+                o.state
+            );
+        }
+        last_err = sum - t.case_angle_rad[a] / w;
         if smp.seq % every == 0
             || (std::env::var("FINE").is_ok()
                 && (1900..2400).contains(&smp.seq)

@@ -85,6 +85,10 @@ pub enum Reason {
     FrequencyAtLimit,
     /// Window not solvable (singular normal matrix).
     IllConditioned,
+    /// Samples were missing (CSV gap) less than a window ago: the window has
+    /// a hole, its bias filter is not time-invariant and the integrated
+    /// angle may pick up some of the dither's leakage (see ARCHITECTURE.md).
+    Gap,
 }
 
 impl Reason {
@@ -99,6 +103,7 @@ impl Reason {
             Reason::GainOutOfRange => "gain-out-of-range",
             Reason::FrequencyAtLimit => "frequency-at-limit",
             Reason::IllConditioned => "ill-conditioned",
+            Reason::Gap => "gap",
         }
     }
 }
@@ -145,6 +150,17 @@ pub struct AxisOutput {
     pub amp_vf_counts: f64,
     /// RLG dither amplitude (per-sample increment), counts.
     pub amp_rlg_counts: f64,
+}
+
+/// A sample as processed internally (increments as reals: split samples
+/// carry fractional shares).
+#[derive(Debug, Clone, Copy)]
+struct In {
+    seq: u64,
+    span: u32,
+    missing: u32,
+    rlg: f64,
+    vf: f64,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -197,7 +213,7 @@ pub struct AxisEstimator {
     bsm_alpha: f64,
     a0: f64,
     k0a0: f64,
-    refine: Option<(f64, f64, Option<f64>)>,
+    refine: Option<(f64, f64)>,
     r_prev: f64,
     k_gain: f64,
     tap_u: f64,
@@ -212,6 +228,7 @@ pub struct AxisEstimator {
     warm: Option<WarmStart>,
     amp_ref: (f64, f64),
     healthy_run: usize,
+    gap_hold: usize,
     last: Fitted,
     bias_now: f64,
     amp: (f64, f64),
@@ -270,6 +287,7 @@ impl AxisEstimator {
             warm: None,
             amp_ref: (0.0, 0.0),
             healthy_run: 0,
+            gap_hold: 0,
             last: Fitted::default(),
             bias_now: 0.0,
             amp: (0.0, 0.0),
@@ -369,6 +387,82 @@ impl AxisEstimator {
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
         let n = self.cfg.n_window;
         let span = input.span.max(1);
+        if span > 1 && self.state != State::Warming && (span as usize) <= (n / 4).max(1) {
+            return self.update_split(input);
+        }
+        self.update_one(In {
+            seq: input.seq,
+            span,
+            missing: input.missing,
+            rlg: input.rlg as f64,
+            vf: input.vf as f64,
+        })
+    }
+
+    /// A sample covering `m > 1` periods (latched counters after a lost
+    /// frame) is processed as `m` one-period samples whose increments are the
+    /// fitted model's prediction plus an equal share of the remainder, so that
+    /// their sums equal the observed totals exactly. The fit then keeps
+    /// its time-invariant window (a hole or a merged row would make the bias
+    /// filter time-varying for a window, and its leakage would no longer
+    /// telescope in the integrated angle); no pulse is lost because the
+    /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
+    fn update_split(&mut self, input: AxisInput) -> AxisOutput {
+        let m = input.span as usize;
+        let mut pred = [[0.0f64; 2]; 64];
+        let m = m.min(pred.len());
+        let f = self.last;
+        let mut osc = self.osc;
+        osc.skip(input.missing as u64);
+        let inv_n = 1.0 / self.cfg.n_window as f64;
+        let mut sums = [0.0f64; 2];
+        for (j, p) in pred.iter_mut().take(m).enumerate() {
+            osc.step();
+            let tau = (j + 1) as f64 * inv_n;
+            for c in 0..2 {
+                let x = f.x[c];
+                p[c] = x[0] * osc.re + x[1] * osc.im + x[2] + x[3] * tau;
+                sums[c] += p[c];
+            }
+        }
+        let share = [
+            (input.vf as f64 - sums[0]) / m as f64,
+            (input.rlg as f64 - sums[1]) / m as f64,
+        ];
+        let base = input.seq - m as u64;
+        let mut out = None::<AxisOutput>;
+        let mut total = 0.0;
+        let mut restarted = false;
+        for (j, p) in pred.iter().take(m).enumerate() {
+            let o = self.update_one(In {
+                seq: base + j as u64 + 1,
+                span: 1,
+                missing: if j == 0 { input.missing } else { 0 },
+                rlg: p[1] + share[1],
+                vf: p[0] + share[0],
+            });
+            total += o.dtheta_counts;
+            restarted |= o.restarted;
+            out = Some(o);
+        }
+        let mut o = out.unwrap_or_else(|| {
+            self.update_one(In {
+                seq: input.seq,
+                span: 1,
+                missing: input.missing,
+                rlg: input.rlg as f64,
+                vf: input.vf as f64,
+            })
+        });
+        o.dtheta_counts = total;
+        o.dtheta_rad = total * self.cfg.rlg_pulse_rad;
+        o.restarted = restarted;
+        o
+    }
+
+    fn update_one(&mut self, input: In) -> AxisOutput {
+        let n = self.cfg.n_window;
+        let span = input.span.max(1);
         if !self.started {
             self.started = true;
             self.period = input.seq.saturating_sub(span as u64 + input.missing as u64);
@@ -381,15 +475,15 @@ impl AxisEstimator {
             missing += input.seq - expect;
         }
         let mut entry = Entry {
-            vf: input.vf as f64,
-            rlg: input.rlg as f64,
+            vf: input.vf,
+            rlg: input.rlg,
             span,
             missing: missing.min(u32::MAX as u64) as u32,
             bias: 0.0,
         };
         let end = self.period + missing + span as u64;
         self.period = end;
-        let row = Self::build_row(&mut self.osc, n, end, &entry, input.rlg as f64);
+        let row = Self::build_row(&mut self.osc, n, end, &entry, input.rlg);
         let m = row.h[2];
         let tau_rel = row.h[3];
         let in_fit = (span as usize) <= (n / 4).max(1);
@@ -451,58 +545,33 @@ impl AxisEstimator {
         let post = self.state != State::Warming;
         let (cw, _) = self.osc.cs();
         if post {
-            if let Some((p1, p2, first)) = self.refine.take() {
-                match first {
-                    None if span == 1 && missing == 0 => {
-                        self.refine = Some((p1, p2, Some(self.d_last)))
-                    }
-                    Some(da) if span == 1 && missing == 0 => {
-                        // backward recursion from delta_a, delta_{a+1}
-                        let dm1 = 2.0 * cw * da - delta;
-                        let dm2 = 2.0 * cw * dm1 - da;
-                        self.corr_off += self.tap_u * (p1 - dm1) + self.tap_v * (p2 - dm2);
-                    }
-                    _ => {}
+            if let Some((p1, p2)) = self.refine.take() {
+                if span == 1 && missing == 0 {
+                    // backward recursion from delta_a (the gap sample) and
+                    // delta_{a+1} (this one) replaces the forward prediction
+                    let da = self.d_last;
+                    let dm1 = 2.0 * cw * da - delta;
+                    let dm2 = 2.0 * cw * dm1 - da;
+                    self.corr_off += self.tap_u * (p1 - dm1) + self.tap_v * (p2 - dm2);
                 }
             }
             if missing > 0 {
+                self.gap_hold = n;
                 // close the segment, open a new one with predicted increments
                 self.corr_off += self.tap_u * self.d_last + self.tap_v * self.d_prev;
                 let (p1, p2) = if missing as usize <= n {
-                    let (mut a, mut b) = (self.d_prev, self.d_last);
-                    for _ in 0..missing {
-                        let c = 2.0 * cw * b - a;
-                        a = b;
-                        b = c;
-                    }
-                    (b, a)
+                    predict(self.d_prev, self.d_last, missing, cw)
                 } else {
                     (0.0, 0.0)
                 };
                 self.corr_off -= self.tap_u * p1 + self.tap_v * p2;
                 self.d_last = p1;
                 self.d_prev = p2;
-                self.refine = Some((p1, p2, None));
+                self.refine = Some((p1, p2));
             }
         }
         self.theta += delta;
-        if span == 1 {
-            self.d_prev = self.d_last;
-            self.d_last = delta;
-        } else {
-            // split the covered increment by the sinusoid recursion
-            let (mut a, mut b) = (self.d_prev, self.d_last);
-            let mut sum = 0.0;
-            for _ in 0..span {
-                let c = 2.0 * cw * b - a;
-                a = b;
-                b = c;
-                sum += c;
-            }
-            let e = (delta - sum) / span as f64;
-            self.d_last = b + e;
-            self.d_prev = a + e;
-        }
+        (self.d_prev, self.d_last) = advance_increments(self.d_prev, self.d_last, delta, span, cw);
         if self.state == State::Warming {
             if self.wbuf.len() == self.wbuf.capacity() {
                 // buffer full before convergence: freeze the oldest half
@@ -589,18 +658,24 @@ impl AxisEstimator {
                 + self.tap_v * self.d_prev
                 + self.corr_off
         };
-        let dcounts = input.rlg as f64 - (r - self.r_prev);
+        let dcounts = input.rlg - (r - self.r_prev);
         self.r_prev = r;
         let restarted = std::mem::take(&mut self.restarted);
+        let gap = self.gap_hold > 0;
+        self.gap_hold = self.gap_hold.saturating_sub(1);
         let s = &self.cfg.settings;
         let rows = self.last.rows.max(1) as f64;
         AxisOutput {
             dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
             dtheta_counts: dcounts,
-            valid: self.state == State::Converged,
+            valid: self.state == State::Converged && !gap,
             restarted,
             state: self.state,
-            reason: self.reason,
+            reason: if gap && self.state == State::Converged {
+                Reason::Gap
+            } else {
+                self.reason
+            },
             k_gain: self.k_gain,
             bias_counts: self.bias_now,
             freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
@@ -797,27 +872,47 @@ impl AxisEstimator {
                 self.prev_c = None;
             }
         }
-        // Theta in order, its mean, first and last increments
+        // Theta in order, its mean, the segment constants: the virtual
+        // increments before the start and around every gap of the warm-up
+        // (backward recursion from the two increments after it), with the
+        // taps of now
+        let (u, v) = (self.tap_u, self.tap_v);
+        let len = self.wbuf.len();
         let mut theta = self.theta_frozen;
         let mut sum_theta = 0.0;
-        let mut first = [0.0f64; 2];
         let (mut d_prev, mut d_last) = (0.0, 0.0);
-        for (i, e) in self.wbuf.iter().enumerate() {
+        let mut corr = 0.0;
+        for i in 0..len {
+            let e = self.wbuf[i];
             let d = e.vf - e.bias;
+            let starts = i == 0 || e.missing > 0;
+            if starts && !(i == 0 && self.theta_frozen != 0.0) {
+                if i > 0 {
+                    corr += u * d_last + v * d_prev;
+                }
+                let next = self
+                    .wbuf
+                    .get(i + 1)
+                    .filter(|x| x.missing == 0 && x.span == 1);
+                let (v1, v2) = match next {
+                    Some(x) if e.span == 1 => {
+                        let d1 = x.vf - x.bias;
+                        let dm1 = 2.0 * cw * d - d1;
+                        (dm1, 2.0 * cw * dm1 - d)
+                    }
+                    _ if i > 0 && e.missing as usize <= n => {
+                        predict(d_prev, d_last, e.missing as u64, cw)
+                    }
+                    _ => (0.0, 0.0),
+                };
+                corr -= u * v1 + v * v2;
+                d_last = v1;
+                d_prev = v2;
+            }
             theta += d;
             sum_theta += theta;
-            if i < 2 {
-                first[i] = d;
-            }
-            d_prev = d_last;
-            d_last = d;
+            (d_prev, d_last) = advance_increments(d_prev, d_last, d, e.span, cw);
         }
-        let len = self.wbuf.len();
-        let first_ok = len >= 2
-            && self.theta_frozen == 0.0
-            && self.wbuf[0].span == 1
-            && self.wbuf[1].span == 1
-            && self.wbuf[1].missing == 0;
         if self.warm.is_none() {
             self.theta = theta;
             self.d_last = d_last;
@@ -829,13 +924,7 @@ impl AxisEstimator {
             0.0
         };
         self.k0a0 = self.k_gain * self.a0;
-        self.corr_off = if first_ok {
-            let dm1 = 2.0 * cw * first[0] - first[1];
-            let dm2 = 2.0 * cw * dm1 - first[0];
-            -(self.tap_u * dm1 + self.tap_v * dm2)
-        } else {
-            0.0
-        };
+        self.corr_off = corr;
         self.theta_frozen = 0.0;
         self.refine = None;
         self.wbuf.clear();
@@ -843,4 +932,39 @@ impl AxisEstimator {
         self.state = State::Converged;
         self.reason = Reason::Ok;
     }
+}
+
+/// The per-period increments `(delta_{k-1}, delta_k)` after a sample whose
+/// bias-corrected increment `total` covers `span` periods: for `span > 1` the
+/// sinusoid recursion `x_{j+1} = 2 cos(Omega) x_j - x_{j-1}` continues the last
+/// two and the mismatch to `total` is spread evenly (only the next two
+/// samples' phase terms use them, so an error here is transient).
+#[inline]
+fn advance_increments(d_prev: f64, d_last: f64, total: f64, span: u32, cw: f64) -> (f64, f64) {
+    if span <= 1 {
+        return (d_last, total);
+    }
+    let (mut a, mut b) = (d_prev, d_last);
+    let mut sum = 0.0;
+    for _ in 0..span {
+        let c = 2.0 * cw * b - a;
+        a = b;
+        b = c;
+        sum += c;
+    }
+    let e = (total - sum) / span as f64;
+    (a + e, b + e)
+}
+
+/// The two increments `(delta_{a-1}, delta_{a-2})` at the end of `steps`
+/// unobserved periods, continued forward by the sinusoid recursion.
+#[inline]
+fn predict(d_prev: f64, d_last: f64, steps: u64, cw: f64) -> (f64, f64) {
+    let (mut a, mut b) = (d_prev, d_last);
+    for _ in 0..steps {
+        let c = 2.0 * cw * b - a;
+        a = b;
+        b = c;
+    }
+    (b, a)
 }

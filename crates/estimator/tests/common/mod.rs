@@ -31,24 +31,6 @@ pub fn settings(cfg: &SimConfig, axis: usize) -> EstimatorSettings {
         a.rlg_pulse_arcsec,
         a.vf_pulse_arcsec,
     );
-    if let Some(w) = std::env::var("WIN").ok().and_then(|v| v.parse().ok()) {
-        s.window_s = w;
-    }
-    if let Some(w) = std::env::var("GTAU").ok().and_then(|v| v.parse().ok()) {
-        s.gain_tau_s = w;
-    }
-    if std::env::var("NORAMP").is_ok() {
-        s.ramp = false;
-    }
-    if std::env::var("NOPHASE").is_ok() {
-        s.phase_compensation = false;
-    }
-    if std::env::var("NOTRACK").is_ok() {
-        s.track_frequency = false;
-    }
-    if std::env::var("EXP").is_ok() {
-        s.window = rlg_estimator::WindowKind::Exponential;
-    }
     s
 }
 
