@@ -1,1 +1,205 @@
-fn main() {}
+//! `rlgd`: dither stripping for mechanically dithered ring laser gyros.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use clap::{Parser, Subcommand};
+use rlgd::config::Config;
+use rlgd::sim::SimOptions;
+use rlgd::strip::{InputFormat, Method, StripOptions};
+
+/// rlgd turns the raw counters of a three-axis mechanically dithered ring
+/// laser gyro into dither-free angular increments.
+///
+/// Offline: `rlgd sim` makes a recording of a simulated gyro (with its truth
+/// and config); `rlgd strip` runs a recording through exactly the estimator
+/// the daemon runs. Units are SI (rad, s) unless a name says otherwise.
+#[derive(Debug, Parser)]
+#[command(name = "rlgd", version, about, long_about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Strip a recording (raw CSV or candump log) into stripped increments.
+    ///
+    /// Writes one row `seq,t_s,dtheta_x,dtheta_y,dtheta_z,valid` per input
+    /// sample (candump: per complete sample after the first, which sets the
+    /// counter baseline). Causal: row k uses samples up to k only.
+    ///
+    /// Example: rlgd strip --config out/config.toml --input out/raw.csv --output out/stripped.csv
+    Strip {
+        /// Configuration file (ICD §2).
+        #[arg(long, value_name = "FILE.toml")]
+        config: PathBuf,
+        /// Recording: raw CSV (ICD §3) or candump log (ICD §6).
+        #[arg(long, value_name = "RAW")]
+        input: PathBuf,
+        /// Stripped CSV to write (ICD §4).
+        #[arg(long, value_name = "OUT.csv")]
+        output: PathBuf,
+        /// Input format; default from the extension (.csv, .log).
+        #[arg(long, value_enum)]
+        format: Option<InputFormat>,
+        /// Stripping method: rlgd's estimator or one of the baselines.
+        #[arg(long, value_enum, default_value = "estimator")]
+        method: Method,
+        /// Add per-axis diagnostic columns: k_*, bias_* (V/F counts per
+        /// sample), freq_* (Hz), phase_* (rad), state_* (0 warming,
+        /// 1 converged, 2 degraded).
+        #[arg(long)]
+        diagnostics: bool,
+        /// Count and skip malformed candump lines instead of stopping.
+        #[arg(long)]
+        lenient: bool,
+        /// No progress display.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Simulate a gyro: writes raw.csv, raw.log (candump), truth.csv and
+    /// config.toml (the gyro's nominal values) into a folder.
+    ///
+    /// Example: rlgd sim --scenario maneuver --out out/
+    Sim {
+        /// Preset: paper (2000 s static), maneuver, vibration, static, demo, random.
+        #[arg(long, default_value = "paper")]
+        scenario: gyro_sim::Scenario,
+        /// Seed of every random process (same seed, same recording).
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Duration, s (default: the preset's).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// Output folder.
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
+        /// Do not write the candump log.
+        #[arg(long)]
+        no_candump: bool,
+        /// No progress display.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Validate a configuration and print the effective settings, defaults
+    /// filled in.
+    CheckConfig {
+        /// Configuration file; without it, the embedded default.
+        file: Option<PathBuf>,
+    },
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.cmd {
+        Cmd::Strip {
+            config,
+            input,
+            output,
+            format,
+            method,
+            diagnostics,
+            lenient,
+            quiet,
+        } => {
+            let cfg = Config::load(&config)?;
+            let o = StripOptions {
+                input,
+                output,
+                format,
+                method,
+                diagnostics,
+                lenient,
+                progress: !quiet,
+            };
+            let s = rlgd::strip::run(&cfg, &o)?;
+            tracing::info!(
+                rows = s.rows,
+                seconds = s.seconds,
+                gaps = s.stats.gaps,
+                spans = s.stats.spans,
+                lost_frames = s.stats.lost_frames,
+                "stripped"
+            );
+            if !quiet {
+                eprintln!(
+                    "{} rows in {:.2} s ({:.2} M samples/s); valid x/y/z {}/{}/{}; gaps {}, spans {}, lost frames {}",
+                    s.rows,
+                    s.seconds,
+                    s.rows as f64 / s.seconds.max(1e-9) / 1e6,
+                    s.valid[0],
+                    s.valid[1],
+                    s.valid[2],
+                    s.stats.gaps,
+                    s.stats.spans,
+                    s.stats.lost_frames
+                );
+            }
+        }
+        Cmd::Sim {
+            scenario,
+            seed,
+            duration,
+            out,
+            no_candump,
+            quiet,
+        } => {
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration: must be a finite number > 0, got {d}"
+                );
+            }
+            let o = SimOptions {
+                scenario,
+                seed,
+                duration_s: duration,
+                out,
+                candump: !no_candump,
+                progress: !quiet,
+            };
+            let f = rlgd::sim::run(&o)?;
+            if !quiet {
+                eprintln!(
+                    "{} samples: {}, {}{}, {}",
+                    f.samples,
+                    f.raw_csv.display(),
+                    f.candump
+                        .as_ref()
+                        .map(|p| format!("{}, ", p.display()))
+                        .unwrap_or_default(),
+                    f.truth.display(),
+                    f.config.display()
+                );
+            }
+        }
+        Cmd::CheckConfig { file } => {
+            let cfg = match &file {
+                Some(p) => Config::load(p)?,
+                None => Config::embedded_default(),
+            };
+            print!("{}", cfg.effective_toml());
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    match run(cli).context("rlgd") {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // one line: the innermost causes carry file and line
+            let chain: Vec<String> = e.chain().skip(1).map(|c| c.to_string()).collect();
+            eprintln!("error: {}", chain.join(": "));
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -620,7 +620,12 @@ impl AxisEstimator {
                 if self.cfg.settings.track_frequency {
                     if let Some(pc) = self.prev_c {
                         let r = cmul_conj(cv, pc);
-                        let e = r.1.atan2(r.0) / periods;
+                        // rotation per sample is tiny once acquired: atan(y/x) ~ y/x
+                        let e = if r.0 > 0.0 && r.1.abs() < 0.05 * r.0 {
+                            r.1 / r.0
+                        } else {
+                            r.1.atan2(r.0)
+                        } / periods;
                         let w =
                             (self.osc.omega() + self.mu_f * e).clamp(self.omega_lo, self.omega_hi);
                         self.osc.set_omega(w);

@@ -274,7 +274,9 @@ impl<const P: usize> SlidingFit<P> {
         if self.len < P + 1 {
             return Err(SolveError::TooFewRows);
         }
+        // M = L L^T; `inv` holds 1 / L_ii so that the solves only multiply
         let mut l = [[0.0f64; P]; P];
+        let mut inv = [0.0f64; P];
         for i in 0..P {
             for j in 0..=i {
                 let mut s = self.m[i][j];
@@ -286,9 +288,11 @@ impl<const P: usize> SlidingFit<P> {
                     if s.is_nan() || s <= 1e-12 * self.m[i][i].abs().max(1e-300) {
                         return Err(SolveError::IllConditioned);
                     }
-                    l[i][i] = s.sqrt();
+                    let d = s.sqrt();
+                    l[i][i] = d;
+                    inv[i] = 1.0 / d;
                 } else {
-                    l[i][j] = s / l[j][j];
+                    l[i][j] = s * inv[j];
                 }
             }
         }
@@ -300,14 +304,14 @@ impl<const P: usize> SlidingFit<P> {
                 for k in 0..i {
                     s -= l[i][k] * y[k];
                 }
-                y[i] = s / l[i][i];
+                y[i] = s * inv[i];
             }
             for i in (0..P).rev() {
                 let mut s = y[i];
                 for k in i + 1..P {
                     s -= l[k][i] * x[c][k];
                 }
-                x[c][i] = s / l[i][i];
+                x[c][i] = s * inv[i];
             }
         }
         // RSS = z^T z - x^T r (x solves M x = r)

@@ -1,0 +1,433 @@
+//! The rlgd configuration file (ICD §2): TOML, parsed in two phases (raw with
+//! spans, then validated), every error naming file, line and key.
+//!
+//! Every key, unit and default is listed in `config/README.md`.
+
+use std::path::{Path, PathBuf};
+
+use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
+use serde::Deserialize;
+use toml::Spanned;
+
+/// A configuration error: `file:line: key: message`.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}:{line}: {key}: {message}")]
+pub struct ConfigError {
+    /// The file (or `<embedded default>`).
+    pub file: String,
+    /// 1-based line of the offending key or value (0 when unknown).
+    pub line: usize,
+    /// Dotted key, e.g. `axis.x.dither_hz`.
+    pub key: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawConfig {
+    sampling: Spanned<RawSampling>,
+    axis: Spanned<RawAxes>,
+    #[serde(default)]
+    estimator: Option<Spanned<RawEstimator>>,
+    #[serde(default)]
+    can: Option<Spanned<RawCan>>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawSampling {
+    rate_hz: Spanned<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAxes {
+    x: Spanned<RawAxis>,
+    y: Spanned<RawAxis>,
+    z: Spanned<RawAxis>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawAxis {
+    dither_hz: Spanned<f64>,
+    rlg_pulse_arcsec: Spanned<f64>,
+    vf_pulse_arcsec: Spanned<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawEstimator {
+    window: Option<Spanned<String>>,
+    window_s: Option<Spanned<f64>>,
+    ramp: Option<Spanned<bool>>,
+    gain_tau_s: Option<Spanned<f64>>,
+    track_frequency: Option<Spanned<bool>>,
+    freq_tau_s: Option<Spanned<f64>>,
+    max_freq_offset_hz: Option<Spanned<f64>>,
+    phase_compensation: Option<Spanned<bool>>,
+    converge_s: Option<Spanned<f64>>,
+    max_gain_error: Option<Spanned<f64>>,
+    min_dither_fraction: Option<Spanned<f64>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCan {
+    dbc: Option<Spanned<String>>,
+    max_rate_dps: Option<Spanned<f64>>,
+}
+
+/// CAN settings (ICD §6).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CanConfig {
+    /// DBC file describing the frame layout; `None`: the embedded `config/rlg.dbc`.
+    pub dbc: Option<PathBuf>,
+    /// Largest physical rate of the block (case + dither), deg/s: sets when a
+    /// gap's increment is flagged as a counter ambiguity.
+    pub max_rate_dps: f64,
+}
+
+/// One axis as configured.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisConfig {
+    /// Nominal dither frequency, Hz.
+    pub dither_hz: f64,
+    /// RLG pulse weight, arcsec.
+    pub rlg_pulse_arcsec: f64,
+    /// Nominal V/F pulse weight, arcsec.
+    pub vf_pulse_arcsec: f64,
+}
+
+/// The validated configuration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Config {
+    /// Where it came from.
+    pub source: String,
+    /// INS sample rate, Hz.
+    pub rate_hz: f64,
+    /// Axes x, y, z.
+    pub axes: [AxisConfig; 3],
+    /// Estimator per axis (validated).
+    pub estimators: [EstimatorConfig; 3],
+    /// CAN settings.
+    pub can: CanConfig,
+}
+
+/// The configuration `rlgd run` uses without `--config`: the built-in
+/// simulated gyro at 2 kHz.
+pub const EMBEDDED_DEFAULT: &str = include_str!("../config/default.toml");
+
+/// Axis names in order.
+pub const AXES: [&str; 3] = ["x", "y", "z"];
+
+/// The dotted key at byte `offset`: the nearest `[table]` header above it
+/// and, if the line is `key = value`, that key.
+fn key_at(text: &str, offset: usize) -> String {
+    let offset = offset.min(text.len());
+    let line_start = text[..offset].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let line_end = text[offset..]
+        .find('\n')
+        .map(|i| offset + i)
+        .unwrap_or(text.len());
+    let line = text[line_start..line_end].trim();
+    let mut table = String::new();
+    for l in text[..line_start].lines().rev() {
+        let l = l.trim();
+        if l.starts_with('[') {
+            table = l.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            break;
+        }
+    }
+    if line.starts_with('[') {
+        return line
+            .trim_matches(|c| c == '[' || c == ']')
+            .trim()
+            .to_string();
+    }
+    match line.split_once('=') {
+        Some((k, _)) if table.is_empty() => k.trim().to_string(),
+        Some((k, _)) => format!("{table}.{}", k.trim()),
+        None if table.is_empty() => "-".into(),
+        None => table,
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text.as_bytes()[..offset.min(text.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
+        + 1
+}
+
+impl Config {
+    /// Reads and validates `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
+            file: path.display().to_string(),
+            line: 0,
+            key: "-".into(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// The embedded default (simulated gyro).
+    pub fn embedded_default() -> Self {
+        Self::parse(EMBEDDED_DEFAULT, "<embedded default>")
+            .expect("embedded default config is valid")
+    }
+
+    /// Parses and validates TOML `text`; `file` names it in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Self, ConfigError> {
+        let err = |span: std::ops::Range<usize>, key: &str, message: String| ConfigError {
+            file: file.to_string(),
+            line: line_of(text, span.start),
+            key: key.to_string(),
+            message,
+        };
+        let raw: RawConfig = toml::from_str(text).map_err(|e| {
+            let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(0);
+            let msg = e.message().trim().to_string();
+            let key = e
+                .span()
+                .map(|s| key_at(text, s.start))
+                .unwrap_or_else(|| "-".into());
+            // a missing field is named in the message, not at the span
+            let key = match msg.split('`').nth(1) {
+                Some(f) if msg.starts_with("missing field") => {
+                    if key == "-" {
+                        f.to_string()
+                    } else {
+                        format!("{key}.{f}")
+                    }
+                }
+                _ => key,
+            };
+            ConfigError {
+                file: file.to_string(),
+                line,
+                key,
+                message: msg,
+            }
+        })?;
+        let finite_pos = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
+            let x = *v.get_ref();
+            if x.is_finite() && x > 0.0 {
+                Ok(x)
+            } else {
+                Err(err(
+                    v.span(),
+                    key,
+                    format!("must be a finite number > 0, got {x}"),
+                ))
+            }
+        };
+        let rate_hz = finite_pos(&raw.sampling.get_ref().rate_hz, "sampling.rate_hz")?;
+        if !(100.0..=100_000.0).contains(&rate_hz) {
+            return Err(err(
+                raw.sampling.get_ref().rate_hz.span(),
+                "sampling.rate_hz",
+                format!("{rate_hz} Hz is outside 100..=100000 Hz"),
+            ));
+        }
+        let ax = raw.axis.get_ref();
+        let raw_axes = [ax.x.get_ref(), ax.y.get_ref(), ax.z.get_ref()];
+        let mut axes = Vec::with_capacity(3);
+        for (name, a) in AXES.iter().zip(raw_axes) {
+            axes.push(AxisConfig {
+                dither_hz: finite_pos(&a.dither_hz, &format!("axis.{name}.dither_hz"))?,
+                rlg_pulse_arcsec: finite_pos(
+                    &a.rlg_pulse_arcsec,
+                    &format!("axis.{name}.rlg_pulse_arcsec"),
+                )?,
+                vf_pulse_arcsec: finite_pos(
+                    &a.vf_pulse_arcsec,
+                    &format!("axis.{name}.vf_pulse_arcsec"),
+                )?,
+            });
+        }
+        let est_raw = raw.estimator.as_ref().map(|e| e.get_ref());
+        let default_est = RawEstimator::default();
+        let e = est_raw.unwrap_or(&default_est);
+        let est_span = raw.estimator.as_ref().map(|e| e.span()).unwrap_or(0..0);
+        // spans of estimator keys, for errors raised by EstimatorConfig::new
+        let span_of = |key: &str| -> std::ops::Range<usize> {
+            let s = match key {
+                "window_s" => e.window_s.as_ref().map(|v| v.span()),
+                "gain_tau_s" => e.gain_tau_s.as_ref().map(|v| v.span()),
+                "freq_tau_s" => e.freq_tau_s.as_ref().map(|v| v.span()),
+                "max_freq_offset_hz" => e.max_freq_offset_hz.as_ref().map(|v| v.span()),
+                "converge_s" => e.converge_s.as_ref().map(|v| v.span()),
+                "max_gain_error" => e.max_gain_error.as_ref().map(|v| v.span()),
+                "min_dither_fraction" => e.min_dither_fraction.as_ref().map(|v| v.span()),
+                _ => None,
+            };
+            s.unwrap_or(est_span.clone())
+        };
+        let window = match &e.window {
+            None => WindowKind::Rectangular,
+            Some(w) => match w.get_ref().as_str() {
+                "rectangular" => WindowKind::Rectangular,
+                "exponential" => WindowKind::Exponential,
+                other => {
+                    return Err(err(
+                        w.span(),
+                        "estimator.window",
+                        format!("`{other}` is not a window kind (rectangular | exponential)"),
+                    ))
+                }
+            },
+        };
+        let mut estimators = Vec::with_capacity(3);
+        for (i, a) in axes.iter().enumerate() {
+            let mut s = EstimatorSettings::with_defaults(
+                rate_hz,
+                a.dither_hz,
+                a.rlg_pulse_arcsec,
+                a.vf_pulse_arcsec,
+            );
+            s.window = window;
+            macro_rules! set {
+                ($field:ident) => {
+                    if let Some(v) = &e.$field {
+                        s.$field = *v.get_ref();
+                    }
+                };
+            }
+            set!(window_s);
+            set!(ramp);
+            set!(gain_tau_s);
+            set!(track_frequency);
+            set!(freq_tau_s);
+            set!(max_freq_offset_hz);
+            set!(phase_compensation);
+            set!(converge_s);
+            set!(max_gain_error);
+            set!(min_dither_fraction);
+            let c = EstimatorConfig::new(s).map_err(|se| {
+                let name = AXES[i];
+                let raw_axis = raw_axes[i];
+                match se.key {
+                    "dither_hz" => err(
+                        raw_axis.dither_hz.span(),
+                        &format!("axis.{name}.dither_hz"),
+                        se.reason,
+                    ),
+                    "rlg_pulse_arcsec" | "vf_pulse_arcsec" | "rate_hz" => err(
+                        raw_axis.dither_hz.span(),
+                        &format!("axis.{name}.{}", se.key),
+                        se.reason,
+                    ),
+                    k => err(
+                        span_of(k),
+                        &format!("estimator.{k}"),
+                        format!("{} (axis {name})", se.reason),
+                    ),
+                }
+            })?;
+            estimators.push(c);
+        }
+        // distinct dither frequencies, tracking ranges apart
+        let sep = 2.0 * estimators[0].settings.max_freq_offset_hz;
+        for i in 0..3 {
+            for j in i + 1..3 {
+                if (axes[i].dither_hz - axes[j].dither_hz).abs() <= sep {
+                    return Err(err(
+                        raw_axes[j].dither_hz.span(),
+                        &format!("axis.{}.dither_hz", AXES[j]),
+                        format!(
+                            "{} Hz is within {sep} Hz of axis {} ({} Hz): the three axes' dither \
+                             frequencies must differ by more than twice estimator.max_freq_offset_hz",
+                            axes[j].dither_hz, AXES[i], axes[i].dither_hz
+                        ),
+                    ));
+                }
+            }
+        }
+        let c = raw.can.as_ref().map(|c| c.get_ref());
+        let max_rate_dps = match c.and_then(|c| c.max_rate_dps.as_ref()) {
+            Some(v) => finite_pos(v, "can.max_rate_dps")?,
+            None => 1000.0,
+        };
+        let dbc = c.and_then(|c| c.dbc.as_ref()).map(|d| {
+            let p = PathBuf::from(d.get_ref());
+            if p.is_relative() {
+                // relative to the config file's folder
+                Path::new(file)
+                    .parent()
+                    .map(|dir| dir.join(&p))
+                    .unwrap_or(p)
+            } else {
+                p
+            }
+        });
+        let axes: [AxisConfig; 3] = axes.try_into().expect("three axes");
+        let estimators: [EstimatorConfig; 3] = estimators.try_into().expect("three axes");
+        Ok(Config {
+            source: file.to_string(),
+            rate_hz,
+            axes,
+            estimators,
+            can: CanConfig { dbc, max_rate_dps },
+        })
+    }
+
+    /// Largest counter increment per sample period on any channel, counts:
+    /// what the CAN assembler needs to flag counter ambiguities.
+    pub fn max_counts_per_period(&self) -> u32 {
+        let w = self
+            .axes
+            .iter()
+            .map(|a| a.rlg_pulse_arcsec.min(a.vf_pulse_arcsec))
+            .fold(f64::INFINITY, f64::min);
+        let counts = self.can.max_rate_dps * 3600.0 / w / self.rate_hz;
+        counts.ceil().clamp(1.0, u32::MAX as f64) as u32
+    }
+
+    /// The effective settings as TOML, defaults filled in.
+    pub fn effective_toml(&self) -> String {
+        let mut s = format!(
+            "# effective configuration of {}\n[sampling]\nrate_hz = {}\n",
+            self.source, self.rate_hz
+        );
+        for (name, a) in AXES.iter().zip(&self.axes) {
+            s += &format!(
+                "\n[axis.{name}]\ndither_hz = {}\nrlg_pulse_arcsec = {}\nvf_pulse_arcsec = {}\n",
+                a.dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec
+            );
+        }
+        let e = &self.estimators[0].settings;
+        s += &format!(
+            "\n[estimator]\nwindow = \"{}\"\nwindow_s = {}\nramp = {}\ngain_tau_s = {}\ntrack_frequency = {}\n\
+             freq_tau_s = {}\nmax_freq_offset_hz = {}\nphase_compensation = {}\nconverge_s = {}\n\
+             max_gain_error = {}\nmin_dither_fraction = {}\n",
+            match e.window {
+                WindowKind::Rectangular => "rectangular",
+                WindowKind::Exponential => "exponential",
+            },
+            e.window_s,
+            e.ramp,
+            e.gain_tau_s,
+            e.track_frequency,
+            e.freq_tau_s,
+            e.max_freq_offset_hz,
+            e.phase_compensation,
+            e.converge_s,
+            e.max_gain_error,
+            e.min_dither_fraction
+        );
+        s += &format!(
+            "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
+            self.can
+                .dbc
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "<embedded config/rlg.dbc>".into()),
+            self.can.max_rate_dps
+        );
+        s
+    }
+}

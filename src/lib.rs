@@ -1,0 +1,12 @@
+//! rlgd: the daemon's library side. The binary (`src/main.rs`) is a thin CLI
+//! over these modules:
+//!
+//! * [`config`]: the configuration file (ICD §2), two-phase parsing with
+//!   errors naming file, line and key;
+//! * [`strip`]: `rlgd strip` (ICD §5), the estimator (or a baseline) over a
+//!   recording, the same per-sample step as the daemon;
+//! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator.
+
+pub mod config;
+pub mod sim;
+pub mod strip;

@@ -1,0 +1,334 @@
+//! `rlgd` as a user runs it: real processes, real files.
+//!
+//! * `sim_then_strip_*`: a simulated recording stripped from CSV and from
+//!   candump, the integrated angle checked against the simulator's truth;
+//! * `bad_*`: malformed input and configs give one line naming file, line
+//!   and key, and a non-zero exit.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn rlgd(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args(args)
+        .output()
+        .expect("rlgd runs")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn tmp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("temp dir")
+}
+
+const CONFIG: &str = "[sampling]\nrate_hz = 2000.0\n\n[axis.x]\ndither_hz = 412.0\nrlg_pulse_arcsec = 1.5\nvf_pulse_arcsec = 1.2\n\n[axis.y]\ndither_hz = 523.0\nrlg_pulse_arcsec = 1.5\nvf_pulse_arcsec = 1.2\n\n[axis.z]\ndither_hz = 617.0\nrlg_pulse_arcsec = 1.2\nvf_pulse_arcsec = 1.0\n";
+
+const RAW: &str = "seq,t_s,rlg_x,rlg_y,rlg_z,vf_x,vf_y,vf_z\n0,0.0005,118,-37,12,117,-36,12\n1,0.001,10,20,30,11,21,31\n";
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write");
+    p
+}
+
+/// Reads a CSV of numbers into rows (header skipped).
+fn read_rows(p: &Path) -> Vec<Vec<f64>> {
+    std::fs::read_to_string(p)
+        .expect("read")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .map(|v| v.parse::<f64>().expect("number"))
+                .collect()
+        })
+        .collect()
+}
+
+/// Max |integrated stripped angle - truth| after `warmup_s`, in RLG pulses.
+fn max_error_pulses(
+    stripped: &Path,
+    truth: &Path,
+    pulses_arcsec: [f64; 3],
+    warmup_s: f64,
+) -> [f64; 3] {
+    let s = read_rows(stripped);
+    let t = read_rows(truth);
+    let first = s[0][0] as usize; // candump: first sample only sets the baseline
+    let mut sum = [0.0f64; 3];
+    let mut worst = [0.0f64; 3];
+    for row in &s {
+        let k = row[0] as usize;
+        let tr = &t[k];
+        for a in 0..3 {
+            sum[a] += row[2 + a];
+            if tr[1] > warmup_s {
+                // truth is from t = 0; a candump start misses sample 0's angle
+                let base = if first > 0 { t[first - 1][2 + a] } else { 0.0 };
+                let e = (sum[a] - (tr[2 + a] - base))
+                    / (pulses_arcsec[a] * std::f64::consts::PI / 648_000.0);
+                worst[a] = worst[a].max(e.abs());
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn sim_then_strip_csv_and_candump_match_truth() {
+    let d = tmp();
+    let out = d.path().join("rec");
+    let o = rlgd(&[
+        "sim",
+        "--scenario",
+        "maneuver",
+        "--seed",
+        "3",
+        "--duration",
+        "20",
+        "--out",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for (input, name) in [("raw.csv", "s_csv.csv"), ("raw.log", "s_can.csv")] {
+        let o = rlgd(&[
+            "strip",
+            "--config",
+            out.join("config.toml").to_str().unwrap(),
+            "--input",
+            out.join(input).to_str().unwrap(),
+            "--output",
+            out.join(name).to_str().unwrap(),
+            "-q",
+        ]);
+        assert!(o.status.success(), "{input}: {}", stderr(&o));
+        let e = max_error_pulses(
+            &out.join(name),
+            &out.join("truth.csv"),
+            [1.5, 1.5, 1.2],
+            5.0,
+        );
+        for a in 0..3 {
+            assert!(e[a] < 3.0, "{input}: axis {a}: {} pulses", e[a]);
+        }
+    }
+    // one row per sample (candump: after the first)
+    let n_csv = read_rows(&out.join("s_csv.csv")).len();
+    let n_can = read_rows(&out.join("s_can.csv")).len();
+    assert_eq!(n_csv, 40_000);
+    assert_eq!(n_can, n_csv - 1);
+}
+
+#[test]
+fn strip_writes_shortest_round_trip_floats_and_diagnostics() {
+    let d = tmp();
+    let cfg = write(d.path(), "c.toml", CONFIG);
+    let raw = write(d.path(), "r.csv", RAW);
+    let out = d.path().join("o.csv");
+    let o = rlgd(&[
+        "strip",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--input",
+        raw.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "--diagnostics",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let mut lines = text.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("seq,t_s,dtheta_x,dtheta_y,dtheta_z,valid,k_x,"));
+    let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(row[1], "0.0005");
+    for v in &row[2..5] {
+        let x: f64 = v.parse().unwrap();
+        assert_eq!(format!("{x}"), *v, "shortest round-trip form");
+    }
+}
+
+fn assert_fails_naming(o: &Output, parts: &[&str]) {
+    assert!(!o.status.success(), "must fail");
+    let e = stderr(o);
+    let lines: Vec<&str> = e.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "one line: {e}");
+    for p in parts {
+        assert!(e.contains(p), "`{p}` missing in: {e}");
+    }
+}
+
+fn strip_with(cfg_text: &str, raw_text: &str) -> (tempfile::TempDir, Output) {
+    let d = tmp();
+    let cfg = write(d.path(), "c.toml", cfg_text);
+    let raw = write(d.path(), "r.csv", raw_text);
+    let out = d.path().join("o.csv");
+    let o = rlgd(&[
+        "strip",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--input",
+        raw.to_str().unwrap(),
+        "--output",
+        out.to_str().unwrap(),
+        "-q",
+    ]);
+    (d, o)
+}
+
+#[test]
+fn bad_csv_number_names_file_line_and_column() {
+    let (_d, o) = strip_with(CONFIG, &RAW.replace("10,20,30", "10,2x0,30"));
+    assert_fails_naming(&o, &["r.csv", "line 3", "rlg_y"]);
+}
+
+#[test]
+fn bad_csv_column_count_names_the_line() {
+    let (_d, o) = strip_with(CONFIG, &RAW.replace("10,20,30,11,21,31", "10,20,30,11,21"));
+    assert_fails_naming(&o, &["r.csv", "line 3"]);
+}
+
+#[test]
+fn bad_csv_without_header_fails() {
+    let (_d, o) = strip_with(CONFIG, "0,0.0005,118,-37,12,117,-36,12\n");
+    assert_fails_naming(&o, &["r.csv", "line 1"]);
+}
+
+#[test]
+fn bad_csv_nan_time_fails() {
+    let (_d, o) = strip_with(CONFIG, &RAW.replace("1,0.001,", "1,NaN,"));
+    assert_fails_naming(&o, &["r.csv", "line 3", "t_s"]);
+}
+
+#[test]
+fn bad_config_unknown_key_names_it_and_its_line() {
+    let (_d, o) = strip_with(
+        &CONFIG.replace("rate_hz = 2000.0", "rate_hz = 2000.0\nrate_hx = 1"),
+        RAW,
+    );
+    assert_fails_naming(&o, &["c.toml:3", "rate_hx"]);
+}
+
+#[test]
+fn bad_config_dither_at_or_above_nyquist() {
+    for f in ["1000.0", "1200.0"] {
+        let (_d, o) = strip_with(
+            &CONFIG.replace("dither_hz = 617.0", &format!("dither_hz = {f}")),
+            RAW,
+        );
+        assert_fails_naming(&o, &["c.toml:15", "axis.z.dither_hz", "rate_hz/2"]);
+    }
+}
+
+#[test]
+fn bad_config_window_shorter_than_two_cycles() {
+    let cfg = format!("{CONFIG}\n[estimator]\nwindow_s = 0.003\n");
+    let (_d, o) = strip_with(&cfg, RAW);
+    assert_fails_naming(&o, &["c.toml:20", "estimator.window_s", "2 dither cycles"]);
+}
+
+#[test]
+fn bad_config_nan_anywhere() {
+    for (from, to, key, line) in [
+        (
+            "rate_hz = 2000.0",
+            "rate_hz = nan",
+            "sampling.rate_hz",
+            "c.toml:2",
+        ),
+        (
+            "vf_pulse_arcsec = 1.0",
+            "vf_pulse_arcsec = nan",
+            "axis.z.vf_pulse_arcsec",
+            "c.toml:17",
+        ),
+    ] {
+        let (_d, o) = strip_with(&CONFIG.replace(from, to), RAW);
+        assert_fails_naming(&o, &[line, key]);
+    }
+    let (_d, o) = strip_with(&format!("{CONFIG}\n[estimator]\ngain_tau_s = nan\n"), RAW);
+    assert_fails_naming(&o, &["c.toml:20", "estimator.gain_tau_s", "NaN"]);
+}
+
+#[test]
+fn bad_config_wrong_type_and_missing_axis() {
+    let (_d, o) = strip_with(
+        &CONFIG.replace("dither_hz = 412.0", "dither_hz = \"412\""),
+        RAW,
+    );
+    assert_fails_naming(&o, &["c.toml:5", "axis.x.dither_hz"]);
+    let cut = CONFIG.split("[axis.z]").next().unwrap();
+    let (_d, o) = strip_with(cut, RAW);
+    assert_fails_naming(&o, &["c.toml", "z"]);
+}
+
+#[test]
+fn bad_config_equal_dither_frequencies() {
+    let (_d, o) = strip_with(
+        &CONFIG.replace("dither_hz = 523.0", "dither_hz = 414.0"),
+        RAW,
+    );
+    assert_fails_naming(&o, &["c.toml:10", "axis.y.dither_hz"]);
+}
+
+#[test]
+fn unknown_input_extension_is_refused() {
+    let d = tmp();
+    let cfg = write(d.path(), "c.toml", CONFIG);
+    let raw = write(d.path(), "r.dat", RAW);
+    let o = rlgd(&[
+        "strip",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--input",
+        raw.to_str().unwrap(),
+        "--output",
+        "/dev/null",
+    ]);
+    assert_fails_naming(&o, &["r.dat", "--format"]);
+}
+
+#[test]
+fn truncated_candump_line_names_the_line() {
+    let d = tmp();
+    let cfg = write(d.path(), "c.toml", CONFIG);
+    let log = write(
+        d.path(),
+        "r.log",
+        "(1700000000.000500) can0 100#0000760012000C00\n(1700000000.000500) can0 101#0000760012000C00\n(1700000000.001000) can0 100#01007\n",
+    );
+    let o = rlgd(&[
+        "strip",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--input",
+        log.to_str().unwrap(),
+        "--output",
+        "/dev/null",
+    ]);
+    assert_fails_naming(&o, &["r.log", "line 3"]);
+}
+
+#[test]
+fn check_config_prints_effective_settings() {
+    let o = rlgd(&["check-config"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("window = \"rectangular\"") && out.contains("window_s = 0.25"),
+        "{out}"
+    );
+}
+
+#[test]
+fn help_teaches() {
+    let o = rlgd(&["strip", "--help"]);
+    assert!(o.status.success());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("--method") && out.contains("Example"), "{out}");
+}
