@@ -191,10 +191,13 @@ impl Config {
         let raw: RawConfig = toml::from_str(text).map_err(|e| {
             let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(0);
             let msg = e.message().trim().to_string();
-            let key = e
-                .span()
-                .map(|s| key_at(text, s.start))
-                .unwrap_or_else(|| "-".into());
+            // an empty span at 0 or one over the whole document: the root table
+            let key = match e.span() {
+                Some(s) if !(s.start == 0 && (s.end == 0 || s.end >= text.trim_end().len())) => {
+                    key_at(text, s.start)
+                }
+                _ => "-".into(),
+            };
             // a missing field is named in the message, not at the span
             let key = match msg.split('`').nth(1) {
                 Some(f) if msg.starts_with("missing field") => {

@@ -1,0 +1,126 @@
+//! Invariants of the estimator: no pulse lost (proptest), warm start,
+//! health states on a stopped V/F or dither.
+
+mod common;
+
+use common::*;
+use gyro_sim::{Scenario, Simulator};
+use proptest::prelude::*;
+use rlg_estimator::{
+    AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings, Reason, State, WarmStart,
+};
+
+fn cfg() -> EstimatorConfig {
+    let mut s = EstimatorSettings::with_defaults(2000.0, 412.0, 1.5, 1.2);
+    s.converge_s = 0.3;
+    EstimatorConfig::new(s).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// Whatever the input (garbage, gaps, spans, restarts), the stripped
+    /// increments sum to the RLG pulses minus the reconstructed dither:
+    /// `sum dtheta = sum rlg - R_k` (ICD §7: no pulse lost).
+    #[test]
+    fn no_pulse_is_lost(
+        steps in proptest::collection::vec((-400i32..400, -400i32..400, 1u32..4, 0u32..3, 0u8..200), 200..3000),
+    ) {
+        let mut sut = AxisEstimator::new(cfg());
+        let mut seq = 0u64;
+        let (mut sum_d, mut sum_rlg) = (0.0f64, 0.0f64);
+        let mut r_before_restart = 0.0;
+        for (rlg, vf, span, missing, ev) in steps {
+            let missing = if ev < 5 { missing } else { 0 };
+            let span = if ev > 190 { span } else { 1 };
+            if ev == 100 {
+                r_before_restart += sut.reconstruction_counts();
+                sut.restart(None);
+            }
+            seq += u64::from(missing) + u64::from(span);
+            let o = sut.update(AxisInput { seq, span, missing, rlg, vf });
+            prop_assert!(o.dtheta_counts.is_finite());
+            sum_d += o.dtheta_counts;
+            sum_rlg += f64::from(rlg);
+        }
+        let r = r_before_restart + sut.reconstruction_counts();
+        prop_assert!((sum_d - (sum_rlg - r)).abs() < 1e-6 * sum_rlg.abs().max(1e3));
+    }
+}
+
+fn static_sim(duration: f64) -> gyro_sim::SimConfig {
+    let mut c = Scenario::Static.config(2);
+    c.duration_s = duration;
+    c
+}
+
+#[test]
+fn warm_start_is_valid_again_within_one_window() {
+    let sim = static_sim(20.0);
+    let ec = est_config(&sim, 0);
+    let n = ec.n_window as u64;
+    let mut cold = AxisEstimator::new(ec.clone());
+    let mut warm: Option<AxisEstimator> = None;
+    let mut restart_seq = 0;
+    let mut valid_after = None;
+    for (s, _) in Simulator::new(&sim).unwrap() {
+        let o = cold.update(input(&s, 0));
+        if s.seq == 20_000 {
+            assert!(o.valid, "cold estimator converged by 10 s");
+            let mut w = AxisEstimator::new(ec.clone());
+            w.restart(Some(WarmStart {
+                k_gain: o.k_gain,
+                bias_counts: o.bias_counts,
+                freq_hz: o.freq_hz,
+                phase_rad: o.phase_rad,
+            }));
+            warm = Some(w);
+            restart_seq = s.seq;
+            continue;
+        }
+        if let Some(w) = warm.as_mut() {
+            let ow = w.update(input(&s, 0));
+            if ow.valid && valid_after.is_none() {
+                valid_after = Some(s.seq - restart_seq);
+            }
+        }
+    }
+    let after = valid_after.expect("warm-started estimator becomes valid");
+    assert!(after <= n + 1, "valid after {after} samples, window {n}");
+}
+
+#[test]
+fn stopped_vf_degrades_the_axis_and_says_why() {
+    let mut sim = static_sim(12.0);
+    sim.axes[0].vf_stop_s = Some(8.0);
+    let mut e = AxisEstimator::new(est_config(&sim, 0));
+    let mut seen = None;
+    for (s, t) in Simulator::new(&sim).unwrap() {
+        let o = e.update(input(&s, 0));
+        if t.t_s > 5.0 && t.t_s < 8.0 {
+            assert!(o.valid);
+        }
+        if t.t_s > 9.0 {
+            assert!(!o.valid);
+            assert_eq!(o.state, State::Degraded);
+            seen = Some(o.reason);
+        }
+    }
+    assert_eq!(seen, Some(Reason::VfLost));
+}
+
+#[test]
+fn stopped_dither_is_reported_as_dither_lost() {
+    let mut sim = static_sim(12.0);
+    sim.axes[1].dither_stop_s = Some(8.0);
+    let mut e = AxisEstimator::new(est_config(&sim, 1));
+    let mut last = None;
+    for (s, t) in Simulator::new(&sim).unwrap() {
+        let o = e.update(input(&s, 1));
+        if t.t_s > 9.0 {
+            assert!(!o.valid);
+            last = Some(o.reason);
+        }
+    }
+    assert_eq!(last, Some(Reason::DitherLost));
+}
