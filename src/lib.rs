@@ -8,5 +8,6 @@
 //! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator.
 
 pub mod config;
+pub mod run;
 pub mod sim;
 pub mod strip;

@@ -83,6 +83,26 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
     },
+    /// Run the estimator live on the built-in simulated gyro (paced at the
+    /// INS rate), printing one status line per second: sample count, valid
+    /// axes, and per axis K, V/F bias (counts/sample), tracked dither
+    /// frequency and the integrated stripped angle.
+    ///
+    /// Example: rlgd run --duration 30
+    Run {
+        /// Configuration; default: the embedded one matching the simulated gyro.
+        #[arg(long, value_name = "FILE.toml")]
+        config: Option<PathBuf>,
+        /// Stop after this many seconds (default: run until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
+        /// As fast as possible instead of at the INS rate.
+        #[arg(long)]
+        unpaced: bool,
+        /// Seed of the simulated gyro.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+    },
     /// Validate a configuration and print the effective settings, defaults
     /// filled in.
     CheckConfig {
@@ -173,6 +193,31 @@ fn run(cli: Cli) -> Result<()> {
                     f.config.display()
                 );
             }
+        }
+        Cmd::Run {
+            config,
+            duration,
+            unpaced,
+            seed,
+        } => {
+            if let Some(d) = duration {
+                anyhow::ensure!(
+                    d.is_finite() && d > 0.0,
+                    "--duration: must be a finite number > 0, got {d}"
+                );
+            }
+            let cfg = match &config {
+                Some(p) => Config::load(p)?,
+                None => Config::embedded_default(),
+            };
+            rlgd::run::run(
+                &cfg,
+                &rlgd::run::RunOptions {
+                    duration_s: duration,
+                    unpaced,
+                    seed,
+                },
+            )?;
         }
         Cmd::CheckConfig { file } => {
             let cfg = match &file {
