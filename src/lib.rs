@@ -7,6 +7,9 @@
 //!   recording, the same per-sample step as the daemon;
 //! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator.
 
+// Textbook index loops over the three axes read closer to the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod config;
 pub mod run;
 pub mod sim;

@@ -51,7 +51,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         for a in 0..3 {
             angle[a] += row.dtheta_rad[a];
         }
-        if (k as u64 + 1) % per_line == 0 {
+        if (k as u64 + 1).is_multiple_of(per_line) {
             let valid: String = ["x", "y", "z"]
                 .iter()
                 .enumerate()

@@ -7,7 +7,8 @@ use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use gyro_sim::{nominal_config_toml, Scenario, SimConfig, Simulator, Truth};
+pub use gyro_sim::Scenario;
+use gyro_sim::{nominal_config_toml, SimConfig, Simulator, Truth};
 use rlg_wire::{CandumpWriter, FrameLayout, RawCsvWriter};
 
 /// Options of `rlgd sim`.
@@ -55,15 +56,18 @@ pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
 fn truth_row(buf: &mut String, t: &Truth) {
     buf.clear();
     let _ = write!(buf, "{},{}", t.seq, t.t_s);
-    for v in t
-        .case_angle_rad
-        .iter()
-        .chain(&t.k)
-        .chain(&t.vf_bias_counts)
-        .chain(&t.dither_hz)
-        .chain(&t.phase_lag_rad)
+    // angles exact (shortest round trip, exponent form keeps them short);
+    // the slowly varying parameters to 10 significant digits
+    for v in &t.case_angle_rad {
+        let _ = write!(buf, ",{v:e}");
+    }
+    for v in
+        t.k.iter()
+            .chain(&t.vf_bias_counts)
+            .chain(&t.dither_hz)
+            .chain(&t.phase_lag_rad)
     {
-        let _ = write!(buf, ",{v}");
+        let _ = write!(buf, ",{v:.9e}");
     }
     buf.push('\n');
 }
@@ -136,7 +140,7 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
         }
         n += 1;
         if let Some(b) = &bar {
-            if n % 65_536 == 0 {
+            if n.is_multiple_of(65_536) {
                 b.set_position(s.seq);
             }
         }

@@ -5,6 +5,8 @@
 //! * `bad_*`: malformed input and configs give one line naming file, line
 //!   and key, and a non-zero exit.
 
+#![allow(clippy::needless_range_loop)]
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 

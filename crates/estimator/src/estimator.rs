@@ -188,6 +188,7 @@ pub struct AxisEstimator {
     p_re: f64,
     p_im: f64,
     q: f64,
+    g_every: u32,
     g2: (f64, f64),
     g: (f64, f64),
     lam_k: f64,
@@ -234,6 +235,9 @@ pub struct AxisEstimator {
     amp: (f64, f64),
 }
 
+/// Samples between refreshes of `K` and the phase taps.
+const GAIN_EVERY: u32 = 4;
+
 #[inline]
 fn cmul_conj(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
     (a.0 * b.0 + a.1 * b.1, a.1 * b.0 - a.0 * b.1)
@@ -256,6 +260,7 @@ impl AxisEstimator {
             p_re: 0.0,
             p_im: 0.0,
             q: 0.0,
+            g_every: 0,
             g2: (0.0, 0.0),
             g: (0.0, 0.0),
             lam_k: (-cfg.dt_s / s.gain_tau_s).exp(),
@@ -634,12 +639,19 @@ impl AxisEstimator {
                     }
                     self.prev_c = Some(cv);
                 }
-                if self.q > 0.0 {
+                self.g_every = self.g_every.wrapping_add(1);
+                // K and the taps change over seconds: refreshing them every
+                // GAIN_EVERY samples keeps three divisions and a square root
+                // off most samples (R stays exact: it uses whatever K is current)
+                if self.q > 0.0
+                    && (self.g_every.is_multiple_of(GAIN_EVERY) || self.g2 == (0.0, 0.0))
+                {
                     // G1 = P/Q (|c_vf|^2-weighted EMA of the complex gain);
                     // G = 2 G1 - EMA(G1): zero lag for a gain that drifts
                     // linearly (temperature), same noise horizon
-                    let g1 = (self.p_re / self.q, self.p_im / self.q);
-                    let a = 1.0 - lam;
+                    let iq = 1.0 / self.q;
+                    let g1 = (self.p_re * iq, self.p_im * iq);
+                    let a = 1.0 - lam.powi(GAIN_EVERY as i32);
                     if self.g2.0 == 0.0 && self.g2.1 == 0.0 {
                         self.g2 = g1;
                     }
@@ -693,7 +705,16 @@ impl AxisEstimator {
 
     fn phase(&self) -> f64 {
         if self.q > 0.0 {
-            self.g.1.atan2(self.g.0)
+            let (x, y) = self.g;
+            // the lag is a few degrees: atan(t) = t - t^3/3 + t^5/5 - t^7/7
+            // (error < t^9/9 ~ 1e-10 rad for |t| < 0.1), libm only beyond
+            let t = if x > 0.0 { y / x } else { f64::INFINITY };
+            if t.abs() < 0.1 {
+                let t2 = t * t;
+                t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0)))
+            } else {
+                y.atan2(x)
+            }
         } else {
             self.warm.map(|w| w.phase_rad).unwrap_or(0.0)
         }
@@ -714,8 +735,8 @@ impl AxisEstimator {
         let (cw, sw) = self.osc.cs();
         let (dr, di) = (1.0 - cw, sw);
         let (nr, ni) = (g.0 - k, g.1);
-        let den = dr * dr + di * di;
-        let (wr, wi) = ((nr * dr + ni * di) / den, (ni * dr - nr * di) / den);
+        let iden = 1.0 / (dr * dr + di * di);
+        let (wr, wi) = ((nr * dr + ni * di) * iden, (ni * dr - nr * di) * iden);
         let v = -wi / sw;
         self.tap_v = v;
         self.tap_u = wr - v * cw;

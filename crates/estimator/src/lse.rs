@@ -19,9 +19,14 @@
 //!
 //! Invariant: `M`, `r` equal the sums over the rows in the window, up to
 //! rounding; the rectangular window recomputes them from its ring buffer every
-//! `n` rows, so rounding drift stays bounded (amortised O(1)).
+//! `4 n` rows, so rounding drift stays bounded (amortised O(1)).
 
 use crate::config::WindowKind;
+
+/// The rectangular window's sums are recomputed from the ring every
+/// `REFRESH_WINDOWS * n` rows (amortised O(1); the drift between refreshes
+/// stays below 1e-9 relative, `tests/oracle.rs`).
+pub const REFRESH_WINDOWS: usize = 4;
 
 /// Number of right-hand sides: V/F and RLG.
 pub const CHANNELS: usize = 2;
@@ -168,12 +173,10 @@ impl<const P: usize> SlidingFit<P> {
     fn advance(&mut self, periods: u64) {
         if P == 4 {
             let d = periods as f64 * self.inv_n;
-            // M <- T M T^T with T = I - d e3 e2^T; r <- T r
-            for j in 0..P {
+            // M <- T M T^T with T = I - d e3 e2^T; r <- T r (lower triangle)
+            self.m[3][3] += d * (d * self.m[2][2] - 2.0 * self.m[3][2]);
+            for j in 0..3 {
                 self.m[3][j] -= d * self.m[2][j];
-            }
-            for j in 0..P {
-                self.m[j][3] -= d * self.m[j][2];
             }
             for c in 0..CHANNELS {
                 self.r[c][3] -= d * self.r[c][2];
@@ -203,11 +206,12 @@ impl<const P: usize> SlidingFit<P> {
         self.now += periods;
     }
 
-    #[inline]
+    #[inline(always)]
     fn accumulate(&mut self, h: &[f64; P], z: &[f64; CHANNELS], sign: f64) {
+        // lower triangle only (M is symmetric)
         for i in 0..P {
             let hi = sign * h[i];
-            for j in 0..P {
+            for j in 0..=i {
                 self.m[i][j] += hi * h[j];
             }
             for c in 0..CHANNELS {
@@ -223,6 +227,7 @@ impl<const P: usize> SlidingFit<P> {
     /// Advances to period `end` (the new row's last period, `> now`), removes
     /// the oldest row if the rectangular window is full and adds `row`.
     /// Returns the removed row, if any.
+    #[inline]
     pub fn push(&mut self, row: Row<P>) -> Option<Row<P>> {
         let periods = row.end.saturating_sub(self.now).max(1);
         self.advance(periods);
@@ -244,7 +249,7 @@ impl<const P: usize> SlidingFit<P> {
         self.accumulate(&h, &row.z, 1.0);
         if self.kind == WindowKind::Rectangular {
             self.since_refresh += 1;
-            if self.since_refresh >= self.n {
+            if self.since_refresh >= REFRESH_WINDOWS * self.n {
                 self.refresh();
             }
         }
@@ -270,31 +275,34 @@ impl<const P: usize> SlidingFit<P> {
     }
 
     /// Solves `M x_c = r_c` for both channels (Cholesky, `M = L L^T`).
+    #[inline]
     pub fn solve(&self) -> Result<Solution<P>, SolveError> {
         if self.len < P + 1 {
             return Err(SolveError::TooFewRows);
         }
-        // M = L L^T; `inv` holds 1 / L_ii so that the solves only multiply
+        // M = L D L^T (unit L, no square roots: the pivot chain is one
+        // reciprocal per column); `inv` holds 1 / D_ii
         let mut l = [[0.0f64; P]; P];
+        let mut d = [0.0f64; P];
         let mut inv = [0.0f64; P];
         for i in 0..P {
-            for j in 0..=i {
+            for j in 0..i {
                 let mut s = self.m[i][j];
                 for k in 0..j {
-                    s -= l[i][k] * l[j][k];
+                    s -= l[i][k] * l[j][k] * d[k];
                 }
-                if i == j {
-                    // relative pivot test: guards against a singular window
-                    if s.is_nan() || s <= 1e-12 * self.m[i][i].abs().max(1e-300) {
-                        return Err(SolveError::IllConditioned);
-                    }
-                    let d = s.sqrt();
-                    l[i][i] = d;
-                    inv[i] = 1.0 / d;
-                } else {
-                    l[i][j] = s * inv[j];
-                }
+                l[i][j] = s * inv[j];
             }
+            let mut s = self.m[i][i];
+            for k in 0..i {
+                s -= l[i][k] * l[i][k] * d[k];
+            }
+            // relative pivot test: guards against a singular window
+            if s.is_nan() || s <= 1e-12 * self.m[i][i].abs().max(1e-300) {
+                return Err(SolveError::IllConditioned);
+            }
+            d[i] = s;
+            inv[i] = 1.0 / s;
         }
         let mut x = [[0.0f64; P]; CHANNELS];
         for c in 0..CHANNELS {
@@ -304,14 +312,14 @@ impl<const P: usize> SlidingFit<P> {
                 for k in 0..i {
                     s -= l[i][k] * y[k];
                 }
-                y[i] = s * inv[i];
+                y[i] = s;
             }
             for i in (0..P).rev() {
-                let mut s = y[i];
+                let mut s = y[i] * inv[i];
                 for k in i + 1..P {
                     s -= l[k][i] * x[c][k];
                 }
-                x[c][i] = s * inv[i];
+                x[c][i] = s;
             }
         }
         // RSS = z^T z - x^T r (x solves M x = r)

@@ -42,12 +42,14 @@ impl Osc {
     }
 
     /// Sets the advance per period. Small changes rotate `(cw, sw)` to first
-    /// order (no trig per sample); an exact resync happens every 256 steps.
+    /// order and renormalise (no trig per sample); every 256th change
+    /// recomputes them exactly, so the first-order error cannot accumulate.
     #[inline]
     pub fn set_omega(&mut self, omega: f64) {
         let e = omega - self.omega;
         self.omega = omega;
-        if e.abs() < 1e-4 {
+        self.steps = self.steps.wrapping_add(1);
+        if e.abs() < 1e-4 && !self.steps.is_multiple_of(256) {
             let (c, s) = (self.cw - e * self.sw, self.sw + e * self.cw);
             let g = 1.5 - 0.5 * (c * c + s * s);
             self.cw = c * g;
@@ -66,11 +68,6 @@ impl Osc {
         let g = 1.5 - 0.5 * (re * re + im * im);
         self.re = re * g;
         self.im = im * g;
-        self.steps = self.steps.wrapping_add(1);
-        if self.steps.is_multiple_of(256) {
-            self.cw = self.omega.cos();
-            self.sw = self.omega.sin();
-        }
     }
 
     /// Advances `n` periods (exact rotation for long skips).

@@ -145,7 +145,7 @@ fn steps(axis: usize) -> Vec<Step> {
             out.push(Step::WarmRestart);
             warm = true;
         }
-        if s.seq % 97 == 0 {
+        if s.seq.is_multiple_of(97) {
             let span = 2 + (merges % 3) as u32;
             let mut m = 1;
             while m < span && i < raw.len() && raw[i].missing == 0 {

@@ -25,13 +25,12 @@ pub struct AxisErr {
 /// The estimator configuration a user of this simulated gyro would write.
 pub fn settings(cfg: &SimConfig, axis: usize) -> EstimatorSettings {
     let a = &cfg.axes[axis];
-    let mut s = EstimatorSettings::with_defaults(
+    EstimatorSettings::with_defaults(
         cfg.rate_hz,
         a.nominal_dither_hz,
         a.rlg_pulse_arcsec,
         a.vf_pulse_arcsec,
-    );
-    s
+    )
 }
 
 pub fn est_config(cfg: &SimConfig, axis: usize) -> EstimatorConfig {
