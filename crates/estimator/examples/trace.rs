@@ -7,7 +7,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let scen = Scenario::from_name(args.get(1).map(String::as_str).unwrap_or("paper"))?;
     let a: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(0);
-    let mut cfg = scen.config(7);
+    let mut cfg = scen.config(
+        std::env::var("SEED")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(7),
+    );
     cfg.duration_s = args.get(3).map(|s| s.parse()).transpose()?.unwrap_or(10.0);
     if let Some(d) = std::env::var("DROP").ok().and_then(|v| v.parse().ok()) {
         cfg.faults.drop_fraction = d;
@@ -29,6 +34,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         s.phase_compensation = false;
     }
     let mut e = AxisEstimator::new(EstimatorConfig::new(s)?);
+    if std::env::var("WARM").is_ok() {
+        let t0 = Simulator::new(&cfg)?
+            .next()
+            .map(|x| x.1)
+            .unwrap_or_default();
+        e.restart(Some(rlg_estimator::WarmStart {
+            k_gain: t0.k[a],
+            bias_counts: t0.vf_bias_counts[a],
+            freq_hz: t0.dither_hz[a],
+            phase_rad: t0.phase_lag_rad[a],
+        }));
+    }
     let w = ax.rlg_pulse_arcsec * std::f64::consts::PI / 648000.0;
     let (mut sum, mut bsum_est, mut bsum_true) = (0.0, 0.0, 0.0);
     let every = (cfg.rate_hz / 4.0) as u64;

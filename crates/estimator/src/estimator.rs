@@ -195,6 +195,8 @@ pub struct AxisEstimator {
     // frequency loop
     prev_c: Option<(f64, f64)>,
     mu_f: f64,
+    nu_f: f64,
+    rho_f: f64,
     omega_lo: f64,
     omega_hi: f64,
     ef_smooth: f64,
@@ -266,6 +268,11 @@ impl AxisEstimator {
             lam_k: (-cfg.dt_s / s.gain_tau_s).exp(),
             prev_c: None,
             mu_f: 1.0 / (s.freq_tau_s * s.rate_hz),
+            nu_f: {
+                let wn = 1.0 / (2.0 * 0.7 * s.freq_tau_s);
+                wn * wn / (s.rate_hz * s.rate_hz)
+            },
+            rho_f: 0.0,
             omega_lo: cfg.omega0 * (1.0 - s.max_freq_offset_hz / s.dither_hz),
             omega_hi: cfg.omega0 * (1.0 + s.max_freq_offset_hz / s.dither_hz),
             ef_smooth: 0.0,
@@ -328,6 +335,7 @@ impl AxisEstimator {
         self.g2 = (0.0, 0.0);
         self.g = (0.0, 0.0);
         self.prev_c = None;
+        self.rho_f = 0.0;
         self.ef_smooth = 0.0;
         self.theta = 0.0;
         self.d_last = 0.0;
@@ -523,7 +531,7 @@ impl AxisEstimator {
             self.last = f;
             self.bias_now = f.x[VF][2];
         }
-        if let Some(f) = bias_sol {
+        if let (Some(f), true) = (bias_sol, full) {
             self.bias_now = f.x[VF][2];
         }
 
@@ -631,8 +639,12 @@ impl AxisEstimator {
                         } else {
                             r.1.atan2(r.0)
                         } / periods;
-                        let w =
-                            (self.osc.omega() + self.mu_f * e).clamp(self.omega_lo, self.omega_hi);
+                        // type-2 loop (PI on the frequency error): a drift of
+                        // the dither frequency is followed without lag;
+                        // 2 zeta w_n = 1/freq_tau_s, zeta = 0.7
+                        self.rho_f += self.nu_f * e * periods;
+                        let w = (self.osc.omega() + self.mu_f * e + self.rho_f * periods)
+                            .clamp(self.omega_lo, self.omega_hi);
                         self.osc.set_omega(w);
                         let a = 1.0 / (0.05 * self.cfg.settings.rate_hz);
                         self.ef_smooth += a * (e - self.ef_smooth);
@@ -896,6 +908,25 @@ impl AxisEstimator {
                 self.fit.copy_from(rf, self.cfg.settings.window);
                 self.osc = osc;
                 self.prev_c = None;
+            }
+            // the same zero-lag smoothing as live, in sample order, so that
+            // the leakage of the warm-up's bias estimates is attenuated as
+            // much as afterwards (its junction terms stay in the angle); the
+            // live smoother continues from this state
+            let a = self.bsm_alpha;
+            let mut st: Option<(f64, f64)> = None;
+            for e in self.wbuf.iter_mut() {
+                let m = e.span.max(1) as f64;
+                let b = e.bias / m;
+                let (e1, e2) = st.unwrap_or((b, b));
+                let e1 = e1 + a * (b - e1);
+                let e2 = e2 + a * (e1 - e2);
+                st = Some((e1, e2));
+                e.bias = (2.0 * e1 - e2) * m;
+            }
+            if let Some(st) = st {
+                self.bsm = st;
+                self.bsm_init = true;
             }
         }
         // Theta in order, its mean, the segment constants: the virtual

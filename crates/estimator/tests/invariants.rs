@@ -55,38 +55,55 @@ fn static_sim(duration: f64) -> gyro_sim::SimConfig {
 }
 
 #[test]
-fn warm_start_is_valid_again_within_one_window() {
+fn warm_start_is_valid_again_within_one_window_and_accurate() {
     let sim = static_sim(20.0);
     let ec = est_config(&sim, 0);
     let n = ec.n_window as u64;
+    let w = sim.axes[0].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0;
     let mut cold = AxisEstimator::new(ec.clone());
     let mut warm: Option<AxisEstimator> = None;
     let mut restart_seq = 0;
     let mut valid_after = None;
-    for (s, _) in Simulator::new(&sim).unwrap() {
+    // integrated angle: the cold estimator's output until the restart, the
+    // warm one's after (a restarted worker taking over)
+    let mut sum = 0.0f64;
+    let mut worst = 0.0f64;
+    for (s, t) in Simulator::new(&sim).unwrap() {
         let o = cold.update(input(&s, 0));
         if s.seq == 20_000 {
             assert!(o.valid, "cold estimator converged by 10 s");
-            let mut w = AxisEstimator::new(ec.clone());
-            w.restart(Some(WarmStart {
+            let mut e = AxisEstimator::new(ec.clone());
+            e.restart(Some(WarmStart {
                 k_gain: o.k_gain,
                 bias_counts: o.bias_counts,
                 freq_hz: o.freq_hz,
                 phase_rad: o.phase_rad,
             }));
-            warm = Some(w);
+            warm = Some(e);
             restart_seq = s.seq;
+            sum += o.dtheta_counts;
             continue;
         }
-        if let Some(w) = warm.as_mut() {
-            let ow = w.update(input(&s, 0));
-            if ow.valid && valid_after.is_none() {
-                valid_after = Some(s.seq - restart_seq);
+        match warm.as_mut() {
+            None => sum += o.dtheta_counts,
+            Some(e) => {
+                let ow = e.update(input(&s, 0));
+                sum += ow.dtheta_counts;
+                if ow.valid && valid_after.is_none() {
+                    valid_after = Some(s.seq - restart_seq);
+                }
+                if ow.valid {
+                    worst = worst.max((sum - t.case_angle_rad[0] / w).abs());
+                }
             }
         }
     }
     let after = valid_after.expect("warm-started estimator becomes valid");
     assert!(after <= n + 1, "valid after {after} samples, window {n}");
+    assert!(
+        worst < 3.0,
+        "integrated angle across the warm restart: {worst} pulses"
+    );
 }
 
 #[test]
