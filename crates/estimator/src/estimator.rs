@@ -865,66 +865,41 @@ impl AxisEstimator {
         let n = self.cfg.n_window;
         let (cw, _) = self.osc.cs();
         if self.warm.is_none() {
-            // replay at the acquired frequency: left-edge bias for the first
-            // window's rows, causal bias for the rest
+            // replay at the acquired frequency: left-edge bias for
+            // the first window's rows, causal bias for the rest
             let omega = self.osc.omega();
             let mut osc = Osc::new(omega);
-            let rf = &mut self.replay_fit;
-            rf.reset(self.start_period);
-            self.wfit_idx.clear();
-            let mut period = self.start_period;
-            let mut assigned = 0usize;
-            let mut db = 0.0;
-            for i in 0..self.wbuf.len() {
-                let e = self.wbuf[i];
-                period += e.missing as u64 + e.span as u64;
-                let row = Self::build_row(&mut osc, n, period, &e, e.rlg);
-                let in_fit = (e.span as usize) <= (n / 4).max(1);
-                if in_fit {
-                    rf.push(row);
-                    self.wfit_idx.push(i as u32);
-                }
-                let sol = if rf.is_full() { rf.solve().ok() } else { None };
-                if let Some(f) = sol {
-                    db = f.x[VF][2];
-                    if self.wfit_idx.len() >= n || !in_fit {
-                        self.wbuf[i].bias = f.bias_sum(VF, row.h[2], row.h[3]);
-                    }
-                    if assigned + 1 < n && self.wfit_idx.len() >= n {
-                        let j = self.wfit_idx[self.wfit_idx.len() - n] as usize;
-                        if let Some((tau, m)) = rf.oldest_tau_m() {
-                            self.wbuf[j].bias = f.bias_sum(VF, m, tau);
-                        }
-                        assigned += 1;
-                    }
-                } else if !in_fit {
-                    self.wbuf[i].bias = db * e.span as f64;
-                }
-            }
+            let (start, a) = (self.start_period, self.bsm_alpha);
+            let wbuf = &mut self.wbuf;
+            replay(
+                &mut self.replay_fit,
+                &mut osc,
+                wbuf,
+                &mut self.wfit_idx,
+                start,
+                n,
+                |e| [e.vf, e.rlg],
+                |e, f, m, tau, _| {
+                    e.bias = f.bias_sum(VF, m, tau);
+                },
+            );
             // continue live from the replayed window (same bias estimator on
             // both sides of the junction, no rows from before the frequency
             // was acquired), in the replay's phase reference
-            if rf.is_full() {
-                self.fit.copy_from(rf, self.cfg.settings.window);
+            if self.replay_fit.is_full() {
+                self.fit
+                    .copy_from(&self.replay_fit, self.cfg.settings.window);
                 self.osc = osc;
                 self.prev_c = None;
             }
-            // the same zero-lag smoothing as live, in sample order, so that
-            // the leakage of the warm-up's bias estimates is attenuated as
-            // much as afterwards (its junction terms stay in the angle); the
-            // live smoother continues from this state
-            let a = self.bsm_alpha;
-            let mut st: Option<(f64, f64)> = None;
-            for e in self.wbuf.iter_mut() {
-                let m = e.span.max(1) as f64;
-                let b = e.bias / m;
-                let (e1, e2) = st.unwrap_or((b, b));
-                let e1 = e1 + a * (b - e1);
-                let e2 = e2 + a * (e1 - e2);
-                st = Some((e1, e2));
-                e.bias = (2.0 * e1 - e2) * m;
-            }
-            if let Some(st) = st {
+            // the same zero-lag smoothing as live, in sample order; the live
+            // smoother continues from this state
+            if let Some(st) = dema_in_order(
+                self.wbuf
+                    .iter_mut()
+                    .map(|e| (e.span.max(1) as f64, &mut e.bias)),
+                a,
+            ) {
                 self.bsm = st;
                 self.bsm_init = true;
             }
@@ -1024,4 +999,73 @@ fn predict(d_prev: f64, d_last: f64, steps: u64, cw: f64) -> (f64, f64) {
         b = c;
     }
     (b, a)
+}
+
+/// Replays the warm-up buffer through `rf` (emptied first) at the oscillator
+/// `osc`, observations `z(entry)` on the two channels. `put(entry, fit, m,
+/// tau_sum, causal)` receives, once per entry, the solved window that
+/// estimates it: the window where it is the oldest row for the first window's
+/// rows (left edge), the window it ends otherwise (causal).
+#[allow(clippy::too_many_arguments)]
+fn replay(
+    rf: &mut Fit,
+    osc: &mut Osc,
+    wbuf: &mut [Entry],
+    idx: &mut Vec<u32>,
+    start: u64,
+    n: usize,
+    z: impl Fn(&Entry) -> [f64; 2],
+    mut put: impl FnMut(&mut Entry, &Fitted, f64, f64, bool),
+) {
+    rf.reset(start);
+    idx.clear();
+    let mut period = start;
+    let mut assigned = 0usize;
+    let mut last: Option<Fitted> = None;
+    for i in 0..wbuf.len() {
+        let e = wbuf[i];
+        period += e.missing as u64 + e.span as u64;
+        let zz = z(&e);
+        let mut row = AxisEstimator::build_row(osc, n, period, &e, zz[1]);
+        row.z = zz;
+        let in_fit = (e.span as usize) <= (n / 4).max(1);
+        if in_fit {
+            rf.push(row);
+            idx.push(i as u32);
+        }
+        let sol = if rf.is_full() { rf.solve().ok() } else { None };
+        if let Some(f) = sol {
+            last = Some(f);
+            if idx.len() >= n || !in_fit {
+                put(&mut wbuf[i], &f, row.h[2], row.h[3], true);
+            }
+            if assigned + 1 < n && idx.len() >= n {
+                let j = idx[idx.len() - n] as usize;
+                if let Some((tau, m)) = rf.oldest_tau_m() {
+                    put(&mut wbuf[j], &f, m, tau, false);
+                }
+                assigned += 1;
+            }
+        } else if let (false, Some(f)) = (in_fit, last) {
+            put(&mut wbuf[i], &f, e.span as f64, 0.0, true);
+        }
+    }
+}
+
+/// Zero-lag double exponential smoothing (`2 e1 - e2`) of per-period values
+/// `(m, &mut sum over m periods)` in order, in place; returns the final state.
+fn dema_in_order<'a>(
+    items: impl Iterator<Item = (f64, &'a mut f64)>,
+    a: f64,
+) -> Option<(f64, f64)> {
+    let mut st: Option<(f64, f64)> = None;
+    for (m, v) in items {
+        let b = *v / m;
+        let (e1, e2) = st.unwrap_or((b, b));
+        let e1 = e1 + a * (b - e1);
+        let e2 = e2 + a * (e1 - e2);
+        st = Some((e1, e2));
+        *v = (2.0 * e1 - e2) * m;
+    }
+    st
 }
