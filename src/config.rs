@@ -378,6 +378,31 @@ impl Config {
         })
     }
 
+    /// The same configuration at another sample rate (`--rate-hz`), re-validated.
+    pub fn with_rate_hz(&self, rate_hz: f64) -> Result<Self, ConfigError> {
+        let err = |key: &str, message: String| ConfigError {
+            file: self.source.clone(),
+            line: 0,
+            key: key.to_string(),
+            message: format!("{message} (with --rate-hz {rate_hz})"),
+        };
+        if !(rate_hz.is_finite() && (100.0..=100_000.0).contains(&rate_hz)) {
+            return Err(err(
+                "sampling.rate_hz",
+                "must lie in 100..=100000 Hz".into(),
+            ));
+        }
+        let mut c = self.clone();
+        c.rate_hz = rate_hz;
+        for (i, e) in c.estimators.iter_mut().enumerate() {
+            let mut s = e.settings.clone();
+            s.rate_hz = rate_hz;
+            *e = EstimatorConfig::new(s)
+                .map_err(|se| err(&format!("axis.{}.{}", AXES[i], se.key), se.reason))?;
+        }
+        Ok(c)
+    }
+
     /// Largest counter increment per sample period on any channel, counts:
     /// what the CAN assembler needs to flag counter ambiguities.
     pub fn max_counts_per_period(&self) -> u32 {

@@ -5,12 +5,13 @@
 //!   errors naming file, line and key;
 //! * [`strip`]: `rlgd strip` (ICD §5), the estimator (or a baseline) over a
 //!   recording, the same per-sample step as the daemon;
-//! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator.
+//! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator;
+//! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor.
 
 // Textbook index loops over the three axes read closer to the equations.
 #![allow(clippy::needless_range_loop)]
 
 pub mod config;
-pub mod run;
 pub mod sim;
+pub mod stages;
 pub mod strip;

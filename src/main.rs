@@ -83,25 +83,43 @@ enum Cmd {
         #[arg(long, short)]
         quiet: bool,
     },
-    /// Run the estimator live on the built-in simulated gyro (paced at the
-    /// INS rate), printing one status line per second: sample count, valid
-    /// axes, and per axis K, V/F bias (counts/sample), tracked dither
-    /// frequency and the integrated stripped angle.
+    /// Run the daemon: the supervisor starts the stages as processes over
+    /// iceoryx2 (driver -> estimator x, y, z -> fusion -> `rlg/rate`),
+    /// restarts a crashed one, stops them in order on Ctrl-C, and prints one
+    /// status line per second (samples, valid axes, latency, K and V/F bias
+    /// per axis).
+    ///
+    /// Without --config and --input: the built-in simulated gyro at 2 kHz.
     ///
     /// Example: rlgd run --duration 30
     Run {
-        /// Configuration; default: the embedded one matching the simulated gyro.
-        #[arg(long, value_name = "FILE.toml")]
-        config: Option<PathBuf>,
-        /// Stop after this many seconds (default: run until interrupted).
-        #[arg(long)]
-        duration: Option<f64>,
-        /// As fast as possible instead of at the INS rate.
-        #[arg(long)]
-        unpaced: bool,
-        /// Seed of the simulated gyro.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        common: StageArgs,
+        #[command(flatten)]
+        source: SourceArgs,
+        /// No status lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Stage: sample the counters and publish raw samples on `rlg/raw`.
+    Driver {
+        #[command(flatten)]
+        common: StageArgs,
+        #[command(flatten)]
+        source: SourceArgs,
+    },
+    /// Stage: one axis' estimator (`rlg/raw` -> `rlg/axis/<axis>`).
+    Estimator {
+        #[command(flatten)]
+        common: StageArgs,
+        /// The axis: x, y or z.
+        #[arg(long, value_parser = ["x", "y", "z"])]
+        axis: String,
+    },
+    /// Stage: align the axes and publish `rlg/rate` (ICD §7).
+    Fusion {
+        #[command(flatten)]
+        common: StageArgs,
     },
     /// Validate a configuration and print the effective settings, defaults
     /// filled in.
@@ -109,6 +127,96 @@ enum Cmd {
         /// Configuration file; without it, the embedded default.
         file: Option<PathBuf>,
     },
+}
+
+/// Arguments every stage takes.
+#[derive(Debug, Clone, clap::Args)]
+struct StageArgs {
+    /// Configuration file (ICD §2); default: the embedded one (simulated gyro).
+    #[arg(long, value_name = "FILE.toml")]
+    config: Option<PathBuf>,
+    /// Override sampling.rate_hz (the simulated gyro runs at this rate).
+    #[arg(long)]
+    rate_hz: Option<f64>,
+}
+
+impl StageArgs {
+    fn load(&self) -> Result<Config> {
+        let cfg = match &self.config {
+            Some(p) => Config::load(p)?,
+            None => Config::embedded_default(),
+        };
+        Ok(match self.rate_hz {
+            Some(r) => cfg.with_rate_hz(r)?,
+            None => cfg,
+        })
+    }
+}
+
+/// The driver's source.
+#[derive(Debug, Clone, clap::Args)]
+struct SourceArgs {
+    /// Replay this recording (raw CSV or candump) instead of the simulated gyro.
+    #[arg(long, value_name = "RAW")]
+    input: Option<PathBuf>,
+    /// Format of --input; default from the extension.
+    #[arg(long, value_enum)]
+    format: Option<InputFormat>,
+    /// Replay as fast as the pipeline takes it (never dropping) instead of at the recorded pace.
+    #[arg(long)]
+    fast: bool,
+    /// Seed of the simulated gyro.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Stop the simulated gyro after this many seconds.
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+impl SourceArgs {
+    fn source(&self) -> Result<rlgd::stages::driver::Source> {
+        if let Some(d) = self.duration {
+            anyhow::ensure!(
+                d.is_finite() && d > 0.0,
+                "--duration: must be a finite number > 0, got {d}"
+            );
+        }
+        Ok(match &self.input {
+            Some(p) => rlgd::stages::driver::Source::Replay {
+                input: p.clone(),
+                format: self.format,
+                fast: self.fast,
+            },
+            None => rlgd::stages::driver::Source::Sim {
+                seed: self.seed,
+                duration_s: self.duration,
+            },
+        })
+    }
+
+    /// As command-line arguments for the driver child.
+    fn to_args(&self) -> Vec<String> {
+        let mut a = vec!["--seed".to_string(), self.seed.to_string()];
+        if let Some(p) = &self.input {
+            a.push("--input".into());
+            a.push(p.display().to_string());
+        }
+        if let Some(f) = self.format {
+            a.push("--format".into());
+            a.push(match f {
+                InputFormat::Csv => "csv".into(),
+                InputFormat::Candump => "candump".into(),
+            });
+        }
+        if self.fast {
+            a.push("--fast".into());
+        }
+        if let Some(d) = self.duration {
+            a.push("--duration".into());
+            a.push(d.to_string());
+        }
+        a
+    }
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -195,29 +303,32 @@ fn run(cli: Cli) -> Result<()> {
             }
         }
         Cmd::Run {
-            config,
-            duration,
-            unpaced,
-            seed,
+            common,
+            source,
+            quiet,
         } => {
-            if let Some(d) = duration {
-                anyhow::ensure!(
-                    d.is_finite() && d > 0.0,
-                    "--duration: must be a finite number > 0, got {d}"
-                );
-            }
-            let cfg = match &config {
-                Some(p) => Config::load(p)?,
-                None => Config::embedded_default(),
+            let cfg = common.load()?;
+            source.source()?; // validate before starting anything
+            let o = rlgd::stages::supervisor::RunOptions {
+                config: common.config.clone(),
+                rate_hz: common.rate_hz,
+                driver_args: source.to_args(),
+                quiet,
             };
-            rlgd::run::run(
-                &cfg,
-                &rlgd::run::RunOptions {
-                    duration_s: duration,
-                    unpaced,
-                    seed,
-                },
-            )?;
+            rlgd::stages::supervisor::run(&cfg, &o)?;
+        }
+        Cmd::Driver { common, source } => {
+            let cfg = common.load()?;
+            rlgd::stages::driver::run(&cfg, &source.source()?)?;
+        }
+        Cmd::Estimator { common, axis } => {
+            let cfg = common.load()?;
+            let a = ["x", "y", "z"].iter().position(|n| *n == axis).unwrap_or(0);
+            rlgd::stages::worker::run(&cfg, a)?;
+        }
+        Cmd::Fusion { common } => {
+            let cfg = common.load()?;
+            rlgd::stages::fusion::run(&cfg)?;
         }
         Cmd::CheckConfig { file } => {
             let cfg = match &file {

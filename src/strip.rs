@@ -171,7 +171,8 @@ pub struct StripOptions {
     pub progress: bool,
 }
 
-fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
+/// Opens the recording of `o` (format from the extension or `o.format`).
+pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
     let format = match o.format.or_else(|| InputFormat::from_path(&o.input)) {
         Some(f) => f,
         None => bail!(

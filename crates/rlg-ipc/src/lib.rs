@@ -1,0 +1,449 @@
+//! rlgd over iceoryx2: the navigation output of ICD §7 ([`StrippedRate`] on
+//! `rlg/rate`) and the internal stage messages ([`RawMsg`] on `rlg/raw`,
+//! [`AxisMsg`] on `rlg/axis/{x,y,z}`), each publish-subscribe service paired
+//! with an event service of the same name so that every stage sleeps in a
+//! WaitSet.
+//!
+//! [`Outbox`] = publisher + notifier; [`Inbox`] = subscriber + listener; both
+//! open the service with the one set of QoS settings in [`Qos`], so that any
+//! stage may create it and all of them agree.
+//!
+//! Navigation processes use `rlg-client`, which only *opens* `rlg/rate`
+//! (ICD §7); [`Inbox::open`] opens or creates and is for rlgd's own stages.
+//!
+//! ```no_run
+//! use rlg_ipc::{node, Outbox, StrippedRate, RATE_SERVICE, Qos};
+//! let node = node("rlgd-fusion")?;
+//! let rate = Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE)?;
+//! rate.send(StrippedRate::default())?; // publish, then notify
+//! # Ok::<(), rlg_ipc::IpcError>(())
+//! ```
+#![warn(missing_docs)]
+
+use std::fmt::Debug;
+
+use iceoryx2::prelude::*;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+
+/// ICD §7 navigation output: one message per INS sample on `rlg/rate`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("StrippedRate")]
+#[repr(C)]
+pub struct StrippedRate {
+    /// Sample index at the end of the interval.
+    pub seq: u64,
+    /// Latch time of that sample, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// Stripped angle increment since the previous message, rad.
+    pub dtheta_rad: [f64; 3],
+    /// `dtheta_rad` / interval length, rad/s.
+    pub rate_rad_s: [f64; 3],
+    /// Sample periods covered (1; more after lost samples).
+    pub span: u32,
+    /// Bit i: axis i converged and healthy.
+    pub valid: u16,
+    /// [`rate_flags`] bits.
+    pub flags: u16,
+}
+
+/// Bits of [`StrippedRate::flags`] (bit 0 from ICD §7, the rest rlgd's, see README).
+pub mod rate_flags {
+    /// An axis estimator (re)started.
+    pub const RESTARTED: u16 = 1 << 0;
+    /// An axis was stripped by fusion with frozen parameters (its worker was late or dead).
+    pub const STAND_IN: u16 = 1 << 1;
+    /// Pulses of earlier samples are missing (a CSV gap or a resync).
+    pub const GAP: u16 = 1 << 2;
+    /// A counter increment was ambiguous (CAN gap too long).
+    pub const AMBIGUOUS: u16 = 1 << 3;
+}
+
+/// A raw sample from the driver (internal, `rlg/raw`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdRaw")]
+#[repr(C)]
+pub struct RawMsg {
+    /// Unwrapped sample index.
+    pub seq: u64,
+    /// Latch time, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// Source time, s (recordings: their `t_s`).
+    pub t_s: f64,
+    /// Periods covered.
+    pub span: u32,
+    /// Periods missing before (pulses lost).
+    pub missing: u32,
+    /// RLG increments.
+    pub rlg: [i32; 3],
+    /// V/F increments.
+    pub vf: [i32; 3],
+    /// `rlg_wire::sample_flags`.
+    pub flags: u16,
+    /// Padding (zero).
+    pub pad: [u8; 6],
+}
+
+impl RawMsg {
+    /// From a source sample and its monotonic latch time.
+    pub fn from_sample(s: &rlg_wire::RawSample, t_ns: u64) -> Self {
+        Self {
+            seq: s.seq,
+            t_ns,
+            t_s: s.t_s,
+            span: s.span,
+            missing: s.missing,
+            rlg: s.rlg,
+            vf: s.vf,
+            flags: s.flags,
+            pad: [0; 6],
+        }
+    }
+
+    /// Back to a source sample.
+    pub fn sample(&self) -> rlg_wire::RawSample {
+        rlg_wire::RawSample {
+            seq: self.seq,
+            t_s: self.t_s,
+            span: self.span,
+            missing: self.missing,
+            rlg: self.rlg,
+            vf: self.vf,
+            flags: self.flags,
+        }
+    }
+}
+
+/// One axis' stripped sample and estimator state (internal, `rlg/axis/{x,y,z}`).
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdAxis")]
+#[repr(C)]
+pub struct AxisMsg {
+    /// Sample index.
+    pub seq: u64,
+    /// Latch time, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// Stripped increment, rad.
+    pub dtheta_rad: f64,
+    /// Gain K, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias, counts per period.
+    pub bias_counts: f64,
+    /// Tracked dither frequency, Hz.
+    pub freq_hz: f64,
+    /// V/F phase lag, rad.
+    pub phase_rad: f64,
+    /// V/F fit residual RMS, counts.
+    pub residual_counts: f64,
+    /// V/F dither amplitude, counts.
+    pub amp_vf_counts: f64,
+    /// RLG dither amplitude, counts.
+    pub amp_rlg_counts: f64,
+    /// Periods covered.
+    pub span: u32,
+    /// Axis 0, 1, 2.
+    pub axis: u8,
+    /// 0 warming, 1 converged, 2 degraded.
+    pub state: u8,
+    /// Reason code (`rlg_estimator::Reason` order).
+    pub reason: u8,
+    /// Converged and healthy.
+    pub valid: u8,
+    /// First sample after a (re)start.
+    pub restarted: u8,
+    /// Padding (zero).
+    pub pad: [u8; 7],
+}
+
+/// `rlg/raw`.
+pub const RAW_SERVICE: &str = "rlg/raw";
+/// `rlg/rate` (ICD §7).
+pub const RATE_SERVICE: &str = "rlg/rate";
+/// `rlg/axis/{x,y,z}`.
+pub const AXIS_SERVICES: [&str; 3] = ["rlg/axis/x", "rlg/axis/y", "rlg/axis/z"];
+
+/// Service settings (the same for every opener).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// Largest subscriber buffer (samples).
+    pub max_buffer: usize,
+    /// Subscribers admitted.
+    pub max_subscribers: usize,
+    /// Publishers admitted (2: a restarted stage may overlap its predecessor).
+    pub max_publishers: usize,
+    /// Nodes admitted.
+    pub max_nodes: usize,
+}
+
+impl Qos {
+    /// Internal services: 2 s of buffer at 2 kHz rides out VM freezes.
+    pub const INTERNAL: Qos = Qos {
+        max_buffer: 4096,
+        max_subscribers: 8,
+        max_publishers: 2,
+        max_nodes: 32,
+    };
+    /// `rlg/rate`: >= 8 subscribers with up to 256 samples each (ICD §7).
+    pub const RATE: Qos = Qos {
+        max_buffer: 256,
+        max_subscribers: 16,
+        max_publishers: 2,
+        max_nodes: 32,
+    };
+}
+
+/// Errors of the IPC layer (iceoryx2's, with the service named).
+#[derive(Debug, thiserror::Error)]
+pub enum IpcError {
+    /// Creating the node failed.
+    #[error("iceoryx2 node `{name}`: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+    /// Opening or creating a service or port failed.
+    #[error("iceoryx2 service `{service}`: {reason}")]
+    Service {
+        /// Service name.
+        service: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
+}
+
+fn svc_err(service: &str, e: impl Debug) -> IpcError {
+    IpcError::Service {
+        service: service.to_string(),
+        reason: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 config: default, with `global.prefix` from `RLGD_IOX2_PREFIX`
+/// if set (isolates parallel test runs).
+pub fn iox2_config() -> Result<iceoryx2::config::Config, IpcError> {
+    // iceoryx2 looks for ./config/iceoryx2.toml, ~/.config/iceoryx2/iceoryx2.toml
+    // and /etc/iceoryx2/iceoryx2.toml and warns in every process when none
+    // exists; the defaults are what rlgd wants then, without the warning
+    let home = std::env::var("HOME").unwrap_or_default();
+    let installed = [
+        "config/iceoryx2.toml".to_string(),
+        format!("{home}/.config/iceoryx2/iceoryx2.toml"),
+        "/etc/iceoryx2/iceoryx2.toml".to_string(),
+    ]
+    .iter()
+    .any(|p| std::path::Path::new(p).exists());
+    let mut c = if installed {
+        iceoryx2::config::Config::global_config().clone()
+    } else {
+        iceoryx2::config::Config::default()
+    };
+    if let Ok(p) = std::env::var("RLGD_IOX2_PREFIX") {
+        c.global.prefix =
+            iceoryx2::prelude::FileName::new(p.as_bytes()).map_err(|e| IpcError::Node {
+                name: "-".into(),
+                reason: format!("RLGD_IOX2_PREFIX `{p}` is not a valid iceoryx2 prefix: {e:?}"),
+            })?;
+    }
+    Ok(c)
+}
+
+/// A node named `name` with [`iox2_config`]; signals are left to the caller.
+pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
+    let err = |e: &dyn Debug| IpcError::Node {
+        name: name.to_string(),
+        reason: format!("{e:?}"),
+    };
+    let n = NodeName::new(name).map_err(|e| err(&e))?;
+    NodeBuilder::new()
+        .name(&n)
+        .config(&iox2_config()?)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| err(&e))
+}
+
+fn pubsub<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    service: &str,
+    q: Qos,
+) -> Result<PubSubFactory<ipc::Service, T, ()>, IpcError> {
+    let name = ServiceName::new(service).map_err(|e| svc_err(service, e))?;
+    node.service_builder(&name)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(q.max_buffer)
+        .history_size(0)
+        .max_subscribers(q.max_subscribers)
+        .max_publishers(q.max_publishers)
+        .max_nodes(q.max_nodes)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| svc_err(service, e))
+}
+
+fn event(
+    node: &Node<ipc::Service>,
+    service: &str,
+    q: Qos,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    let name = ServiceName::new(service).map_err(|e| svc_err(service, e))?;
+    node.service_builder(&name)
+        .event()
+        .max_notifiers(q.max_publishers + 2)
+        .max_listeners(q.max_subscribers + 2)
+        .max_nodes(q.max_nodes)
+        .open_or_create()
+        .map_err(|e| svc_err(service, e))
+}
+
+/// Publisher + notifier of one service. `send` never blocks (safe overflow).
+pub struct Outbox<T: Debug + ZeroCopySend + 'static> {
+    name: &'static str,
+    publisher: iceoryx2::port::publisher::Publisher<ipc::Service, T, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<ipc::Service>,
+    _svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
+    /// Opens (or creates) `service` for publishing.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+    ) -> Result<Self, IpcError> {
+        let svc = pubsub::<T>(node, service, q)?;
+        let publisher = svc
+            .publisher_builder()
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        let ev = event(node, service, q)?;
+        let notifier = ev
+            .notifier_builder()
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        Ok(Self {
+            name: service,
+            publisher,
+            notifier,
+            _svc: svc,
+        })
+    }
+
+    /// Publishes one message (zero-copy loan, no allocation); does not notify.
+    #[inline]
+    pub fn publish(&self, msg: T) -> Result<(), IpcError> {
+        let s = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| svc_err(self.name, e))?;
+        s.write_payload(msg)
+            .send()
+            .map_err(|e| svc_err(self.name, e))?;
+        Ok(())
+    }
+
+    /// Wakes the listeners (once per batch is enough).
+    #[inline]
+    pub fn notify(&self) -> Result<(), IpcError> {
+        self.notifier.notify().map_err(|e| svc_err(self.name, e))?;
+        Ok(())
+    }
+
+    /// Publishes and notifies.
+    #[inline]
+    pub fn send(&self, msg: T) -> Result<(), IpcError> {
+        self.publish(msg)?;
+        self.notify()
+    }
+}
+
+/// Subscriber + listener of one service.
+pub struct Inbox<T: Debug + ZeroCopySend + 'static> {
+    name: &'static str,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+    _svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    /// Opens (or creates) `service` for subscribing with a buffer of `buffer`
+    /// samples (at most the service's `max_buffer`; larger requests get that).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+        buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let svc = pubsub::<T>(node, service, q)?;
+        let subscriber = svc
+            .subscriber_builder()
+            .buffer_size(buffer.min(q.max_buffer))
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        let ev = event(node, service, q)?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        Ok(Self {
+            name: service,
+            subscriber,
+            listener,
+            _svc: svc,
+        })
+    }
+
+    /// The next message, if any (copied out of shared memory).
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(|e| svc_err(self.name, e))?
+            .map(|s| *s))
+    }
+
+    /// Consumes pending event notifications (a WaitSet callback must, or it spins).
+    #[inline]
+    pub fn consume_events(&self) {
+        let _ = self.listener.try_wait(|_| {});
+    }
+
+    /// Sleeps until an event arrives or `timeout` passes (consumes the events).
+    pub fn wait(&self, timeout: std::time::Duration) {
+        let _ = self.listener.timed_wait(|_| {}, timeout);
+    }
+
+    /// The listener, to attach to a WaitSet.
+    pub fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{align_of, offset_of, size_of};
+
+    #[test]
+    fn stripped_rate_layout_is_the_icd_one() {
+        assert_eq!(size_of::<StrippedRate>(), 72);
+        assert_eq!(align_of::<StrippedRate>(), 8);
+        assert_eq!(offset_of!(StrippedRate, seq), 0);
+        assert_eq!(offset_of!(StrippedRate, t_ns), 8);
+        assert_eq!(offset_of!(StrippedRate, dtheta_rad), 16);
+        assert_eq!(offset_of!(StrippedRate, rate_rad_s), 40);
+        assert_eq!(offset_of!(StrippedRate, span), 64);
+        assert_eq!(offset_of!(StrippedRate, valid), 68);
+        assert_eq!(offset_of!(StrippedRate, flags), 70);
+    }
+
+    #[test]
+    fn stripped_rate_type_name_is_explicit() {
+        use iceoryx2::prelude::ZeroCopySend;
+        assert_eq!(
+            unsafe { <StrippedRate as ZeroCopySend>::type_name() },
+            "StrippedRate"
+        );
+    }
+}

@@ -1,0 +1,166 @@
+//! `rlgd driver`: samples the counters and publishes every raw sample on
+//! `rlg/raw` (notifying its event service).
+//!
+//! Sources: the built-in simulated gyro (paced at the INS rate with absolute
+//! CLOCK_MONOTONIC deadlines), or a recording (raw CSV or candump) replayed at
+//! its recorded pace or as fast as the pipeline takes it. As fast as possible
+//! never drops: the driver keeps at most [`MAX_IN_FLIGHT`] samples ahead of
+//! what fusion has published on `rlg/rate` (credit-based flow control).
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use gyro_sim::{Scenario, Simulator};
+use rlg_ipc::{Inbox, Outbox, Qos, RawMsg, StrippedRate, RATE_SERVICE, RAW_SERVICE};
+use rlg_wire::RawSample;
+
+use super::{monotonic_ns, sleep_until_ns};
+use crate::config::Config;
+use crate::strip::InputFormat;
+
+/// Samples the fast replay may run ahead of `rlg/rate`.
+pub const MAX_IN_FLIGHT: u64 = 256;
+
+/// Where the samples come from.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// The built-in simulated gyro (`demo` preset at the config's rate).
+    Sim {
+        /// Seed.
+        seed: u64,
+        /// Stop after this long, s.
+        duration_s: Option<f64>,
+    },
+    /// A recording.
+    Replay {
+        /// The file.
+        input: PathBuf,
+        /// Format (`None`: from the extension).
+        format: Option<InputFormat>,
+        /// As fast as the pipeline takes it instead of at the recorded pace.
+        fast: bool,
+    },
+}
+
+fn sim_samples(cfg: &Config, seed: u64, duration_s: Option<f64>) -> Result<Simulator> {
+    let mut s = Scenario::Demo.config(seed);
+    let full = s.duration_s;
+    s.rate_hz = cfg.rate_hz;
+    if let Some(d) = duration_s {
+        s.duration_s = d;
+        s.drift_horizon_s = Some(full);
+    }
+    Simulator::new(&s).context("simulated gyro")
+}
+
+/// Runs the driver until the source ends or a signal arrives.
+pub fn run(cfg: &Config, source: &Source) -> Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
+    }
+    let node = rlg_ipc::node("rlgd-driver")?;
+    let out = Outbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
+    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    let mut n = 0u64;
+    match source {
+        Source::Sim { seed, duration_s } => {
+            let sim = sim_samples(cfg, *seed, *duration_s)?;
+            let t0 = monotonic_ns();
+            tracing::info!(
+                stage = "driver",
+                source = "sim",
+                rate_hz = cfg.rate_hz,
+                "running"
+            );
+            for (s, _) in sim {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                // sample k latches at t0 + (k+1) T
+                let t_ns = t0 + (s.seq + 1) * period_ns;
+                sleep_until_ns(t_ns);
+                out.send(RawMsg::from_sample(&s, t_ns))?;
+                n += 1;
+            }
+        }
+        Source::Replay {
+            input,
+            format,
+            fast,
+        } => {
+            let o = crate::strip::StripOptions {
+                input: input.clone(),
+                output: PathBuf::new(),
+                format: *format,
+                method: crate::strip::Method::Estimator,
+                diagnostics: false,
+                lenient: false,
+                progress: false,
+            };
+            let mut src = crate::strip::open_source(cfg, &o)?;
+            let rate = if *fast {
+                Some(Inbox::<StrippedRate>::open(
+                    &node,
+                    RATE_SERVICE,
+                    Qos::RATE,
+                    256,
+                )?)
+            } else {
+                None
+            };
+            let mut last_rate_seq = 0u64;
+            let mut first: Option<(f64, u64)> = None;
+            tracing::info!(stage = "driver", source = %input.display(), fast, "running");
+            let mut batch = 0;
+            while let Some(s) = src.next_sample() {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let s: RawSample = s?;
+                let t_ns = match (&rate, first) {
+                    (Some(r), _) => {
+                        // credit-based flow control: never more than MAX_IN_FLIGHT ahead
+                        loop {
+                            while let Some(m) = r.receive()? {
+                                last_rate_seq = last_rate_seq.max(m.seq);
+                            }
+                            if s.seq <= last_rate_seq + MAX_IN_FLIGHT
+                                || n < MAX_IN_FLIGHT
+                                || stop.load(Ordering::Relaxed)
+                            {
+                                break;
+                            }
+                            out.notify()?;
+                            r.wait(Duration::from_millis(20));
+                        }
+                        monotonic_ns()
+                    }
+                    (None, None) => {
+                        let now = monotonic_ns();
+                        first = Some((s.t_s, now));
+                        now
+                    }
+                    (None, Some((t_s0, t0))) => {
+                        let t = t0 + ((s.t_s - t_s0).max(0.0) * 1e9) as u64;
+                        sleep_until_ns(t);
+                        t
+                    }
+                };
+                out.publish(RawMsg::from_sample(&s, t_ns))?;
+                n += 1;
+                batch += 1;
+                if rate.is_none() || batch >= 64 {
+                    out.notify()?;
+                    batch = 0;
+                }
+            }
+            out.notify()?;
+        }
+    }
+    tracing::info!(stage = "driver", samples = n, "source ended");
+    Ok(())
+}

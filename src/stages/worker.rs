@@ -1,0 +1,116 @@
+//! `rlgd estimator --axis x|y|z`: one axis' estimator over iceoryx2. Waits
+//! in a WaitSet on `rlg/raw`, drains every pending sample, runs exactly the
+//! estimator of `rlgd strip`, publishes one [`AxisMsg`] per sample on
+//! `rlg/axis/<axis>` and notifies once per batch.
+
+use std::time::Duration;
+
+use anyhow::{Context, Result};
+use iceoryx2::prelude::*;
+use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, Reason, State};
+use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, AXIS_SERVICES, RAW_SERVICE};
+
+use crate::config::Config;
+
+fn reason_code(r: Reason) -> u8 {
+    match r {
+        Reason::Ok => 0,
+        Reason::WindowFilling => 1,
+        Reason::Settling => 2,
+        Reason::DitherLost => 3,
+        Reason::VfLost => 4,
+        Reason::GainOutOfRange => 5,
+        Reason::FrequencyAtLimit => 6,
+        Reason::IllConditioned => 7,
+        Reason::Gap => 8,
+    }
+}
+
+/// The message of one estimator output.
+pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
+    AxisMsg {
+        seq: raw.seq,
+        t_ns: raw.t_ns,
+        dtheta_rad: o.dtheta_rad,
+        k_gain: o.k_gain,
+        bias_counts: o.bias_counts,
+        freq_hz: o.freq_hz,
+        phase_rad: o.phase_rad,
+        residual_counts: o.residual_counts,
+        amp_vf_counts: o.amp_vf_counts,
+        amp_rlg_counts: o.amp_rlg_counts,
+        span: raw.span,
+        axis: axis as u8,
+        state: match o.state {
+            State::Warming => 0,
+            State::Converged => 1,
+            State::Degraded => 2,
+        },
+        reason: reason_code(o.reason),
+        valid: u8::from(o.valid && raw.flags & rlg_wire::sample_flags::COUNTER_AMBIGUITY == 0),
+        restarted: u8::from(o.restarted),
+        pad: [0; 7],
+    }
+}
+
+/// Runs the worker of `axis` until SIGINT/SIGTERM.
+pub fn run(cfg: &Config, axis: usize) -> Result<()> {
+    let name = ["x", "y", "z"][axis];
+    let node = rlg_ipc::node(&format!("rlgd-estimator-{name}"))?;
+    let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
+    let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;
+    let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .context("waitset")?;
+    let guard = waitset
+        .attach_notification(inbox.listener())
+        .context("attach")?;
+    let _tick = waitset
+        .attach_interval(Duration::from_millis(100))
+        .context("interval")?;
+    tracing::info!(stage = "estimator", axis = name, "running");
+    let mut failure = None;
+    let r = waitset.wait_and_process(|id| {
+        if id.has_event_from(&guard) {
+            inbox.consume_events();
+        }
+        // drain on events and on ticks alike (a lost wake-up costs at most 100 ms)
+        let mut any = false;
+        loop {
+            match inbox.receive() {
+                Ok(Some(raw)) => {
+                    let o = est.update(AxisInput {
+                        seq: raw.seq,
+                        span: raw.span,
+                        missing: raw.missing,
+                        rlg: raw.rlg[axis],
+                        vf: raw.vf[axis],
+                    });
+                    if let Err(e) = out.publish(axis_msg(axis, &raw, &o)) {
+                        failure = Some(e);
+                        return CallbackProgression::Stop;
+                    }
+                    any = true;
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
+        if any {
+            if let Err(e) = out.notify() {
+                failure = Some(e);
+                return CallbackProgression::Stop;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if let Some(e) = failure {
+        return Err(e.into());
+    }
+    tracing::info!(stage = "estimator", axis = name, result = ?r, "stopped");
+    Ok(())
+}

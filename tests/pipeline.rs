@@ -1,0 +1,208 @@
+//! The daemon end to end: `rlgd run` as real processes over real iceoryx2
+//! shared memory, checked by a subscriber in this test process.
+//!
+//! * `run_on_the_simulator_matches_truth`: one message per sample,
+//!   contiguous `seq`, valid bits after convergence, integrated angle within
+//!   the same bound as `rlgd strip` against the simulator's truth;
+//! * `replayed_recording_matches_rlgd_strip`: a recording replayed at its
+//!   recorded pace through the pipeline gives exactly what `rlgd strip`
+//!   gives, bit for bit.
+//!
+//! Each test uses its own iceoryx2 prefix; a watchdog aborts a hung run.
+
+#![allow(clippy::needless_range_loop)]
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use gyro_sim::{Scenario, Simulator};
+use rlg_ipc::{Inbox, Qos, StrippedRate, RATE_SERVICE};
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+struct Guard(Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn watchdog(limit: Duration) {
+    std::thread::spawn(move || {
+        std::thread::sleep(limit);
+        eprintln!("watchdog: test hung for {limit:?}, aborting");
+        std::process::abort();
+    });
+}
+
+fn prefix(tag: &str) -> String {
+    format!("rlgdt{}{tag}_", std::process::id())
+}
+
+/// Collects `rlg/rate` until `n` messages arrived or the child exited.
+fn collect(
+    inbox: &Inbox<StrippedRate>,
+    child: &mut Child,
+    n: usize,
+    limit: Duration,
+) -> Vec<StrippedRate> {
+    let mut out = Vec::with_capacity(n);
+    let t = Instant::now();
+    while out.len() < n && t.elapsed() < limit {
+        inbox.wait(Duration::from_millis(20));
+        while let Some(m) = inbox.receive().expect("receive") {
+            out.push(m);
+        }
+        if let Ok(Some(_)) = child.try_wait() {
+            // drain what fusion published before stopping
+            while let Some(m) = inbox.receive().expect("receive") {
+                out.push(m);
+            }
+            break;
+        }
+    }
+    out
+}
+
+#[test]
+fn run_on_the_simulator_matches_truth() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    watchdog(Duration::from_secs(120));
+    let p = prefix("a");
+    std::env::set_var("RLGD_IOX2_PREFIX", &p);
+    let node = rlg_ipc::node("test-subscriber").expect("node");
+    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let secs = 12.0;
+    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args(["run", "--duration", &secs.to_string(), "--quiet"])
+        .env("RLGD_IOX2_PREFIX", &p)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rlgd run");
+    let mut g = Guard(child);
+    let n = (secs * 2000.0) as usize;
+    let msgs = collect(&inbox, &mut g.0, n, Duration::from_secs(60));
+    assert_eq!(msgs.len(), n, "one message per sample");
+    for (k, m) in msgs.iter().enumerate() {
+        assert_eq!(m.seq, k as u64, "contiguous seq");
+        assert_eq!(m.span, 1);
+    }
+    // truth of the same simulated gyro (demo preset, seed 1, 2 kHz)
+    let mut sc = Scenario::Demo.config(1);
+    sc.drift_horizon_s = Some(sc.duration_s);
+    sc.duration_s = secs;
+    let w = [1.5, 1.5, 1.2].map(|a: f64| a * std::f64::consts::PI / 648_000.0);
+    let mut sum = [0.0f64; 3];
+    let mut worst = [0.0f64; 3];
+    for ((_, t), m) in Simulator::new(&sc).expect("sim").zip(&msgs) {
+        assert_eq!(t.seq, m.seq);
+        for a in 0..3 {
+            sum[a] += m.dtheta_rad[a];
+            if t.t_s > 5.0 {
+                assert_eq!(
+                    m.valid & (1 << a),
+                    1 << a,
+                    "axis {a} valid after convergence (t {})",
+                    t.t_s
+                );
+                worst[a] = worst[a].max(((sum[a] - t.case_angle_rad[a]) / w[a]).abs());
+            }
+        }
+    }
+    eprintln!("integrated angle vs truth, max pulses: {worst:?}");
+    for a in 0..3 {
+        assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
+    }
+}
+
+#[test]
+fn replayed_recording_matches_rlgd_strip() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    watchdog(Duration::from_secs(120));
+    let d = tempfile::tempdir().expect("tmp");
+    let rec = d.path().join("rec");
+    let bin = env!("CARGO_BIN_EXE_rlgd");
+    let ok = Command::new(bin)
+        .args([
+            "sim",
+            "--scenario",
+            "maneuver",
+            "--duration",
+            "8",
+            "--seed",
+            "4",
+            "-q",
+            "--out",
+            rec.to_str().unwrap(),
+        ])
+        .status()
+        .expect("sim");
+    assert!(ok.success());
+    let cfg = rec.join("config.toml");
+    let raw = rec.join("raw.csv");
+    let stripped = d.path().join("s.csv");
+    let ok = Command::new(bin)
+        .args([
+            "strip",
+            "-q",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--input",
+            raw.to_str().unwrap(),
+            "--output",
+        ])
+        .arg(&stripped)
+        .status()
+        .expect("strip");
+    assert!(ok.success());
+    let p = prefix("b");
+    std::env::set_var("RLGD_IOX2_PREFIX", &p);
+    let node = rlg_ipc::node("test-subscriber-b").expect("node");
+    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let child = Command::new(bin)
+        .args([
+            "run",
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--input",
+            raw.to_str().unwrap(),
+        ])
+        .env("RLGD_IOX2_PREFIX", &p)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rlgd run");
+    let mut g = Guard(child);
+    let msgs = collect(&inbox, &mut g.0, 16_000, Duration::from_secs(60));
+    let text = std::fs::read_to_string(&stripped).expect("stripped csv");
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
+        .collect();
+    assert_eq!(msgs.len(), rows.len(), "one message per recorded sample");
+    for (m, r) in msgs.iter().zip(&rows) {
+        assert_eq!(m.seq, r[0] as u64);
+        for a in 0..3 {
+            assert_eq!(
+                m.dtheta_rad[a].to_bits(),
+                r[2 + a].to_bits(),
+                "seq {} axis {a}: bit for bit",
+                m.seq
+            );
+        }
+        assert_eq!(u64::from(m.valid), r[5] as u64, "seq {}: valid", m.seq);
+    }
+}
