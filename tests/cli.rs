@@ -165,10 +165,11 @@ fn assert_fails_naming(o: &Output, parts: &[&str]) {
     }
 }
 
-fn strip_with(cfg_text: &str, raw_text: &str) -> (tempfile::TempDir, Output) {
+/// `rlgd strip` on a config and an input file written from text.
+fn strip_file(cfg_text: &str, input_name: &str, input_text: &str) -> (tempfile::TempDir, Output) {
     let d = tmp();
     let cfg = write(d.path(), "c.toml", cfg_text);
-    let raw = write(d.path(), "r.csv", raw_text);
+    let raw = write(d.path(), input_name, input_text);
     let out = d.path().join("o.csv");
     let o = rlgd(&[
         "strip",
@@ -181,6 +182,10 @@ fn strip_with(cfg_text: &str, raw_text: &str) -> (tempfile::TempDir, Output) {
         "-q",
     ]);
     (d, o)
+}
+
+fn strip_with(cfg_text: &str, raw_text: &str) -> (tempfile::TempDir, Output) {
+    strip_file(cfg_text, "r.csv", raw_text)
 }
 
 #[test]
@@ -280,39 +285,14 @@ fn bad_config_equal_dither_frequencies() {
 
 #[test]
 fn unknown_input_extension_is_refused() {
-    let d = tmp();
-    let cfg = write(d.path(), "c.toml", CONFIG);
-    let raw = write(d.path(), "r.dat", RAW);
-    let o = rlgd(&[
-        "strip",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--input",
-        raw.to_str().unwrap(),
-        "--output",
-        "/dev/null",
-    ]);
+    let (_d, o) = strip_file(CONFIG, "r.dat", RAW);
     assert_fails_naming(&o, &["r.dat", "--format"]);
 }
 
 #[test]
 fn truncated_candump_line_names_the_line() {
-    let d = tmp();
-    let cfg = write(d.path(), "c.toml", CONFIG);
-    let log = write(
-        d.path(),
-        "r.log",
-        "(1700000000.000500) can0 100#0000760012000C00\n(1700000000.000500) can0 101#0000760012000C00\n(1700000000.001000) can0 100#01007\n",
-    );
-    let o = rlgd(&[
-        "strip",
-        "--config",
-        cfg.to_str().unwrap(),
-        "--input",
-        log.to_str().unwrap(),
-        "--output",
-        "/dev/null",
-    ]);
+    let log = "(1700000000.000500) can0 100#0000760012000C00\n(1700000000.000500) can0 101#0000760012000C00\n(1700000000.001000) can0 100#01007\n";
+    let (_d, o) = strip_file(CONFIG, "r.log", log);
     assert_fails_naming(&o, &["r.log", "line 3"]);
 }
 
