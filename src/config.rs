@@ -32,6 +32,24 @@ struct RawConfig {
     estimator: Option<Spanned<RawEstimator>>,
     #[serde(default)]
     can: Option<Spanned<RawCan>>,
+    #[serde(default)]
+    realtime: Option<Spanned<RawRealtimeAll>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRealtimeAll {
+    driver: Option<Spanned<RawRealtime>>,
+    estimator: Option<Spanned<RawRealtime>>,
+    fusion: Option<Spanned<RawRealtime>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawRealtime {
+    priority: Option<Spanned<i64>>,
+    cpus: Option<Spanned<Vec<i64>>>,
+    mlockall: Option<Spanned<bool>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -113,6 +131,32 @@ pub struct Config {
     pub estimators: [EstimatorConfig; 3],
     /// CAN settings.
     pub can: CanConfig,
+    /// Real-time settings per stage: driver, estimator (all three), fusion.
+    pub realtime: [Realtime; 3],
+}
+
+/// Real-time settings of one stage (`[realtime.<stage>]`); all optional and
+/// applied at the stage's start, with a warning (and continued service) when
+/// the system does not permit them.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Realtime {
+    /// SCHED_FIFO priority 1..=99 (`None`: the default scheduler).
+    pub priority: Option<i32>,
+    /// CPUs to pin the stage to (empty: no pinning).
+    pub cpus: Vec<usize>,
+    /// Lock all memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`).
+    pub mlockall: bool,
+}
+
+/// Index of a stage in [`Config::realtime`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageKind {
+    /// `rlgd driver`.
+    Driver = 0,
+    /// `rlgd estimator`.
+    Estimator = 1,
+    /// `rlgd fusion`.
+    Fusion = 2,
 }
 
 /// The configuration `rlgd run` uses without `--config`: the built-in
@@ -367,6 +411,49 @@ impl Config {
                 p
             }
         });
+        let mut realtime: [Realtime; 3] = Default::default();
+        if let Some(rt) = raw.realtime.as_ref().map(|r| r.get_ref()) {
+            for (i, (name, r)) in [
+                ("driver", &rt.driver),
+                ("estimator", &rt.estimator),
+                ("fusion", &rt.fusion),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let Some(r) = r.as_ref().map(|r| r.get_ref()) else {
+                    continue;
+                };
+                if let Some(p) = &r.priority {
+                    let v = *p.get_ref();
+                    if !(1..=99).contains(&v) {
+                        return Err(err(
+                            p.span(),
+                            &format!("realtime.{name}.priority"),
+                            format!("{v} is outside 1..=99"),
+                        ));
+                    }
+                    realtime[i].priority = Some(v as i32);
+                }
+                if let Some(c) = &r.cpus {
+                    let ncpu = std::thread::available_parallelism()
+                        .map(|n| n.get())
+                        .unwrap_or(1024)
+                        .max(1024);
+                    for &v in c.get_ref() {
+                        if !(0..ncpu as i64).contains(&v) {
+                            return Err(err(
+                                c.span(),
+                                &format!("realtime.{name}.cpus"),
+                                format!("{v} is not a CPU index"),
+                            ));
+                        }
+                        realtime[i].cpus.push(v as usize);
+                    }
+                }
+                realtime[i].mlockall = r.mlockall.as_ref().map(|m| *m.get_ref()).unwrap_or(false);
+            }
+        }
         let axes: [AxisConfig; 3] = axes.try_into().expect("three axes");
         let estimators: [EstimatorConfig; 3] = estimators.try_into().expect("three axes");
         Ok(Config {
@@ -375,6 +462,7 @@ impl Config {
             axes,
             estimators,
             can: CanConfig { dbc, max_rate_dps },
+            realtime,
         })
     }
 
@@ -447,6 +535,16 @@ impl Config {
             e.max_gain_error,
             e.min_dither_fraction
         );
+        for (name, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
+            s += &format!(
+                "\n[realtime.{name}]\n{}cpus = {:?}\nmlockall = {}\n",
+                r.priority
+                    .map(|p| format!("priority = {p}\n"))
+                    .unwrap_or_else(|| "# priority: default scheduler\n".into()),
+                r.cpus,
+                r.mlockall
+            );
+        }
         s += &format!(
             "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
             self.can

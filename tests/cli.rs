@@ -275,6 +275,16 @@ fn bad_config_wrong_type_and_missing_axis() {
 }
 
 #[test]
+fn bad_config_realtime_priority_out_of_range() {
+    let cfg = format!("{CONFIG}\n[realtime.driver]\npriority = 0\n");
+    let (_d, o) = strip_with(&cfg, RAW);
+    assert_fails_naming(&o, &["c.toml:20", "realtime.driver.priority"]);
+    let cfg = format!("{CONFIG}\n[realtime.fusion]\nmlockal = true\n");
+    let (_d, o) = strip_with(&cfg, RAW);
+    assert_fails_naming(&o, &["c.toml:20", "mlockal"]);
+}
+
+#[test]
 fn bad_config_equal_dither_frequencies() {
     let (_d, o) = strip_with(
         &CONFIG.replace("dither_hz = 523.0", "dither_hz = 414.0"),

@@ -17,7 +17,7 @@ use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use gyro_sim::{Scenario, Simulator};
-use rlg_ipc::{Inbox, Qos, StrippedRate, RATE_SERVICE};
+use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -84,6 +84,8 @@ fn run_on_the_simulator_matches_truth() {
     std::env::set_var("RLGD_IOX2_PREFIX", &p);
     let node = rlg_ipc::node("test-subscriber").expect("node");
     let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let health =
+        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
     let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
         .args(["run", "--duration", &secs.to_string(), "--quiet"])
@@ -122,6 +124,28 @@ fn run_on_the_simulator_matches_truth() {
         }
     }
     eprintln!("integrated angle vs truth, max pulses: {worst:?}");
+    // rlg/health at ~10 Hz: the buffer holds the last 64 (6.4 s)
+    let mut hs = Vec::new();
+    while let Some(h) = health.receive().expect("health") {
+        hs.push(h);
+    }
+    assert!(hs.len() >= 50, "health messages: {}", hs.len());
+    let last = hs
+        .iter()
+        .rev()
+        .find(|h| h.published > 0)
+        .expect("a health message with traffic");
+    let truth_end = Simulator::new(&sc).expect("sim").last().expect("samples").1;
+    for a in 0..3 {
+        assert_eq!(last.axes[a].valid, 1, "axis {a} healthy");
+        let k_err = (last.axes[a].k_gain / truth_end.k[a] - 1.0).abs();
+        assert!(
+            k_err < 2e-3,
+            "axis {a}: K {} vs truth {}",
+            last.axes[a].k_gain,
+            truth_end.k[a]
+        );
+    }
     for a in 0..3 {
         assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
     }

@@ -62,6 +62,10 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
     }
+    super::apply_realtime(
+        "driver",
+        &cfg.realtime[crate::config::StageKind::Driver as usize],
+    );
     let node = rlg_ipc::node("rlgd-driver")?;
     let out = Outbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;

@@ -6,7 +6,10 @@
 //! `rlg/raw` stream), so alignment is three FIFOs: while all three heads
 //! exist and agree, one message goes out. An axis whose head is missing for
 //! longer than [`LATE_MS`] (worker dead or stalled) is published without it
-//! (its valid bit cleared, `STAND_IN` flagged).
+//! (its valid bit cleared, `STAND_IN` flagged). Every [`HEALTH_MS`] it
+//! publishes a [`HealthMsg`] on `rlg/health`: per-axis state, K, bias,
+//! frequency, phase, residual, dither amplitudes; rate, stand-ins, restarts
+//! and latch-to-publish latency percentiles.
 //! **Interim:** the stand-in with frozen parameters that keeps its pulses
 //! (DESIGN.md) replaces this in the faults issue.
 
@@ -15,7 +18,10 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
-use rlg_ipc::{rate_flags, AxisMsg, Inbox, Outbox, Qos, StrippedRate, AXIS_SERVICES, RATE_SERVICE};
+use rlg_ipc::{
+    rate_flags, AxisHealth, AxisMsg, HealthMsg, Inbox, Outbox, Qos, StrippedRate, AXIS_SERVICES,
+    HEALTH_SERVICE, RATE_SERVICE,
+};
 
 use super::monotonic_ns;
 use crate::config::Config;
@@ -96,10 +102,120 @@ impl Aligner {
     }
 }
 
+/// Health bookkeeping (fixed buffers, no allocation after `new`).
+pub struct HealthState {
+    last: [AxisMsg; 3],
+    lat_us: [f64; 4096],
+    n_lat: usize,
+    published: u64,
+    stand_ins: u64,
+    restarts: u64,
+    period_published: u64,
+    last_seq: u64,
+    period_start_ns: u64,
+}
+
+impl HealthState {
+    /// Empty, period starting at `now_ns`.
+    pub fn new(now_ns: u64) -> Self {
+        Self {
+            last: [AxisMsg::default(); 3],
+            lat_us: [0.0; 4096],
+            n_lat: 0,
+            published: 0,
+            stand_ins: 0,
+            restarts: 0,
+            period_published: 0,
+            last_seq: 0,
+            period_start_ns: now_ns,
+        }
+    }
+
+    /// Notes an axis message.
+    pub fn axis(&mut self, m: &AxisMsg) {
+        self.last[usize::from(m.axis.min(2))] = *m;
+    }
+
+    /// Notes a published message at `now_ns`.
+    pub fn published(&mut self, r: &StrippedRate, now_ns: u64) {
+        self.published += 1;
+        self.period_published += 1;
+        self.last_seq = r.seq;
+        if r.flags & rate_flags::STAND_IN != 0 {
+            self.stand_ins += 1;
+        }
+        if r.flags & rate_flags::RESTARTED != 0 {
+            self.restarts += 1;
+        }
+        if self.n_lat < self.lat_us.len() {
+            self.lat_us[self.n_lat] = now_ns.saturating_sub(r.t_ns) as f64 / 1e3;
+            self.n_lat += 1;
+        }
+    }
+
+    /// The health message of the period ending at `now_ns`; starts the next period.
+    pub fn take(&mut self, now_ns: u64) -> HealthMsg {
+        let lat = &mut self.lat_us[..self.n_lat];
+        let mut q = |f: f64| -> f64 {
+            if lat.is_empty() {
+                return f64::NAN;
+            }
+            let k = ((lat.len() - 1) as f64 * f) as usize;
+            *lat.select_nth_unstable_by(k, f64::total_cmp).1
+        };
+        let latency_us = [q(0.5), q(0.99), q(1.0)];
+        let dt = now_ns.saturating_sub(self.period_start_ns) as f64 / 1e9;
+        let axes = std::array::from_fn(|a| {
+            let m = &self.last[a];
+            AxisHealth {
+                k_gain: m.k_gain,
+                bias_counts: m.bias_counts,
+                freq_hz: m.freq_hz,
+                phase_rad: m.phase_rad,
+                residual_counts: m.residual_counts,
+                amp_vf_counts: m.amp_vf_counts,
+                amp_rlg_counts: m.amp_rlg_counts,
+                last_seq: m.seq,
+                state: m.state,
+                reason: m.reason,
+                valid: m.valid,
+                pad: [0; 5],
+            }
+        });
+        let h = HealthMsg {
+            t_ns: now_ns,
+            seq: self.last_seq,
+            published: self.published,
+            stand_ins: self.stand_ins,
+            restarts: self.restarts,
+            rate_hz: if dt > 0.0 {
+                self.period_published as f64 / dt
+            } else {
+                0.0
+            },
+            latency_us,
+            axes,
+        };
+        self.n_lat = 0;
+        self.period_published = 0;
+        self.period_start_ns = now_ns;
+        h
+    }
+}
+
+/// Health period, ms (~10 Hz).
+pub const HEALTH_MS: u64 = 100;
+
 /// Runs fusion until SIGINT/SIGTERM.
 pub fn run(cfg: &Config) -> Result<()> {
+    super::apply_realtime(
+        "fusion",
+        &cfg.realtime[crate::config::StageKind::Fusion as usize],
+    );
     let node = rlg_ipc::node("rlgd-fusion")?;
     let rate = Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE)?;
+    let health_out = Outbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH)?;
+    let mut health = Box::new(HealthState::new(monotonic_ns()));
     let inboxes = [
         Inbox::<AxisMsg>::open(
             &node,
@@ -149,7 +265,10 @@ pub fn run(cfg: &Config) -> Result<()> {
         for inbox in &inboxes {
             loop {
                 match inbox.receive() {
-                    Ok(Some(m)) => aligner.push(m),
+                    Ok(Some(m)) => {
+                        health.axis(&m);
+                        aligner.push(m);
+                    }
                     Ok(None) => break,
                     Err(e) => {
                         failure = Some(e);
@@ -162,6 +281,13 @@ pub fn run(cfg: &Config) -> Result<()> {
         while let Some(msg) = aligner.pop(now) {
             // ICD §7: the event service is notified after every publish
             if let Err(e) = rate.send(msg) {
+                failure = Some(e);
+                return CallbackProgression::Stop;
+            }
+            health.published(&msg, monotonic_ns());
+        }
+        if now.saturating_sub(health.period_start_ns) >= HEALTH_MS * 1_000_000 {
+            if let Err(e) = health_out.send(health.take(now)) {
                 failure = Some(e);
                 return CallbackProgression::Stop;
             }
@@ -202,6 +328,30 @@ mod tests {
         assert_eq!((r.seq, r.valid, r.flags), (5, 0b111, 0));
         assert_eq!(r.dtheta_rad, [1.0, 2.0, 3.0]);
         assert_eq!(r.rate_rad_s[0], 1.0 / 0.0005);
+    }
+
+    #[test]
+    fn health_reports_rate_latency_and_axes() {
+        let mut sut = HealthState::new(0);
+        let mut a = m(1, 7);
+        a.k_gain = 0.86;
+        sut.axis(&a);
+        for k in 0..10u64 {
+            let r = StrippedRate {
+                seq: k,
+                t_ns: k * 1_000_000,
+                ..Default::default()
+            };
+            sut.published(&r, k * 1_000_000 + (k + 1) * 1_000); // latency 1..10 us
+        }
+        let h = sut.take(100_000_000);
+        assert_eq!((h.seq, h.published), (9, 10));
+        assert!((h.rate_hz - 100.0).abs() < 1e-9);
+        assert_eq!(h.latency_us, [5.0, 9.0, 10.0]);
+        assert_eq!(h.axes[1].k_gain, 0.86);
+        let h2 = sut.take(200_000_000);
+        assert_eq!(h2.rate_hz, 0.0);
+        assert!(h2.latency_us[0].is_nan());
     }
 
     #[test]

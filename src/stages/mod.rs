@@ -52,3 +52,81 @@ pub fn sleep_until_ns(t_ns: u64) {
         }
     }
 }
+
+/// Applies a stage's real-time settings (`[realtime.<stage>]`): SCHED_FIFO
+/// priority, CPU affinity, mlockall. Each one that the system refuses (no
+/// CAP_SYS_NICE, RLIMIT_MEMLOCK, ...) is logged as a warning and the stage
+/// goes on without it; returns what was applied.
+pub fn apply_realtime(stage: &str, rt: &crate::config::Realtime) -> Vec<&'static str> {
+    let mut applied = Vec::new();
+    if !rt.cpus.is_empty() {
+        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it for indices < CPU_SETSIZE.
+        let r = unsafe {
+            let mut set: libc::cpu_set_t = std::mem::zeroed();
+            for &c in &rt.cpus {
+                if c < libc::CPU_SETSIZE as usize {
+                    libc::CPU_SET(c, &mut set);
+                }
+            }
+            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+        };
+        if r == 0 {
+            applied.push("affinity");
+        } else {
+            tracing::warn!(stage, cpus = ?rt.cpus, error = %std::io::Error::last_os_error(), "CPU affinity not applied; continuing");
+        }
+    }
+    if let Some(p) = rt.priority {
+        let param = libc::sched_param { sched_priority: p };
+        // SAFETY: plain syscall on the calling process with a valid sched_param.
+        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if r == 0 {
+            applied.push("sched_fifo");
+        } else {
+            tracing::warn!(stage, priority = p, error = %std::io::Error::last_os_error(), "SCHED_FIFO not permitted; continuing with the default scheduler");
+        }
+    }
+    if rt.mlockall {
+        // SAFETY: plain syscall.
+        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+        if r == 0 {
+            applied.push("mlockall");
+        } else {
+            tracing::warn!(stage, error = %std::io::Error::last_os_error(), "mlockall not permitted; continuing unlocked");
+        }
+    }
+    if !applied.is_empty() {
+        tracing::info!(stage, ?applied, "real-time settings applied");
+    }
+    applied
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn affinity_is_applied_and_refusals_do_not_fail() {
+        let rt = crate::config::Realtime {
+            priority: None,
+            cpus: vec![0],
+            mlockall: false,
+        };
+        assert_eq!(apply_realtime("test", &rt), vec!["affinity"]);
+        // an impossible CPU set is refused by the kernel: warning, no panic
+        let rt = crate::config::Realtime {
+            priority: None,
+            cpus: vec![1000],
+            mlockall: false,
+        };
+        assert!(apply_realtime("test", &rt).is_empty());
+    }
+
+    #[test]
+    fn deadline_sleep_returns_at_once_when_late() {
+        let t = monotonic_ns();
+        sleep_until_ns(t.saturating_sub(1_000_000));
+        sleep_until_ns(monotonic_ns() + 2_000_000);
+        assert!(monotonic_ns() >= t + 2_000_000);
+    }
+}

@@ -56,6 +56,10 @@ pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
 /// Runs the worker of `axis` until SIGINT/SIGTERM.
 pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
+    super::apply_realtime(
+        "estimator",
+        &cfg.realtime[crate::config::StageKind::Estimator as usize],
+    );
     let node = rlg_ipc::node(&format!("rlgd-estimator-{name}"))?;
     let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
     let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;

@@ -154,6 +154,64 @@ pub struct AxisMsg {
     pub pad: [u8; 7],
 }
 
+/// One axis in a [`HealthMsg`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdAxisHealth")]
+#[repr(C)]
+pub struct AxisHealth {
+    /// Gain K, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias, counts per period.
+    pub bias_counts: f64,
+    /// Tracked dither frequency, Hz.
+    pub freq_hz: f64,
+    /// V/F phase lag, rad.
+    pub phase_rad: f64,
+    /// V/F fit residual RMS, counts.
+    pub residual_counts: f64,
+    /// V/F dither amplitude, counts per sample.
+    pub amp_vf_counts: f64,
+    /// RLG dither amplitude, counts per sample.
+    pub amp_rlg_counts: f64,
+    /// Sample index of the axis' last message.
+    pub last_seq: u64,
+    /// 0 warming, 1 converged, 2 degraded.
+    pub state: u8,
+    /// Reason code (`rlg_estimator::Reason` order: ok, window-filling,
+    /// settling, dither-lost, vf-lost, gain-out-of-range, frequency-at-limit,
+    /// ill-conditioned, gap).
+    pub reason: u8,
+    /// Converged and healthy.
+    pub valid: u8,
+    /// Padding (zero).
+    pub pad: [u8; 5],
+}
+
+/// The pipeline's health, published by fusion at ~10 Hz on `rlg/health`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdHealth")]
+#[repr(C)]
+pub struct HealthMsg {
+    /// When it was made, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// Last sample index published on `rlg/rate`.
+    pub seq: u64,
+    /// Messages published on `rlg/rate` since fusion started.
+    pub published: u64,
+    /// Of those, with an axis stood in for (late or dead worker).
+    pub stand_ins: u64,
+    /// Axis (re)starts seen.
+    pub restarts: u64,
+    /// Published message rate over the last period, Hz.
+    pub rate_hz: f64,
+    /// Latch-to-publish latency over the last period: p50, p99, max, us.
+    pub latency_us: [f64; 3],
+    /// Per axis x, y, z.
+    pub axes: [AxisHealth; 3],
+}
+
+/// `rlg/health`.
+pub const HEALTH_SERVICE: &str = "rlg/health";
 /// `rlg/raw`.
 pub const RAW_SERVICE: &str = "rlg/raw";
 /// `rlg/rate` (ICD §7).
@@ -179,6 +237,13 @@ impl Qos {
     pub const INTERNAL: Qos = Qos {
         max_buffer: 4096,
         max_subscribers: 8,
+        max_publishers: 2,
+        max_nodes: 32,
+    };
+    /// `rlg/health`: a few seconds of history for monitors.
+    pub const HEALTH: Qos = Qos {
+        max_buffer: 64,
+        max_subscribers: 16,
         max_publishers: 2,
         max_nodes: 32,
     };
