@@ -159,6 +159,9 @@ struct SourceArgs {
     /// Replay this recording (raw CSV or candump) instead of the simulated gyro.
     #[arg(long, value_name = "RAW")]
     input: Option<PathBuf>,
+    /// Read the counters live from this SocketCAN interface (e.g. can0).
+    #[arg(long, value_name = "IFACE", conflicts_with = "input")]
+    can: Option<String>,
     /// Format of --input; default from the extension.
     #[arg(long, value_enum)]
     format: Option<InputFormat>,
@@ -181,6 +184,11 @@ impl SourceArgs {
                 "--duration: must be a finite number > 0, got {d}"
             );
         }
+        if let Some(iface) = &self.can {
+            return Ok(rlgd::stages::driver::Source::Can {
+                iface: iface.clone(),
+            });
+        }
         Ok(match &self.input {
             Some(p) => rlgd::stages::driver::Source::Replay {
                 input: p.clone(),
@@ -200,6 +208,10 @@ impl SourceArgs {
         if let Some(p) = &self.input {
             a.push("--input".into());
             a.push(p.display().to_string());
+        }
+        if let Some(c) = &self.can {
+            a.push("--can".into());
+            a.push(c.clone());
         }
         if let Some(f) = self.format {
             a.push("--format".into());

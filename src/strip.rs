@@ -171,6 +171,18 @@ pub struct StripOptions {
     pub progress: bool,
 }
 
+/// The CAN frame layout: the config's DBC or the embedded `config/rlg.dbc`.
+pub fn frame_layout(cfg: &Config) -> Result<FrameLayout> {
+    Ok(match &cfg.can.dbc {
+        None => FrameLayout::default_layout(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read DBC", p.display()))?;
+            FrameLayout::from_dbc_str(&text).with_context(|| format!("{}", p.display()))?
+        }
+    })
+}
+
 /// Opens the recording of `o` (format from the extension or `o.format`).
 pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
     let format = match o.format.or_else(|| InputFormat::from_path(&o.input)) {
@@ -183,14 +195,7 @@ pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSourc
     Ok(match format {
         InputFormat::Csv => Box::new(CsvSource::open(&o.input)?),
         InputFormat::Candump => {
-            let layout = match &cfg.can.dbc {
-                None => FrameLayout::default_layout(),
-                Some(p) => {
-                    let text = std::fs::read_to_string(p)
-                        .with_context(|| format!("{}: cannot read DBC", p.display()))?;
-                    FrameLayout::from_dbc_str(&text).with_context(|| format!("{}", p.display()))?
-                }
-            };
+            let layout = frame_layout(cfg)?;
             let ac = AssemblerConfig::new(cfg.max_counts_per_period());
             Box::new(CandumpSource::open(&o.input, layout, ac, o.lenient)?)
         }

@@ -2,7 +2,9 @@
 //! `rlg/raw` (notifying its event service).
 //!
 //! Sources: the built-in simulated gyro (paced at the INS rate with absolute
-//! CLOCK_MONOTONIC deadlines), or a recording (raw CSV or candump) replayed at
+//! CLOCK_MONOTONIC deadlines), a live SocketCAN bus (frames received on a
+//! thread, handed over a crossbeam channel to the sample assembler), or a
+//! recording (raw CSV or candump) replayed at
 //! its recorded pace or as fast as the pipeline takes it. As fast as possible
 //! never drops: the driver keeps at most [`MAX_IN_FLIGHT`] samples ahead of
 //! what fusion has published on `rlg/rate` (credit-based flow control).
@@ -33,6 +35,11 @@ pub enum Source {
         seed: u64,
         /// Stop after this long, s.
         duration_s: Option<f64>,
+    },
+    /// A live CAN bus (SocketCAN), latched counters per ICD §6.
+    Can {
+        /// Interface, e.g. `can0`.
+        iface: String,
     },
     /// A recording.
     Replay {
@@ -88,6 +95,21 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 let t_ns = t0 + (s.seq + 1) * period_ns;
                 sleep_until_ns(t_ns);
                 out.send(RawMsg::from_sample(&s, t_ns))?;
+                n += 1;
+            }
+        }
+        Source::Can { iface } => {
+            let layout = crate::strip::frame_layout(cfg)?;
+            let ac = rlg_source::AssemblerConfig::new(cfg.max_counts_per_period());
+            let mut src = rlg_source::SocketCanSource::open(iface, layout, ac)?;
+            tracing::info!(stage = "driver", source = %iface, kernel_timestamps = src.kernel_timestamps(), "running");
+            while let Some(s) = rlg_source::SampleSource::next_sample(&mut src) {
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+                let s: RawSample = s?;
+                // the latch is when the bus delivered the pair: now, on CLOCK_MONOTONIC
+                out.send(RawMsg::from_sample(&s, monotonic_ns()))?;
                 n += 1;
             }
         }

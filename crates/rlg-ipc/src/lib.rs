@@ -407,6 +407,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         Ok(())
     }
 
+    /// The publisher (for probes and tests).
+    #[doc(hidden)]
+    pub fn publisher(&self) -> &iceoryx2::port::publisher::Publisher<ipc::Service, T, ()> {
+        &self.publisher
+    }
+
     /// Wakes the listeners (once per batch is enough).
     #[inline]
     pub fn notify(&self) -> Result<(), IpcError> {

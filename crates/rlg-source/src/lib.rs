@@ -7,6 +7,8 @@
 //! * [`CandumpSource`]: `candump -l` logs (ICD §6) via
 //!   [`rlg_wire::CandumpReader`], [`rlg_wire::FrameLayout::decode`] and
 //!   [`CounterAssembler`].
+//! * [`SocketCanSource`]: live SocketCAN bus (ICD §6), receive thread +
+//!   [`CounterAssembler`].
 //! * [`CounterAssembler`]: pure frame pairing and counter unwrapping,
 //!   shared with the live SocketCAN source.
 //!
@@ -26,10 +28,12 @@
 #![forbid(unsafe_code)]
 
 mod assembler;
+pub mod socketcan;
 mod sources;
 
 pub use assembler::{AssemblerConfig, CounterAssembler};
 pub use rlg_wire::RawSample;
+pub use socketcan::SocketCanSource;
 pub use sources::{CandumpSource, CsvSource};
 
 use thiserror::Error;
@@ -60,6 +64,14 @@ pub enum SourceError {
         name: String,
         /// The error, naming the line.
         source: rlg_wire::CandumpError,
+    },
+    /// SocketCAN interface error (open, or a fatal receive error).
+    #[error("CAN interface {iface}: {reason}")]
+    Can {
+        /// Interface name (e.g. `can0`).
+        iface: String,
+        /// What failed.
+        reason: String,
     },
 }
 
@@ -96,6 +108,8 @@ pub struct SourceStats {
     pub resyncs: u64,
     /// Malformed lines skipped in lenient mode.
     pub malformed_lines: u64,
+    /// Frames dropped because the consumer fell behind (live sources).
+    pub dropped_frames: u64,
 }
 
 /// A source of raw samples (file or bus).

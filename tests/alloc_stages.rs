@@ -1,0 +1,150 @@
+//! The per-sample path of the stages after start-up: the same calls a worker
+//! and fusion make per sample (iceoryx2 publish, notify, receive; the
+//! estimator; the aligner and the health bookkeeping), counted by a global
+//! allocator over 6000 samples after a warm-up. rlgd's own code allocates
+//! nothing; iceoryx2 0.10's `loan_uninit` allocates exactly one small
+//! reference-counted chunk state per publish (`ChunkMutSharedState::new`),
+//! which its public API does not let a publisher avoid: asserted exactly, so
+//! that both a regression of ours and a change of iceoryx2's show.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use gyro_sim::{Scenario, Simulator};
+use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
+use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, StrippedRate};
+use rlgd::stages::fusion::{Aligner, HealthState};
+
+static ALLOCS: AtomicU64 = AtomicU64::new(0);
+
+thread_local! {
+    static ARMED: Cell<bool> = const { Cell::new(false) };
+}
+
+struct Counting;
+
+// SAFETY: forwards to the system allocator; only counts.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations of the armed thread while `f` runs.
+fn count(f: impl FnOnce()) -> u64 {
+    let before = ALLOCS.load(Ordering::Relaxed);
+    f();
+    ALLOCS.load(Ordering::Relaxed) - before
+}
+
+#[test]
+fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
+    std::env::set_var(
+        "RLGD_IOX2_PREFIX",
+        format!("rlgdalloc{}_", std::process::id()),
+    );
+    let node = rlg_ipc::node("alloc-test").expect("node");
+    let raw_out = Outbox::<RawMsg>::open(&node, "alloc/raw", Qos::INTERNAL).expect("raw out");
+    let raw_in = Inbox::<RawMsg>::open(&node, "alloc/raw", Qos::INTERNAL, 4096).expect("raw in");
+    let axis_out = Outbox::<AxisMsg>::open(&node, "alloc/axis", Qos::INTERNAL).expect("axis out");
+    let axis_in =
+        Inbox::<AxisMsg>::open(&node, "alloc/axis", Qos::INTERNAL, 4096).expect("axis in");
+    let rate_out = Outbox::<StrippedRate>::open(&node, "alloc/rate", Qos::RATE).expect("rate out");
+    let mut cfg = Scenario::Static.config(3);
+    cfg.duration_s = 6.0;
+    let samples: Vec<_> = Simulator::new(&cfg).expect("sim").map(|(s, _)| s).collect();
+    let a = &cfg.axes[0];
+    let ec = EstimatorConfig::new(EstimatorSettings::with_defaults(
+        cfg.rate_hz,
+        a.nominal_dither_hz,
+        a.rlg_pulse_arcsec,
+        a.vf_pulse_arcsec,
+    ))
+    .expect("config");
+    let mut est = AxisEstimator::new(ec);
+    let mut aligner = Aligner::new(1.0 / cfg.rate_hz, 4096);
+    let mut health = Box::new(HealthState::new(0));
+    // (allocations in publish calls, in everything else, publishes)
+    let mut tally = (0u64, 0u64, 0u64);
+    let mut step = |k: usize, s: &rlg_wire::RawSample, tally: &mut (u64, u64, u64)| {
+        let msg = RawMsg::from_sample(s, k as u64);
+        tally.0 += count(|| raw_out.publish(msg).expect("publish raw"));
+        let mut raw = None;
+        tally.1 += count(|| {
+            raw_out.notify().expect("notify");
+            raw_in.consume_events();
+            raw = raw_in.receive().expect("receive raw");
+        });
+        let raw = raw.expect("one raw");
+        let mut m = AxisMsg::default();
+        tally.1 += count(|| {
+            let o = est.update(AxisInput {
+                seq: raw.seq,
+                span: raw.span,
+                missing: raw.missing,
+                rlg: raw.rlg[0],
+                vf: raw.vf[0],
+            });
+            m = rlgd::stages::worker::axis_msg(0, &raw, &o);
+        });
+        tally.0 += count(|| axis_out.publish(m).expect("publish axis"));
+        let mut r = StrippedRate::default();
+        tally.1 += count(|| {
+            axis_out.notify().expect("notify");
+            axis_in.consume_events();
+            let m = axis_in.receive().expect("receive axis").expect("one axis");
+            for axis in 0..3u8 {
+                health.axis(&m);
+                aligner.push(AxisMsg { axis, ..m });
+            }
+            r = aligner.pop(m.t_ns).expect("aligned");
+        });
+        tally.0 += count(|| rate_out.publish(r).expect("publish rate"));
+        tally.1 += count(|| {
+            rate_out.notify().expect("notify");
+            health.published(&r, r.t_ns);
+            if k.is_multiple_of(200) {
+                let _ = health.take(r.t_ns);
+            }
+        });
+        tally.2 += 3;
+    };
+    // start-up: warm-up and convergence of the estimator
+    let mut warm = (0, 0, 0);
+    for (k, s) in samples.iter().enumerate().take(6000) {
+        step(k, s, &mut warm);
+    }
+    ARMED.with(|a| a.set(true));
+    for (k, s) in samples.iter().enumerate().skip(6000) {
+        step(k, s, &mut tally);
+    }
+    ARMED.with(|a| a.set(false));
+    let (in_publish, elsewhere, publishes) = tally;
+    assert_eq!(
+        elsewhere, 0,
+        "rlgd's own per-sample path allocated {elsewhere} times"
+    );
+    // iceoryx2 0.10 allocates one reference-counted chunk state per loan
+    // (ChunkMutSharedState::new); a change there should be noticed
+    assert_eq!(
+        in_publish, publishes,
+        "iceoryx2 loans: {in_publish} allocations for {publishes} publishes"
+    );
+    drop(node);
+}
