@@ -5,7 +5,9 @@
 //! The axes arrive in the same sample order (each worker processes the same
 //! `rlg/raw` stream), so alignment is three FIFOs: while all three heads
 //! exist and agree, one message goes out. An axis whose head is missing for
-//! longer than [`LATE_MS`] (worker dead or stalled) is published without it
+//! longer than the deadline (worker dead or stalled: [`LATE_MS`], at most
+//! [`LATE_SAMPLES`] periods so that the backlog released then fits a
+//! subscriber's 256-sample buffer) is published without it
 //! (its valid bit cleared, `STAND_IN` flagged). Every [`HEALTH_MS`] it
 //! publishes a [`HealthMsg`] on `rlg/health`: per-axis state, K, bias,
 //! frequency, phase, residual, dither amplitudes; rate, stand-ins, restarts
@@ -27,20 +29,25 @@ use super::monotonic_ns;
 use crate::config::Config;
 
 /// An axis later than this is published without (ms).
-pub const LATE_MS: u64 = 500;
+pub const LATE_MS: u64 = 100;
+/// ... and at most this many sample periods.
+pub const LATE_SAMPLES: f64 = 200.0;
 
 /// Fusion state (pure, no I/O): feed [`AxisMsg`]s, take [`StrippedRate`]s.
 pub struct Aligner {
     queues: [VecDeque<AxisMsg>; 3],
     period_s: f64,
+    late_ns: u64,
 }
 
 impl Aligner {
     /// For samples of `period_s`; queues preallocated for `cap` samples each.
     pub fn new(period_s: f64, cap: usize) -> Self {
+        let late_ns = (LATE_MS as f64 * 1e6).min(LATE_SAMPLES * period_s * 1e9) as u64;
         Self {
             queues: std::array::from_fn(|_| VecDeque::with_capacity(cap)),
             period_s,
+            late_ns,
         }
     }
 
@@ -67,7 +74,7 @@ impl Aligner {
             .unwrap_or(0);
         // an axis whose head is newer than seq skipped it: publish without waiting
         let skipped = heads.iter().any(|h| h.is_some_and(|m| m.seq > seq));
-        if !complete && !skipped && now_ns.saturating_sub(oldest) < LATE_MS * 1_000_000 {
+        if !complete && !skipped && now_ns.saturating_sub(oldest) < self.late_ns {
             return None;
         }
         let mut out = StrippedRate {
@@ -359,6 +366,7 @@ mod tests {
         let mut sut = Aligner::new(0.0005, 16);
         sut.push(m(0, 1));
         sut.push(m(1, 1));
+        // 2 kHz: min(100 ms, 200 periods) = 100 ms
         assert!(sut.pop(1000 + LATE_MS * 1_000_000 - 1).is_none());
         let r = sut
             .pop(1000 + LATE_MS * 1_000_000)

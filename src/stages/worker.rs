@@ -7,8 +7,11 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
+use rlg_estimator::WarmStart;
 use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, Reason, State};
-use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, AXIS_SERVICES, RAW_SERVICE};
+use rlg_ipc::{
+    AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, AXIS_SERVICES, HEALTH_SERVICE, RAW_SERVICE,
+};
 
 use crate::config::Config;
 
@@ -53,6 +56,30 @@ pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
     }
 }
 
+/// The axis' parameters from the newest `rlg/health` message within ~300 ms,
+/// if the axis was valid then.
+fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmStart> {
+    let health = Inbox::<HealthMsg>::open(node, HEALTH_SERVICE, Qos::HEALTH, 4).ok()?;
+    let deadline = std::time::Instant::now() + Duration::from_millis(300);
+    while std::time::Instant::now() < deadline {
+        health.wait(Duration::from_millis(50));
+        let mut newest = None;
+        while let Ok(Some(h)) = health.receive() {
+            newest = Some(h);
+        }
+        if let Some(h) = newest {
+            let a = &h.axes[axis];
+            return (a.valid == 1).then_some(WarmStart {
+                k_gain: a.k_gain,
+                bias_counts: a.bias_counts,
+                freq_hz: a.freq_hz,
+                phase_rad: a.phase_rad,
+            });
+        }
+    }
+    None
+}
+
 /// Runs the worker of `axis` until SIGINT/SIGTERM.
 pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
@@ -64,6 +91,19 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
     let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;
     let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
+    // a restarted worker warm-starts from the parameters fusion last
+    // published for its axis (rlg/health, ~10 Hz), if that axis was healthy
+    if let Some(w) = last_good_parameters(&node, axis) {
+        tracing::info!(
+            stage = "estimator",
+            axis = name,
+            k = w.k_gain,
+            bias = w.bias_counts,
+            freq = w.freq_hz,
+            "warm start"
+        );
+        est.restart(Some(w));
+    }
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .context("waitset")?;
