@@ -80,38 +80,15 @@ fn stopped() -> bool {
     STOP.load(Ordering::Relaxed)
 }
 
-/// CLOCK_MONOTONIC, ns (the clock of `t_ns`).
+/// CLOCK_MONOTONIC, ns (the clock of `t_ns`): the daemon's own clock.
 fn mono_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: valid pointer to a timespec.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * S + ts.tv_nsec as u64
+    rlgd::stages::monotonic_ns()
 }
 
-/// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns` (the caller checks
-/// that it lies in the future: an expired clock_nanosleep still costs ~30 us).
+/// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns`, as the daemon's
+/// driver does.
 fn sleep_until(t_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (t_ns / S) as libc::time_t,
-        tv_nsec: (t_ns % S) as libc::c_long,
-    };
-    loop {
-        // SAFETY: valid timespec; no remainder is needed with TIMER_ABSTIME.
-        let r = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if r != libc::EINTR || stopped() {
-            return;
-        }
-    }
+    rlgd::stages::sleep_until_ns(t_ns)
 }
 
 fn die(what: &str, e: impl std::fmt::Debug) -> ! {
