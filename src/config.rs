@@ -34,6 +34,14 @@ struct RawConfig {
     can: Option<Spanned<RawCan>>,
     #[serde(default)]
     realtime: Option<Spanned<RawRealtimeAll>>,
+    #[serde(default)]
+    fusion: Option<Spanned<RawFusion>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFusion {
+    late_ms: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -133,6 +141,10 @@ pub struct Config {
     pub can: CanConfig,
     /// Real-time settings per stage: driver, estimator (all three), fusion.
     pub realtime: [Realtime; 3],
+    /// Fusion publishes without an axis whose message is this late, ms
+    /// (`None`: min(100 ms, 200 sample periods), so that the backlog
+    /// released then fits a 256-sample subscriber buffer).
+    pub fusion_late_ms: Option<f64>,
 }
 
 /// Real-time settings of one stage (`[realtime.<stage>]`); all optional and
@@ -454,6 +466,24 @@ impl Config {
                 realtime[i].mlockall = r.mlockall.as_ref().map(|m| *m.get_ref()).unwrap_or(false);
             }
         }
+        let fusion_late_ms = match raw
+            .fusion
+            .as_ref()
+            .and_then(|f| f.get_ref().late_ms.as_ref())
+        {
+            Some(v) => {
+                let x = *v.get_ref();
+                if !(10.0..=10_000.0).contains(&x) {
+                    return Err(err(
+                        v.span(),
+                        "fusion.late_ms",
+                        format!("{x} ms is outside 10..=10000"),
+                    ));
+                }
+                Some(x)
+            }
+            None => None,
+        };
         let axes: [AxisConfig; 3] = axes.try_into().expect("three axes");
         let estimators: [EstimatorConfig; 3] = estimators.try_into().expect("three axes");
         Ok(Config {
@@ -463,6 +493,7 @@ impl Config {
             estimators,
             can: CanConfig { dbc, max_rate_dps },
             realtime,
+            fusion_late_ms,
         })
     }
 
@@ -545,6 +576,13 @@ impl Config {
                 r.mlockall
             );
         }
+        s += &match self.fusion_late_ms {
+            Some(ms) => format!("\n[fusion]\nlate_ms = {ms}\n"),
+            None => format!(
+                "\n[fusion]\n# late_ms: default min(100 ms, 200 periods) = {} ms\n",
+                (100.0f64).min(200.0 * 1000.0 / self.rate_hz)
+            ),
+        };
         s += &format!(
             "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
             self.can

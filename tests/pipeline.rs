@@ -87,8 +87,27 @@ fn run_on_the_simulator_matches_truth() {
     let health =
         Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
+    // the embedded default with a generous late-axis deadline: a VM freeze of
+    // a worker must not make fusion publish without it in this test
+    let d = tempfile::tempdir().expect("tmp");
+    let cfg = d.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "{}\n[fusion]\nlate_ms = 2000\n",
+            rlgd::config::EMBEDDED_DEFAULT
+        ),
+    )
+    .expect("config");
     let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
-        .args(["run", "--duration", &secs.to_string(), "--quiet"])
+        .args([
+            "run",
+            "--duration",
+            &secs.to_string(),
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+        ])
         .env("RLGD_IOX2_PREFIX", &p)
         .stdout(Stdio::null())
         .spawn()
@@ -175,6 +194,10 @@ fn replayed_recording_matches_rlgd_strip() {
         .expect("sim");
     assert!(ok.success());
     let cfg = rec.join("config.toml");
+    // generous late-axis deadline (see above); `rlgd strip` ignores [fusion]
+    let mut text = std::fs::read_to_string(&cfg).expect("config");
+    text.push_str("\n[fusion]\nlate_ms = 2000\n");
+    std::fs::write(&cfg, text).expect("config");
     let raw = rec.join("raw.csv");
     let stripped = d.path().join("s.csv");
     let ok = Command::new(bin)

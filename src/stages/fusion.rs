@@ -41,9 +41,18 @@ pub struct Aligner {
 }
 
 impl Aligner {
-    /// For samples of `period_s`; queues preallocated for `cap` samples each.
+    /// For samples of `period_s`; queues preallocated for `cap` samples
+    /// each; an axis is late after the default deadline.
     pub fn new(period_s: f64, cap: usize) -> Self {
-        let late_ns = (LATE_MS as f64 * 1e6).min(LATE_SAMPLES * period_s * 1e9) as u64;
+        Self::with_deadline(period_s, cap, None)
+    }
+
+    /// With a deadline of `late_ms` (`None`: min([`LATE_MS`], [`LATE_SAMPLES`] periods)).
+    pub fn with_deadline(period_s: f64, cap: usize, late_ms: Option<f64>) -> Self {
+        let late_ns = match late_ms {
+            Some(ms) => (ms * 1e6) as u64,
+            None => (LATE_MS as f64 * 1e6).min(LATE_SAMPLES * period_s * 1e9) as u64,
+        };
         Self {
             queues: std::array::from_fn(|_| VecDeque::with_capacity(cap)),
             period_s,
@@ -243,7 +252,11 @@ pub fn run(cfg: &Config) -> Result<()> {
             Qos::INTERNAL.max_buffer,
         )?,
     ];
-    let mut aligner = Aligner::new(1.0 / cfg.rate_hz, Qos::INTERNAL.max_buffer);
+    let mut aligner = Aligner::with_deadline(
+        1.0 / cfg.rate_hz,
+        Qos::INTERNAL.max_buffer,
+        cfg.fusion_late_ms,
+    );
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .context("waitset")?;
