@@ -181,23 +181,7 @@ impl HealthState {
         };
         let latency_us = [q(0.5), q(0.99), q(1.0)];
         let dt = now_ns.saturating_sub(self.period_start_ns) as f64 / 1e9;
-        let axes = std::array::from_fn(|a| {
-            let m = &self.last[a];
-            AxisHealth {
-                k_gain: m.k_gain,
-                bias_counts: m.bias_counts,
-                freq_hz: m.freq_hz,
-                phase_rad: m.phase_rad,
-                residual_counts: m.residual_counts,
-                amp_vf_counts: m.amp_vf_counts,
-                amp_rlg_counts: m.amp_rlg_counts,
-                last_seq: m.seq,
-                state: m.state,
-                reason: m.reason,
-                valid: m.valid,
-                pad: [0; 5],
-            }
-        });
+        let axes = std::array::from_fn(|a| AxisHealth::from(&self.last[a]));
         let h = HealthMsg {
             t_ns: now_ns,
             seq: self.last_seq,

@@ -8,26 +8,12 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
 use rlg_estimator::WarmStart;
-use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, Reason, State};
+use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, State};
 use rlg_ipc::{
     AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, AXIS_SERVICES, HEALTH_SERVICE, RAW_SERVICE,
 };
 
 use crate::config::Config;
-
-fn reason_code(r: Reason) -> u8 {
-    match r {
-        Reason::Ok => 0,
-        Reason::WindowFilling => 1,
-        Reason::Settling => 2,
-        Reason::DitherLost => 3,
-        Reason::VfLost => 4,
-        Reason::GainOutOfRange => 5,
-        Reason::FrequencyAtLimit => 6,
-        Reason::IllConditioned => 7,
-        Reason::Gap => 8,
-    }
-}
 
 /// The message of one estimator output.
 pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
@@ -49,7 +35,7 @@ pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
             State::Converged => 1,
             State::Degraded => 2,
         },
-        reason: reason_code(o.reason),
+        reason: o.reason.code(),
         valid: u8::from(o.valid && raw.flags & rlg_wire::sample_flags::COUNTER_AMBIGUITY == 0),
         restarted: u8::from(o.restarted),
         pad: [0; 7],

@@ -92,6 +92,23 @@ pub enum Reason {
 }
 
 impl Reason {
+    /// Stable code of the reason on the wire (`rlg/axis/*`, `rlg/health`):
+    /// 0 ok, 1 window-filling, 2 settling, 3 dither-lost, 4 vf-lost,
+    /// 5 gain-out-of-range, 6 frequency-at-limit, 7 ill-conditioned, 8 gap.
+    pub fn code(&self) -> u8 {
+        match self {
+            Reason::Ok => 0,
+            Reason::WindowFilling => 1,
+            Reason::Settling => 2,
+            Reason::DitherLost => 3,
+            Reason::VfLost => 4,
+            Reason::GainOutOfRange => 5,
+            Reason::FrequencyAtLimit => 6,
+            Reason::IllConditioned => 7,
+            Reason::Gap => 8,
+        }
+    }
+
     /// Short lower-case name.
     pub fn as_str(&self) -> &'static str {
         match self {

@@ -187,6 +187,26 @@ pub struct AxisHealth {
     pub pad: [u8; 5],
 }
 
+impl From<&AxisMsg> for AxisHealth {
+    /// The health view of an axis' last message.
+    fn from(m: &AxisMsg) -> Self {
+        Self {
+            k_gain: m.k_gain,
+            bias_counts: m.bias_counts,
+            freq_hz: m.freq_hz,
+            phase_rad: m.phase_rad,
+            residual_counts: m.residual_counts,
+            amp_vf_counts: m.amp_vf_counts,
+            amp_rlg_counts: m.amp_rlg_counts,
+            last_seq: m.seq,
+            state: m.state,
+            reason: m.reason,
+            valid: m.valid,
+            pad: [0; 5],
+        }
+    }
+}
+
 /// The pipeline's health, published by fusion at ~10 Hz on `rlg/health`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
 #[type_name("RlgdHealth")]
