@@ -18,7 +18,7 @@
 //!   can reach on that data.
 
 use crate::config::{EstimatorConfig, WindowKind};
-use crate::estimator::{AxisEstimator, AxisInput};
+use crate::estimator::{phase_taps, AxisEstimator, AxisInput};
 use crate::fit::Fit;
 use crate::lse::{RLG, VF};
 use crate::osc::Osc;
@@ -242,6 +242,7 @@ pub struct Trapping {
     emitted: f64,
     started: bool,
     crossings: u64,
+    fraction: f64,
 }
 
 impl Trapping {
@@ -258,6 +259,7 @@ impl Trapping {
             emitted: 0.0,
             started: false,
             crossings: 0,
+            fraction: 0.0,
         }
     }
 
@@ -269,6 +271,11 @@ impl Trapping {
     /// Crossings seen.
     pub fn crossings(&self) -> u64 {
         self.crossings
+    }
+
+    /// Where in its sample the last crossing fell: `a` in `S_{k-1} + a rlg_k`.
+    pub fn crossing_fraction(&self) -> f64 {
+        self.fraction
     }
 }
 
@@ -288,6 +295,7 @@ impl AxisStripper for Trapping {
         if y_prev < 0.0 && self.y >= 0.0 && self.crossings < u64::MAX {
             let a = -y_prev / (self.y - y_prev);
             self.trapped = s_prev + a * rlg;
+            self.fraction = a;
             self.crossings += 1;
         }
         let out = self.trapped - self.emitted;
@@ -355,12 +363,7 @@ impl OracleStrip {
         self.n += 1;
         let g = (p.k_gain * p.phase_rad.cos(), p.k_gain * p.phase_rad.sin());
         let k = p.k_gain;
-        let (dr, di) = (1.0 - cw, sw);
-        let (nr, ni) = (g.0 - k, g.1);
-        let den = dr * dr + di * di;
-        let (wr, wi) = ((nr * dr + ni * di) / den, (ni * dr - nr * di) / den);
-        let v = -wi / sw;
-        let u = wr - v * cw;
+        let (u, v) = phase_taps(g, k, (cw, sw));
         // the start constants: a_0 = -mean Theta over the first second,
         // taken with the gain and taps of that time (see AxisEstimator::converge)
         self.theta_sum += self.theta;

@@ -761,14 +761,7 @@ impl AxisEstimator {
             self.tap_v = 0.0;
             return;
         }
-        let (cw, sw) = self.osc.cs();
-        let (dr, di) = (1.0 - cw, sw);
-        let (nr, ni) = (g.0 - k, g.1);
-        let iden = 1.0 / (dr * dr + di * di);
-        let (wr, wi) = ((nr * dr + ni * di) * iden, (ni * dr - nr * di) * iden);
-        let v = -wi / sw;
-        self.tap_v = v;
-        self.tap_u = wr - v * cw;
+        (self.tap_u, self.tap_v) = phase_taps(g, k, self.osc.cs());
     }
 
     /// Gain, phase and frequency are frozen while the data cannot be trusted
@@ -983,13 +976,37 @@ impl AxisEstimator {
     }
 }
 
+/// The two phase taps of a complex gain `g = K e^{j phi}` at the dither
+/// frequency `Omega` (`(cw, sw) = (cos Omega, sin Omega)`):
+/// `u + v e^{-j Omega} = (G - K) / (1 - e^{-j Omega})`.
+///
+/// Applied to the bias-corrected V/F increments, `K a_k + u delta_k + v
+/// delta_{k-1}` equals `G a_k` for a sinusoidal dither angle `a` at `Omega`
+/// (`delta_k = a_k - a_{k-1}`): the phase-lagged V/F angle is turned into the
+/// RLG's, while a constant (bias residue) passes with the real gain `K` only.
+#[inline]
+pub fn phase_taps(g: (f64, f64), k: f64, (cw, sw): (f64, f64)) -> (f64, f64) {
+    let (dr, di) = (1.0 - cw, sw);
+    let (nr, ni) = (g.0 - k, g.1);
+    let iden = 1.0 / (dr * dr + di * di);
+    let (wr, wi) = ((nr * dr + ni * di) * iden, (ni * dr - nr * di) * iden);
+    let v = -wi / sw;
+    (wr - v * cw, v)
+}
+
 /// The per-period increments `(delta_{k-1}, delta_k)` after a sample whose
 /// bias-corrected increment `total` covers `span` periods: for `span > 1` the
 /// sinusoid recursion `x_{j+1} = 2 cos(Omega) x_j - x_{j-1}` continues the last
 /// two and the mismatch to `total` is spread evenly (only the next two
 /// samples' phase terms use them, so an error here is transient).
 #[inline]
-fn advance_increments(d_prev: f64, d_last: f64, total: f64, span: u32, cw: f64) -> (f64, f64) {
+pub(crate) fn advance_increments(
+    d_prev: f64,
+    d_last: f64,
+    total: f64,
+    span: u32,
+    cw: f64,
+) -> (f64, f64) {
     if span <= 1 {
         return (d_last, total);
     }
@@ -1008,7 +1025,7 @@ fn advance_increments(d_prev: f64, d_last: f64, total: f64, span: u32, cw: f64) 
 /// The two increments `(delta_{a-1}, delta_{a-2})` at the end of `steps`
 /// unobserved periods, continued forward by the sinusoid recursion.
 #[inline]
-fn predict(d_prev: f64, d_last: f64, steps: u64, cw: f64) -> (f64, f64) {
+pub(crate) fn predict(d_prev: f64, d_last: f64, steps: u64, cw: f64) -> (f64, f64) {
     let (mut a, mut b) = (d_prev, d_last);
     for _ in 0..steps {
         let c = 2.0 * cw * b - a;

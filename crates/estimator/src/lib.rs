@@ -10,6 +10,8 @@ pub mod estimator;
 pub mod fit;
 pub mod lse;
 pub mod osc;
+pub mod standin;
 
 pub use config::{EstimatorConfig, EstimatorSettings, SettingError, WindowKind};
-pub use estimator::{AxisEstimator, AxisInput, AxisOutput, Reason, State, WarmStart};
+pub use estimator::{phase_taps, AxisEstimator, AxisInput, AxisOutput, Reason, State, WarmStart};
+pub use standin::{FrozenStrip, Integrity};
