@@ -1,6 +1,6 @@
 //! The per-sample path of the stages after start-up: the same calls a worker
 //! and fusion make per sample (iceoryx2 publish, notify, receive; the
-//! estimator; the aligner and the health bookkeeping), counted by a global
+//! estimator; fusion with a stand-in period and the health bookkeeping), counted by a global
 //! allocator over 6000 samples after a warm-up. rlgd's own code allocates
 //! nothing; iceoryx2 0.10's `loan_uninit` allocates exactly one small
 //! reference-counted chunk state per publish (`ChunkMutSharedState::new`),
@@ -13,8 +13,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
-use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, StrippedRate};
-use rlgd::stages::fusion::{Aligner, HealthState};
+use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, SourceHealth, StrippedRate};
+use rlgd::stages::fusion::{Fusion, HealthState};
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
@@ -77,8 +77,9 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
         a.vf_pulse_arcsec,
     ))
     .expect("config");
-    let mut est = AxisEstimator::new(ec);
-    let mut aligner = Aligner::new(1.0 / cfg.rate_hz, 4096);
+    let mut est = AxisEstimator::new(ec.clone());
+    let mut fusion = Box::new(Fusion::new(&[ec.clone(), ec.clone(), ec], 4096, None));
+    let source = SourceHealth::default();
     let mut health = Box::new(HealthState::new(0));
     // (allocations in publish calls, in everything else, publishes)
     let mut tally = (0u64, 0u64, 0u64);
@@ -109,18 +110,25 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
             axis_out.notify().expect("notify");
             axis_in.consume_events();
             let m = axis_in.receive().expect("receive axis").expect("one axis");
+            fusion.push_raw(raw, m.t_ns);
+            // samples 8000..9000: axis z's worker is dead, fusion stands in
+            let dead = (8000..9000).contains(&k);
             for axis in 0..3u8 {
                 health.axis(&m);
-                aligner.push(AxisMsg { axis, ..m });
+                if !(dead && axis == 2) {
+                    fusion.push(AxisMsg { axis, ..m });
+                }
             }
-            r = aligner.pop(m.t_ns).expect("aligned");
+            let now = if dead { m.t_ns + 1_000_000_000 } else { m.t_ns };
+            r = fusion.pop(now).expect("aligned");
+            assert_eq!(r.flags & rlg_ipc::rate_flags::STAND_IN != 0, dead);
         });
         tally.0 += count(|| rate_out.publish(r).expect("publish rate"));
         tally.1 += count(|| {
             rate_out.notify().expect("notify");
             health.published(&r, r.t_ns);
             if k.is_multiple_of(200) {
-                let _ = health.take(r.t_ns);
+                let _ = health.take(r.t_ns, &fusion, &source);
             }
         });
         tally.2 += 3;

@@ -253,3 +253,198 @@ fn replayed_recording_matches_rlgd_strip() {
         assert_eq!(u64::from(m.valid), r[5] as u64, "seq {}: valid", m.seq);
     }
 }
+
+/// The children of `pid` whose command line contains all of `words`.
+fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
+        let Ok(p) = e.file_name().to_string_lossy().parse::<libc::pid_t>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        // pid (comm) state ppid ...
+        let ppid = stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<u32>().ok());
+        if ppid != Some(pid) {
+            continue;
+        }
+        let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+        let args: Vec<String> = cmd
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        if words.iter().all(|w| args.iter().any(|a| a == w)) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// A fault done to the running pipeline at `at_s` into the run.
+#[derive(Clone, Copy, Debug)]
+enum Fault {
+    /// `kill -9` of the axis-y worker.
+    KillWorkerY,
+    /// `kill -STOP` of the axis-z worker, `kill -CONT` this much later (s).
+    StallWorkerZ(f64),
+}
+
+fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
+    watchdog(Duration::from_secs(150));
+    let p = prefix(tag);
+    std::env::set_var("RLGD_IOX2_PREFIX", &p);
+    let node = rlg_ipc::node("test-subscriber-f").expect("node");
+    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let health =
+        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
+    let secs = 16.0;
+    let d = tempfile::tempdir().expect("tmp");
+    let cfg = d.path().join("c.toml");
+    // the default deadline (100 ms at 2 kHz: the backlog then released
+    // fits this subscriber's 256-sample buffer)
+    std::fs::write(&cfg, rlgd::config::EMBEDDED_DEFAULT).expect("config");
+    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args([
+            "run",
+            "--duration",
+            &secs.to_string(),
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+        ])
+        .env("RLGD_IOX2_PREFIX", &p)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rlgd run");
+    let sup = child.id();
+    let mut g = Guard(child);
+    let n = (secs * 2000.0) as usize;
+    let mut msgs = Vec::with_capacity(n);
+    let t0 = Instant::now();
+    let mut done = false;
+    let mut cont_at = None;
+    while msgs.len() < n && t0.elapsed() < Duration::from_secs(90) {
+        inbox.wait(Duration::from_millis(20));
+        while let Some(m) = inbox.receive().expect("receive") {
+            msgs.push(m);
+        }
+        let t_run = msgs.len() as f64 / 2000.0;
+        if !done && t_run >= at_s {
+            done = true;
+            let (words, sig): (&[&str], _) = match fault {
+                Fault::KillWorkerY => (&["estimator", "y"], libc::SIGKILL),
+                Fault::StallWorkerZ(d) => {
+                    cont_at = Some(Instant::now() + Duration::from_secs_f64(d));
+                    (&["estimator", "z"], libc::SIGSTOP)
+                }
+            };
+            let pids = child_pids(sup, words);
+            assert_eq!(pids.len(), 1, "one worker process {words:?}: {pids:?}");
+            eprintln!("{fault:?} at {t_run:.2} s of samples: pid {}", pids[0]);
+            // SAFETY: signalling a process of this test's pipeline.
+            unsafe { libc::kill(pids[0], sig) };
+            if let Some(c) = cont_at {
+                while Instant::now() < c {
+                    inbox.wait(Duration::from_millis(20));
+                    while let Some(m) = inbox.receive().expect("receive") {
+                        msgs.push(m);
+                    }
+                }
+                // SAFETY: as above.
+                unsafe { libc::kill(pids[0], libc::SIGCONT) };
+            }
+        }
+        if let Ok(Some(_)) = g.0.try_wait() {
+            while let Some(m) = inbox.receive().expect("receive") {
+                msgs.push(m);
+            }
+            break;
+        }
+    }
+    assert_eq!(msgs.len(), n, "one message per sample, none lost");
+    for (k, m) in msgs.iter().enumerate() {
+        assert_eq!(m.seq, k as u64, "contiguous seq");
+    }
+    let axis = match fault {
+        Fault::KillWorkerY => 1,
+        Fault::StallWorkerZ(_) => 2,
+    };
+    let stood: Vec<usize> = msgs
+        .iter()
+        .enumerate()
+        .filter(|(_, m)| m.flags & rlg_ipc::rate_flags::STAND_IN != 0)
+        .map(|(k, _)| k)
+        .collect();
+    let (first, last) = (
+        *stood.first().expect("stood in"),
+        *stood.last().expect("stood in"),
+    );
+    eprintln!(
+        "stood in for {} samples, seq {first}..={last} ({:.2} s)",
+        stood.len(),
+        (last - first + 1) as f64 / 2000.0
+    );
+    assert_eq!(stood.len(), last - first + 1, "one stand-in stretch");
+    for m in &msgs[first..=last] {
+        assert_eq!(m.valid & (1 << axis), 0, "stood-in axis not valid");
+        assert_eq!(m.valid | (1 << axis), 0b111, "the other axes valid");
+    }
+    // valid again within one window (0.25 s) of the worker's return
+    for m in &msgs[last + 1..] {
+        assert_eq!(m.valid, 0b111, "seq {}: valid after the hand-back", m.seq);
+    }
+    let mut sc = Scenario::Demo.config(1);
+    sc.drift_horizon_s = Some(sc.duration_s);
+    sc.duration_s = secs;
+    let w = [1.5, 1.5, 1.2].map(|a: f64| a * std::f64::consts::PI / 648_000.0);
+    let mut sum = [0.0f64; 3];
+    let mut worst = [0.0f64; 3];
+    for ((_, t), m) in Simulator::new(&sc).expect("sim").zip(&msgs) {
+        for a in 0..3 {
+            sum[a] += m.dtheta_rad[a];
+            if t.t_s > 5.0 {
+                worst[a] = worst[a].max(((sum[a] - t.case_angle_rad[a]) / w[a]).abs());
+            }
+        }
+    }
+    eprintln!("integrated angle vs truth, max pulses: {worst:?}");
+    for a in 0..3 {
+        assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
+    }
+    let mut newest = None;
+    while let Some(h) = health.receive().expect("health") {
+        newest = Some(h);
+    }
+    let h = newest.expect("health");
+    eprintln!(
+        "health: restarts {}, stand-ins {}, axis stand-in samples {}, integrity {:?}",
+        h.restarts,
+        h.stand_ins,
+        h.axes[axis].stand_in_samples,
+        h.axes.map(|a| a.integrity_pulses)
+    );
+    assert_eq!(h.axes[axis].stand_in_samples, stood.len() as u64);
+    for a in 0..3 {
+        assert!(
+            h.axes[a].integrity_pulses.abs() < 3.0,
+            "axis {a}: stripped-trapped {}",
+            h.axes[a].integrity_pulses
+        );
+    }
+}
+
+#[test]
+fn a_killed_worker_is_stood_in_for_restarted_and_no_pulse_is_lost() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    run_with_fault(Fault::KillWorkerY, 8.0, "k");
+}
+
+#[test]
+fn a_stalled_worker_is_stood_in_for_and_no_pulse_is_lost() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    run_with_fault(Fault::StallWorkerZ(1.0), 8.0, "s");
+}

@@ -16,7 +16,11 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use gyro_sim::{Scenario, Simulator};
-use rlg_ipc::{Inbox, Outbox, Qos, RawMsg, StrippedRate, RATE_SERVICE, RAW_SERVICE};
+use rlg_ipc::{
+    Inbox, Outbox, Qos, RawMsg, SourceHealth, StrippedRate, RATE_SERVICE, RAW_SERVICE,
+    SOURCE_SERVICE,
+};
+use rlg_source::SourceStats;
 use rlg_wire::RawSample;
 
 use super::{monotonic_ns, sleep_until_ns};
@@ -63,6 +67,55 @@ fn sim_samples(cfg: &Config, seed: u64, duration_s: Option<f64>) -> Result<Simul
     Simulator::new(&s).context("simulated gyro")
 }
 
+/// The driver's counters as published on `rlg/source`.
+pub fn source_health(st: &SourceStats, t_ns: u64) -> SourceHealth {
+    SourceHealth {
+        t_ns,
+        samples: st.samples,
+        gaps: st.gaps,
+        missing: st.missing,
+        spans: st.spans,
+        frames: st.frames,
+        lost_frames: st.lost_frames,
+        late_frames: st.late_frames,
+        unknown_ids: st.unknown_ids,
+        bad_dlc: st.bad_dlc,
+        other_frames: st.other_frames,
+        duplicates: st.duplicates,
+        reordered: st.reordered,
+        ambiguous: st.ambiguous,
+        resyncs: st.resyncs,
+        malformed_lines: st.malformed_lines,
+        dropped_frames: st.dropped_frames,
+    }
+}
+
+/// Publishes the source counters every [`STATS_MS`] (checked per sample: one
+/// clock read).
+struct StatsOut {
+    out: Outbox<SourceHealth>,
+    next_ns: u64,
+}
+
+/// Period of `rlg/source`, ms.
+pub const STATS_MS: u64 = 100;
+
+impl StatsOut {
+    fn maybe(&mut self, st: &SourceStats, now_ns: u64) -> Result<()> {
+        if now_ns >= self.next_ns {
+            self.next_ns = now_ns.saturating_add(STATS_MS * 1_000_000);
+            self.out.send(source_health(st, now_ns))?;
+        }
+        Ok(())
+    }
+
+    /// The final counters, at once.
+    fn finish(&mut self, st: &SourceStats) -> Result<()> {
+        self.next_ns = 0;
+        self.maybe(st, monotonic_ns())
+    }
+}
+
 /// Runs the driver until the source ends or a signal arrives.
 pub fn run(cfg: &Config, source: &Source) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
@@ -75,11 +128,16 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
     );
     let node = rlg_ipc::node("rlgd-driver")?;
     let out = Outbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
+    let mut stats = StatsOut {
+        out: Outbox::<SourceHealth>::open(&node, SOURCE_SERVICE, Qos::HEALTH)?,
+        next_ns: 0,
+    };
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let mut n = 0u64;
     match source {
         Source::Sim { seed, duration_s } => {
             let sim = sim_samples(cfg, *seed, *duration_s)?;
+            let mut sim_stats = SourceStats::default();
             let t0 = monotonic_ns();
             tracing::info!(
                 stage = "driver",
@@ -96,7 +154,14 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 sleep_until_ns(t_ns);
                 out.send(RawMsg::from_sample(&s, t_ns))?;
                 n += 1;
+                sim_stats.samples += 1;
+                if s.missing > 0 {
+                    sim_stats.gaps += 1;
+                    sim_stats.missing += u64::from(s.missing);
+                }
+                stats.maybe(&sim_stats, t_ns)?;
             }
+            stats.finish(&sim_stats)?;
         }
         Source::Can { iface } => {
             let layout = crate::strip::frame_layout(cfg)?;
@@ -109,9 +174,12 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 }
                 let s: RawSample = s?;
                 // the latch is when the bus delivered the pair: now, on CLOCK_MONOTONIC
-                out.send(RawMsg::from_sample(&s, monotonic_ns()))?;
+                let now = monotonic_ns();
+                out.send(RawMsg::from_sample(&s, now))?;
                 n += 1;
+                stats.maybe(rlg_source::SampleSource::stats(&src), now)?;
             }
+            stats.finish(rlg_source::SampleSource::stats(&src))?;
         }
         Source::Replay {
             input,
@@ -178,6 +246,7 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 };
                 out.publish(RawMsg::from_sample(&s, t_ns))?;
                 n += 1;
+                stats.maybe(src.stats(), t_ns)?;
                 batch += 1;
                 if rate.is_none() || batch >= 64 {
                     out.notify()?;
@@ -185,6 +254,7 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 }
             }
             out.notify()?;
+            stats.finish(src.stats())?;
         }
     }
     tracing::info!(stage = "driver", samples = n, "source ended");

@@ -1,120 +1,254 @@
 //! `rlgd fusion`: aligns the three axes by sample index and publishes one
-//! [`StrippedRate`] per sample on `rlg/rate` (ICD §7), notifying its event
-//! service after every publish.
+//! [`StrippedRate`] per raw sample on `rlg/rate` (ICD §7), notifying its
+//! event service after every publish.
 //!
-//! The axes arrive in the same sample order (each worker processes the same
-//! `rlg/raw` stream), so alignment is three FIFOs: while all three heads
-//! exist and agree, one message goes out. An axis whose head is missing for
-//! longer than the deadline (worker dead or stalled: [`LATE_MS`], at most
-//! [`LATE_SAMPLES`] periods so that the backlog released then fits a
-//! subscriber's 256-sample buffer) is published without it
-//! (its valid bit cleared, `STAND_IN` flagged). Every [`HEALTH_MS`] it
-//! publishes a [`HealthMsg`] on `rlg/health`: per-axis state, K, bias,
-//! frequency, phase, residual, dither amplitudes; rate, stand-ins, restarts
-//! and latch-to-publish latency percentiles.
-//! **Interim:** the stand-in with frozen parameters that keeps its pulses
-//! (DESIGN.md) replaces this in the faults issue.
+//! Fusion subscribes to `rlg/raw` beside the workers' `rlg/axis/{x,y,z}`:
+//! the raw stream is the master sequence (one output per raw sample, so a
+//! consumer summing `dtheta_rad` loses nothing), and it feeds per axis
+//!
+//! * a stand-in ([`FrozenStrip`]): while the worker's output arrives, it
+//!   follows the worker (last healthy `K`, phase, frequency; the worker's
+//!   effective bias); when an axis' output is later than the deadline (its
+//!   worker died or stalled: [`LATE_MS`], at most [`LATE_SAMPLES`] periods, so
+//!   that the backlog then released fits a subscriber's 256-sample buffer),
+//!   or the worker skipped the sample (a restarted worker starts later),
+//!   fusion strips the axis itself with the frozen parameters, clears its
+//!   valid bit and flags `STAND_IN`; it hands back at the worker's first
+//!   *valid* output for a sample not yet published (a restarted worker is
+//!   valid within one window of its warm start);
+//! * the integrity check ([`Integrity`]): trapping beside stripping, the
+//!   difference of the integrated angles at whole dither cycles.
+//!
+//! Every [`HEALTH_MS`] it publishes a [`HealthMsg`] on `rlg/health`: per-axis
+//! state, K, bias, frequency, phase, residual, dither amplitudes, stand-in
+//! and integrity; the driver's source counters (`rlg/source`); rate,
+//! stand-ins, restarts, gaps and latch-to-publish latency percentiles.
 
 use std::collections::VecDeque;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
+use rlg_estimator::{AxisInput, EstimatorConfig, FrozenStrip, Integrity, WarmStart};
 use rlg_ipc::{
-    rate_flags, AxisHealth, AxisMsg, HealthMsg, Inbox, Outbox, Qos, StrippedRate, AXIS_SERVICES,
-    HEALTH_SERVICE, RATE_SERVICE,
+    rate_flags, AxisHealth, AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, SourceHealth,
+    StrippedRate, Subscription, AXIS_SERVICES, HEALTH_SERVICE, INTEGRITY_ALARM_PULSES,
+    RATE_SERVICE, RAW_SERVICE, SOURCE_SERVICE,
 };
+use rlg_wire::sample_flags;
 
 use super::monotonic_ns;
 use crate::config::Config;
 
-/// An axis later than this is published without (ms).
+/// An axis later than this is stood in for (ms).
 pub const LATE_MS: u64 = 100;
 /// ... and at most this many sample periods.
 pub const LATE_SAMPLES: f64 = 200.0;
 
-/// Fusion state (pure, no I/O): feed [`AxisMsg`]s, take [`StrippedRate`]s.
-pub struct Aligner {
-    queues: [VecDeque<AxisMsg>; 3],
-    period_s: f64,
-    late_ns: u64,
+/// How one axis of a published sample was stripped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AxisSource {
+    /// By its worker.
+    Worker,
+    /// By fusion's stand-in.
+    StandIn,
 }
 
-impl Aligner {
-    /// For samples of `period_s`; queues preallocated for `cap` samples
-    /// each; an axis is late after the default deadline.
-    pub fn new(period_s: f64, cap: usize) -> Self {
-        Self::with_deadline(period_s, cap, None)
-    }
+/// Fusion state (pure, no I/O): feed [`RawMsg`]s and [`AxisMsg`]s, take
+/// [`StrippedRate`]s. Allocates only in `new`.
+pub struct Fusion {
+    raw: VecDeque<(RawMsg, u64)>,
+    queues: [VecDeque<AxisMsg>; 3],
+    stand: [FrozenStrip; 3],
+    integrity: [Integrity; 3],
+    pulse_rad: [f64; 3],
+    period_s: f64,
+    late_ns: u64,
+    restarted: [bool; 3],
+    worker_valid: [bool; 3],
+    last_source: [AxisSource; 3],
+    stand_in_samples: [u64; 3],
+    raw_dropped: u64,
+}
 
-    /// With a deadline of `late_ms` (`None`: min([`LATE_MS`], [`LATE_SAMPLES`] periods)).
-    pub fn with_deadline(period_s: f64, cap: usize, late_ms: Option<f64>) -> Self {
+fn input(r: &RawMsg, a: usize) -> AxisInput {
+    AxisInput {
+        seq: r.seq,
+        span: r.span,
+        missing: r.missing,
+        rlg: r.rlg[a],
+        vf: r.vf[a],
+    }
+}
+
+impl Fusion {
+    /// For the axes of `cfgs`; queues preallocated for `cap` samples each;
+    /// the deadline is `late_ms` (`None`: min([`LATE_MS`], [`LATE_SAMPLES`] periods)).
+    pub fn new(cfgs: &[EstimatorConfig; 3], cap: usize, late_ms: Option<f64>) -> Self {
+        let period_s = cfgs[0].dt_s;
         let late_ns = match late_ms {
             Some(ms) => (ms * 1e6) as u64,
             None => (LATE_MS as f64 * 1e6).min(LATE_SAMPLES * period_s * 1e9) as u64,
         };
         Self {
+            raw: VecDeque::with_capacity(cap),
             queues: std::array::from_fn(|_| VecDeque::with_capacity(cap)),
+            stand: std::array::from_fn(|a| FrozenStrip::new(&cfgs[a])),
+            integrity: std::array::from_fn(|a| Integrity::new(&cfgs[a], 1.0, 2.0)),
+            pulse_rad: std::array::from_fn(|a| cfgs[a].rlg_pulse_rad),
             period_s,
             late_ns,
+            restarted: [false; 3],
+            worker_valid: [false; 3],
+            last_source: [AxisSource::Worker; 3],
+            stand_in_samples: [0; 3],
+            raw_dropped: 0,
         }
     }
 
-    /// Adds one axis message.
+    /// Adds a raw sample (the driver's), received at `now_ns`.
+    pub fn push_raw(&mut self, m: RawMsg, now_ns: u64) {
+        if self.raw.len() == self.raw.capacity() {
+            // never grow on the sample path; the oldest sample's pulses are lost
+            self.raw.pop_front();
+            self.raw_dropped += 1;
+        }
+        self.raw.push_back((m, now_ns));
+    }
+
+    /// Adds one axis message (a worker's).
     pub fn push(&mut self, m: AxisMsg) {
-        let q = &mut self.queues[usize::from(m.axis.min(2))];
+        let a = usize::from(m.axis.min(2));
+        if m.restarted != 0 {
+            self.restarted[a] = true;
+        }
+        let q = &mut self.queues[a];
         if q.len() == q.capacity() {
-            q.pop_front(); // never grow on the sample path
+            q.pop_front();
         }
         q.push_back(m);
     }
 
-    /// The next complete (or, past the deadline at `now_ns`, incomplete) message.
+    /// The next sample to publish, if all axes have it, or the deadline
+    /// passed (counted from the raw sample's arrival at fusion, so that a
+    /// driver catching up after a freeze is not mistaken for late workers),
+    /// or a worker skipped it.
     pub fn pop(&mut self, now_ns: u64) -> Option<StrippedRate> {
-        let heads: [Option<&AxisMsg>; 3] = std::array::from_fn(|a| self.queues[a].front());
-        let seq = heads.iter().flatten().map(|m| m.seq).min()?;
-        let complete = heads.iter().all(|h| h.is_some_and(|m| m.seq == seq));
-        let oldest = heads
-            .iter()
-            .flatten()
-            .filter(|m| m.seq == seq)
-            .map(|m| m.t_ns)
-            .min()
-            .unwrap_or(0);
-        // an axis whose head is newer than seq skipped it: publish without waiting
-        let skipped = heads.iter().any(|h| h.is_some_and(|m| m.seq > seq));
-        if !complete && !skipped && now_ns.saturating_sub(oldest) < self.late_ns {
+        let (r, arrived) = *self.raw.front()?;
+        let mut ready = true;
+        let mut skipped = false;
+        for q in &mut self.queues {
+            // messages of samples already published (stood in) or older than
+            // fusion's start
+            while q.front().is_some_and(|m| m.seq < r.seq) {
+                q.pop_front();
+            }
+            match q.front() {
+                Some(m) if m.seq == r.seq => {}
+                Some(_) => skipped = true,
+                None => ready = false,
+            }
+        }
+        if !ready && !skipped && now_ns.saturating_sub(arrived) < self.late_ns {
             return None;
         }
+        self.raw.pop_front();
         let mut out = StrippedRate {
-            seq,
-            t_ns: oldest,
-            span: 1,
+            seq: r.seq,
+            t_ns: r.t_ns,
+            span: r.span.max(1),
             ..Default::default()
         };
         for a in 0..3 {
-            if self.queues[a].front().is_some_and(|m| m.seq == seq) {
-                let Some(m) = self.queues[a].pop_front() else {
-                    continue;
-                };
-                out.t_ns = m.t_ns;
-                out.span = m.span.max(1);
-                out.dtheta_rad[a] = m.dtheta_rad;
-                if m.valid != 0 {
-                    out.valid |= 1 << a;
-                }
-                if m.restarted != 0 {
-                    out.flags |= rate_flags::RESTARTED;
-                }
-            } else {
-                out.flags |= rate_flags::STAND_IN;
+            let i = input(&r, a);
+            let m = match self.queues[a].front() {
+                Some(m) if m.seq == r.seq => self.queues[a].pop_front(),
+                _ => None,
+            };
+            let st = &mut self.stand[a];
+            // a worker's first valid output after warming carries the switch
+            // of its reconstruction (the start constants): hand back from
+            // the second valid output in a row on
+            let steady = m.is_some_and(|m| m.valid != 0) && self.worker_valid[a];
+            if let Some(m) = m {
+                self.worker_valid[a] = m.valid != 0;
             }
+            let (counts, valid) = match m {
+                Some(_) if st.active() && !steady => (st.strip(i), false),
+                Some(m) => {
+                    st.release();
+                    let counts = m.dtheta_rad / self.pulse_rad[a];
+                    st.observe(i, counts);
+                    if m.valid != 0 {
+                        st.set_params(WarmStart {
+                            k_gain: m.k_gain,
+                            bias_counts: m.bias_counts,
+                            freq_hz: m.freq_hz,
+                            phase_rad: m.phase_rad,
+                        });
+                    }
+                    out.dtheta_rad[a] = m.dtheta_rad;
+                    (counts, m.valid != 0)
+                }
+                None => (st.strip(i), false),
+            };
+            if st.active() {
+                out.dtheta_rad[a] = counts * self.pulse_rad[a];
+                out.flags |= rate_flags::STAND_IN;
+                self.stand_in_samples[a] += 1;
+                self.last_source[a] = AxisSource::StandIn;
+            } else {
+                self.last_source[a] = AxisSource::Worker;
+            }
+            if valid {
+                out.valid |= 1 << a;
+            }
+            if std::mem::take(&mut self.restarted[a]) {
+                out.flags |= rate_flags::RESTARTED;
+            }
+            self.integrity[a].update(i, counts, valid);
+        }
+        if r.missing > 0 || r.flags & (sample_flags::GAP | sample_flags::RESYNC) != 0 {
+            out.flags |= rate_flags::GAP;
+        }
+        if r.flags & sample_flags::COUNTER_AMBIGUITY != 0 {
+            out.flags |= rate_flags::AMBIGUOUS;
+            out.valid = 0;
         }
         let dt = out.span as f64 * self.period_s;
         for a in 0..3 {
             out.rate_rad_s[a] = out.dtheta_rad[a] / dt;
         }
         Some(out)
+    }
+
+    /// The stand-in of axis `a`.
+    pub fn stand_in(&self, a: usize) -> &FrozenStrip {
+        &self.stand[a]
+    }
+
+    /// How axis `a` of the last published sample was stripped.
+    pub fn source(&self, a: usize) -> AxisSource {
+        self.last_source[a]
+    }
+
+    /// Fills the stand-in and integrity fields of `h` (axis `a`).
+    pub fn axis_health(&self, a: usize, h: &mut AxisHealth) {
+        let ig = &self.integrity[a];
+        h.stand_in = u8::from(self.last_source[a] == AxisSource::StandIn);
+        h.stand_in_samples = self.stand_in_samples[a];
+        h.integrity_pulses = ig.error_pulses().unwrap_or(f64::NAN);
+        h.integrity_worst_pulses = ig.worst_pulses();
+        h.integrity_alarm = u8::from(
+            ig.error_pulses()
+                .is_some_and(|e| e.abs() > INTEGRITY_ALARM_PULSES),
+        );
+        h.dither_cycles = ig.crossings();
+    }
+
+    /// Raw samples lost to a full input queue.
+    pub fn raw_dropped(&self) -> u64 {
+        self.raw_dropped
     }
 }
 
@@ -126,6 +260,7 @@ pub struct HealthState {
     published: u64,
     stand_ins: u64,
     restarts: u64,
+    gaps: u64,
     period_published: u64,
     last_seq: u64,
     period_start_ns: u64,
@@ -141,6 +276,7 @@ impl HealthState {
             published: 0,
             stand_ins: 0,
             restarts: 0,
+            gaps: 0,
             period_published: 0,
             last_seq: 0,
             period_start_ns: now_ns,
@@ -163,14 +299,19 @@ impl HealthState {
         if r.flags & rate_flags::RESTARTED != 0 {
             self.restarts += 1;
         }
+        if r.flags & rate_flags::GAP != 0 {
+            self.gaps += 1;
+        }
         if self.n_lat < self.lat_us.len() {
             self.lat_us[self.n_lat] = now_ns.saturating_sub(r.t_ns) as f64 / 1e3;
             self.n_lat += 1;
         }
     }
 
-    /// The health message of the period ending at `now_ns`; starts the next period.
-    pub fn take(&mut self, now_ns: u64) -> HealthMsg {
+    /// The health message of the period ending at `now_ns` (stand-in and
+    /// integrity from `fusion`, the driver's counters `source`); starts the
+    /// next period.
+    pub fn take(&mut self, now_ns: u64, fusion: &Fusion, source: &SourceHealth) -> HealthMsg {
         let lat = &mut self.lat_us[..self.n_lat];
         let mut q = |f: f64| -> f64 {
             if lat.is_empty() {
@@ -181,7 +322,11 @@ impl HealthState {
         };
         let latency_us = [q(0.5), q(0.99), q(1.0)];
         let dt = now_ns.saturating_sub(self.period_start_ns) as f64 / 1e9;
-        let axes = std::array::from_fn(|a| AxisHealth::from(&self.last[a]));
+        let axes = std::array::from_fn(|a| {
+            let mut h = AxisHealth::from(&self.last[a]);
+            fusion.axis_health(a, &mut h);
+            h
+        });
         let h = HealthMsg {
             t_ns: now_ns,
             seq: self.last_seq,
@@ -195,6 +340,9 @@ impl HealthState {
             },
             latency_us,
             axes,
+            source: *source,
+            fusion_dropped: fusion.raw_dropped(),
+            gap_samples: self.gaps,
         };
         self.n_lat = 0;
         self.period_published = 0;
@@ -236,11 +384,15 @@ pub fn run(cfg: &Config) -> Result<()> {
             Qos::INTERNAL.max_buffer,
         )?,
     ];
-    let mut aligner = Aligner::with_deadline(
-        1.0 / cfg.rate_hz,
+    let raw_in =
+        Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
+    let source_in = Subscription::<SourceHealth>::open(&node, SOURCE_SERVICE, Qos::HEALTH, 4)?;
+    let mut source = SourceHealth::default();
+    let mut fusion = Box::new(Fusion::new(
+        &cfg.estimators,
         Qos::INTERNAL.max_buffer,
         cfg.fusion_late_ms,
-    );
+    ));
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .context("waitset")?;
@@ -255,6 +407,8 @@ pub fn run(cfg: &Config) -> Result<()> {
             .attach_notification(inboxes[2].listener())
             .context("attach z")?,
     ];
+    // raw samples do not wake fusion (a wake-up per sample more): any live
+    // worker's output does, and the tick notices deadlines when none is
     let _tick = waitset
         .attach_interval(Duration::from_millis(50))
         .context("interval")?;
@@ -266,12 +420,23 @@ pub fn run(cfg: &Config) -> Result<()> {
                 inbox.consume_events();
             }
         }
+        // raw first: an axis message never arrives before its raw sample
+        loop {
+            match raw_in.receive() {
+                Ok(Some(m)) => fusion.push_raw(m, monotonic_ns()),
+                Ok(None) => break,
+                Err(e) => {
+                    failure = Some(e);
+                    return CallbackProgression::Stop;
+                }
+            }
+        }
         for inbox in &inboxes {
             loop {
                 match inbox.receive() {
                     Ok(Some(m)) => {
                         health.axis(&m);
-                        aligner.push(m);
+                        fusion.push(m);
                     }
                     Ok(None) => break,
                     Err(e) => {
@@ -281,8 +446,11 @@ pub fn run(cfg: &Config) -> Result<()> {
                 }
             }
         }
+        while let Ok(Some(s)) = source_in.receive() {
+            source = s;
+        }
         let now = monotonic_ns();
-        while let Some(msg) = aligner.pop(now) {
+        while let Some(msg) = fusion.pop(now) {
             // ICD §7: the event service is notified after every publish
             if let Err(e) = rate.send(msg) {
                 failure = Some(e);
@@ -291,7 +459,7 @@ pub fn run(cfg: &Config) -> Result<()> {
             health.published(&msg, monotonic_ns());
         }
         if now.saturating_sub(health.period_start_ns) >= HEALTH_MS * 1_000_000 {
-            if let Err(e) = health_out.send(health.take(now)) {
+            if let Err(e) = health_out.send(health.take(now, &fusion, &source)) {
                 failure = Some(e);
                 return CallbackProgression::Stop;
             }
@@ -321,9 +489,30 @@ mod tests {
         }
     }
 
+    fn cfgs() -> [EstimatorConfig; 3] {
+        [412.0, 467.0, 523.0].map(|f| {
+            EstimatorConfig::new(rlg_estimator::EstimatorSettings::with_defaults(
+                2000.0, f, 1.5, 2.0,
+            ))
+            .expect("valid")
+        })
+    }
+
+    fn raw(seq: u64) -> RawMsg {
+        RawMsg {
+            seq,
+            t_ns: 1000,
+            span: 1,
+            rlg: [100, 100, 100],
+            vf: [50, 50, 50],
+            ..Default::default()
+        }
+    }
+
     #[test]
     fn aligns_three_axes_by_seq() {
-        let mut sut = Aligner::new(0.0005, 16);
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        sut.push_raw(raw(5), 1000);
         sut.push(m(0, 5));
         sut.push(m(1, 5));
         assert!(sut.pop(1000).is_none(), "waits for z");
@@ -332,35 +521,14 @@ mod tests {
         assert_eq!((r.seq, r.valid, r.flags), (5, 0b111, 0));
         assert_eq!(r.dtheta_rad, [1.0, 2.0, 3.0]);
         assert_eq!(r.rate_rad_s[0], 1.0 / 0.0005);
+        assert!(sut.pop(u64::MAX).is_none(), "one message per raw sample");
     }
 
     #[test]
-    fn health_reports_rate_latency_and_axes() {
-        let mut sut = HealthState::new(0);
-        let mut a = m(1, 7);
-        a.k_gain = 0.86;
-        sut.axis(&a);
-        for k in 0..10u64 {
-            let r = StrippedRate {
-                seq: k,
-                t_ns: k * 1_000_000,
-                ..Default::default()
-            };
-            sut.published(&r, k * 1_000_000 + (k + 1) * 1_000); // latency 1..10 us
-        }
-        let h = sut.take(100_000_000);
-        assert_eq!((h.seq, h.published), (9, 10));
-        assert!((h.rate_hz - 100.0).abs() < 1e-9);
-        assert_eq!(h.latency_us, [5.0, 9.0, 10.0]);
-        assert_eq!(h.axes[1].k_gain, 0.86);
-        let h2 = sut.take(200_000_000);
-        assert_eq!(h2.rate_hz, 0.0);
-        assert!(h2.latency_us[0].is_nan());
-    }
-
-    #[test]
-    fn a_late_axis_is_published_without_after_the_deadline() {
-        let mut sut = Aligner::new(0.0005, 16);
+    fn a_late_axis_is_stood_in_for_after_the_deadline_and_handed_back_when_valid() {
+        let c = cfgs();
+        let mut sut = Fusion::new(&c, 16, None);
+        sut.push_raw(raw(1), 1000);
         sut.push(m(0, 1));
         sut.push(m(1, 1));
         // 2 kHz: min(100 ms, 200 periods) = 100 ms
@@ -370,5 +538,84 @@ mod tests {
             .expect("deadline passed");
         assert_eq!(r.valid, 0b011);
         assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+        assert_eq!(sut.source(2), AxisSource::StandIn);
+        // nominal parameters, no phase lag: rlg - K (vf - 0)
+        let k = c[2].k_nominal;
+        let want = (100.0 - k * 50.0) * c[2].rlg_pulse_rad;
+        assert!((r.dtheta_rad[2] - want).abs() < 1e-15, "{r:?}");
+        // the worker comes back warming: still stood in
+        sut.push_raw(raw(2), 1000);
+        sut.push(m(0, 2));
+        sut.push(m(1, 2));
+        sut.push(AxisMsg {
+            valid: 0,
+            restarted: 1,
+            ..m(2, 2)
+        });
+        let r = sut.pop(1000).expect("all there");
+        assert_eq!(r.valid, 0b011);
+        assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+        assert_ne!(r.flags & rate_flags::RESTARTED, 0);
+        // valid once: still stood in (the worker's switch to converged);
+        // valid twice in a row: handed back
+        for seq in [3, 4] {
+            sut.push_raw(raw(seq), 1000);
+            for a in 0..3 {
+                sut.push(m(a, seq));
+            }
+        }
+        let r = sut.pop(1000).expect("all there");
+        assert_eq!(r.valid, 0b011);
+        assert_eq!(sut.source(2), AxisSource::StandIn);
+        let r = sut.pop(1000).expect("all there");
+        assert_eq!((r.valid, r.flags), (0b111, 0));
+        assert_eq!(r.dtheta_rad[2], 3.0);
+        assert_eq!(sut.source(2), AxisSource::Worker);
+    }
+
+    #[test]
+    fn a_sample_a_worker_skipped_is_stood_in_for_at_once() {
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        sut.push_raw(raw(7), 1000);
+        sut.push_raw(raw(8), 1000);
+        for a in 0..2 {
+            sut.push(m(a, 7));
+        }
+        sut.push(m(2, 8)); // a restarted worker began after 7
+        let r = sut.pop(1000).expect("no wait");
+        assert_eq!((r.seq, r.valid), (7, 0b011));
+        assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+    }
+
+    #[test]
+    fn health_reports_rate_latency_axes_and_source() {
+        let fusion = Fusion::new(&cfgs(), 16, None);
+        let mut sut = HealthState::new(0);
+        let mut a = m(1, 7);
+        a.k_gain = 0.86;
+        sut.axis(&a);
+        for k in 0..10u64 {
+            let r = StrippedRate {
+                seq: k,
+                t_ns: k * 1_000_000,
+                flags: if k == 3 { rate_flags::GAP } else { 0 },
+                ..Default::default()
+            };
+            sut.published(&r, k * 1_000_000 + (k + 1) * 1_000); // latency 1..10 us
+        }
+        let src = SourceHealth {
+            lost_frames: 4,
+            ..Default::default()
+        };
+        let h = sut.take(100_000_000, &fusion, &src);
+        assert_eq!((h.seq, h.published, h.gap_samples), (9, 10, 1));
+        assert!((h.rate_hz - 100.0).abs() < 1e-9);
+        assert_eq!(h.latency_us, [5.0, 9.0, 10.0]);
+        assert_eq!(h.axes[1].k_gain, 0.86);
+        assert!(h.axes[1].integrity_pulses.is_nan(), "no reference yet");
+        assert_eq!(h.source.lost_frames, 4);
+        let h2 = sut.take(200_000_000, &fusion, &src);
+        assert_eq!(h2.rate_hz, 0.0);
+        assert!(h2.latency_us[0].is_nan());
     }
 }

@@ -246,8 +246,11 @@ impl FrozenStrip {
     }
 
     /// Hands the axis back to the worker (its next sample is the worker's):
-    /// the effective-bias history starts anew.
+    /// the effective-bias history starts anew. No-op when not standing in.
     pub fn release(&mut self) {
+        if !self.active {
+            return;
+        }
         self.active = false;
         self.head = 0;
         self.filled = false;

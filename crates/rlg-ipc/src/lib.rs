@@ -183,9 +183,25 @@ pub struct AxisHealth {
     pub reason: u8,
     /// Converged and healthy.
     pub valid: u8,
+    /// Fusion strips this axis itself now (worker late or dead).
+    pub stand_in: u8,
+    /// `|integrity_pulses|` is above [`INTEGRITY_ALARM_PULSES`].
+    pub integrity_alarm: u8,
     /// Padding (zero).
-    pub pad: [u8; 5],
+    pub pad: [u8; 3],
+    /// Samples of this axis fusion stripped with frozen parameters, since it started.
+    pub stand_in_samples: u64,
+    /// Stripped minus trapped integrated angle at whole dither cycles, smoothed
+    /// over 1 s, since its reference (NaN before), RLG pulses.
+    pub integrity_pulses: f64,
+    /// Largest `|integrity_pulses|` since the reference, RLG pulses.
+    pub integrity_worst_pulses: f64,
+    /// Dither cycles the integrity check has seen (stalls when dither or V/F stops).
+    pub dither_cycles: u64,
 }
+
+/// `|stripped - trapped|` (RLG pulses) above which an axis' integrity alarm is raised.
+pub const INTEGRITY_ALARM_PULSES: f64 = 3.0;
 
 impl From<&AxisMsg> for AxisHealth {
     /// The health view of an axis' last message.
@@ -202,7 +218,7 @@ impl From<&AxisMsg> for AxisHealth {
             state: m.state,
             reason: m.reason,
             valid: m.valid,
-            pad: [0; 5],
+            ..Default::default()
         }
     }
 }
@@ -228,12 +244,63 @@ pub struct HealthMsg {
     pub latency_us: [f64; 3],
     /// Per axis x, y, z.
     pub axes: [AxisHealth; 3],
+    /// The driver's source counters (its latest [`SourceHealth`]).
+    pub source: SourceHealth,
+    /// Raw samples fusion lost itself (its input buffer overflowed): their
+    /// pulses are missing from `rlg/rate`.
+    pub fusion_dropped: u64,
+    /// Samples published with pulses missing before them (`GAP`).
+    pub gap_samples: u64,
+}
+
+/// The driver's source counters (cumulative since the driver started),
+/// published at ~10 Hz on `rlg/source` and carried in [`HealthMsg`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdSourceHealth")]
+#[repr(C)]
+pub struct SourceHealth {
+    /// When it was made, CLOCK_MONOTONIC ns (0: no driver seen).
+    pub t_ns: u64,
+    /// Samples delivered.
+    pub samples: u64,
+    /// Samples with pulses missing before them.
+    pub gaps: u64,
+    /// Sample periods whose pulses are missing.
+    pub missing: u64,
+    /// Samples covering `span > 1` periods (lost CAN frames, pulses kept).
+    pub spans: u64,
+    /// CAN frames seen.
+    pub frames: u64,
+    /// Frames whose partner never arrived.
+    pub lost_frames: u64,
+    /// Frames arriving after their sample was resolved.
+    pub late_frames: u64,
+    /// Frames with an unknown id.
+    pub unknown_ids: u64,
+    /// Frames of a layout id with the wrong length.
+    pub bad_dlc: u64,
+    /// Remote and error frames.
+    pub other_frames: u64,
+    /// Duplicated frames.
+    pub duplicates: u64,
+    /// Frames after a newer sample's (still paired).
+    pub reordered: u64,
+    /// Samples whose counter increment was ambiguous.
+    pub ambiguous: u64,
+    /// Resynchronisations (sender restarted).
+    pub resyncs: u64,
+    /// Malformed lines skipped (lenient replay).
+    pub malformed_lines: u64,
+    /// Frames dropped because the driver fell behind the bus.
+    pub dropped_frames: u64,
 }
 
 /// `rlg/health`.
 pub const HEALTH_SERVICE: &str = "rlg/health";
 /// `rlg/raw`.
 pub const RAW_SERVICE: &str = "rlg/raw";
+/// `rlg/source` (the driver's [`SourceHealth`]).
+pub const SOURCE_SERVICE: &str = "rlg/source";
 /// `rlg/rate` (ICD §7).
 pub const RATE_SERVICE: &str = "rlg/rate";
 /// `rlg/axis/{x,y,z}`.
@@ -508,6 +575,47 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// The listener, to attach to a WaitSet.
     pub fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         &self.listener
+    }
+}
+
+/// A subscriber without a listener: for a stream that is drained whenever
+/// the process wakes for another one (no wake-ups of its own, and the
+/// publisher's `notify` has no extra listener to signal).
+pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
+    name: &'static str,
+    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
+    _svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
+    /// Opens (or creates) `service` with a buffer of `buffer` samples.
+    pub fn open(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+        buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let svc = pubsub::<T>(node, service, q)?;
+        let subscriber = svc
+            .subscriber_builder()
+            .buffer_size(buffer.min(q.max_buffer))
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        Ok(Self {
+            name: service,
+            subscriber,
+            _svc: svc,
+        })
+    }
+
+    /// The next message, if any (copied out of shared memory).
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        Ok(self
+            .subscriber
+            .receive()
+            .map_err(|e| svc_err(self.name, e))?
+            .map(|s| *s))
     }
 }
 

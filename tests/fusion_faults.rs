@@ -1,0 +1,150 @@
+//! Fusion's stand-in driven exactly as in the daemon, without processes:
+//! the raw stream, three workers' messages (the workers' estimator and
+//! message code), a worker that dies and is restarted warm from the health
+//! parameters, or stalls; deterministic, so that the angle error of the
+//! hand-over itself is measured (the process tests in `pipeline.rs` add the
+//! scheduling).
+
+#![allow(clippy::needless_range_loop)]
+
+use gyro_sim::{Scenario, Simulator};
+use rlg_estimator::{AxisEstimator, AxisInput, WarmStart};
+use rlg_ipc::{rate_flags, AxisHealth, RawMsg};
+use rlgd::config::Config;
+use rlgd::stages::fusion::Fusion;
+use rlgd::stages::worker::axis_msg;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Fault {
+    None,
+    /// Dead at `at`, a new worker from `at + down` on (warm from the
+    /// parameters of 100 ms before the death).
+    Death {
+        down: f64,
+    },
+    /// Stopped at `at` for `down`; its raw buffer (4096) overflows beyond 2 s.
+    Stall {
+        down: f64,
+    },
+}
+
+/// Returns the integrated error vs truth (max pulses after 5 s) per axis and
+/// the stand-in samples.
+fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
+    let cfg = Config::embedded_default();
+    let mut sc = Scenario::Demo.config(1);
+    sc.drift_horizon_s = Some(sc.duration_s);
+    sc.duration_s = 16.0;
+    let period_ns = 500_000u64;
+    let mut fusion = Fusion::new(&cfg.estimators, 4096, None);
+    let mut est = cfg.estimators.clone().map(AxisEstimator::new);
+    let mut health_params: Option<WarmStart> = None;
+    let mut restarted = false;
+    let mut backlog: std::collections::VecDeque<RawMsg> = Default::default();
+    let w: [f64; 3] = std::array::from_fn(|a| cfg.estimators[a].rlg_pulse_rad);
+    let mut sum = [0.0; 3];
+    let mut worst = [0.0f64; 3];
+    let mut stood = 0;
+    let mut truth = std::collections::VecDeque::new();
+    for (s, t) in Simulator::new(&sc).expect("sim") {
+        let now = s.seq * period_ns + 1_000_000_000;
+        let raw = RawMsg::from_sample(&s, now);
+        truth.push_back(t);
+        fusion.push_raw(raw, now);
+        for a in 0..3 {
+            let (down, dead) = match fault {
+                Fault::Death { down } => (down, true),
+                Fault::Stall { down } => (down, false),
+                Fault::None => (0.0, false),
+            };
+            let out_of_service = a == axis && t.t_s >= at && t.t_s < at + down;
+            if out_of_service {
+                if !dead {
+                    backlog.push_back(raw);
+                    if backlog.len() > 4096 {
+                        backlog.pop_front(); // iceoryx2 safe overflow
+                    }
+                }
+                continue;
+            }
+            if a == axis && dead && !restarted && t.t_s >= at + down {
+                restarted = true;
+                est[a] = AxisEstimator::new(cfg.estimators[a].clone());
+                est[a].restart(health_params);
+            }
+            // a continued worker drains its backlog first
+            while let Some(b) = (a == axis).then(|| backlog.pop_front()).flatten() {
+                let o = est[a].update(AxisInput {
+                    seq: b.seq,
+                    span: b.span,
+                    missing: b.missing,
+                    rlg: b.rlg[a],
+                    vf: b.vf[a],
+                });
+                fusion.push(axis_msg(a, &b, &o));
+            }
+            let o = est[a].update(AxisInput {
+                seq: raw.seq,
+                span: raw.span,
+                missing: raw.missing,
+                rlg: raw.rlg[a],
+                vf: raw.vf[a],
+            });
+            let m = axis_msg(a, &raw, &o);
+            if a == axis && t.t_s < at - 0.1 && m.valid != 0 {
+                let h = AxisHealth::from(&m);
+                health_params = Some(WarmStart {
+                    k_gain: h.k_gain,
+                    bias_counts: h.bias_counts,
+                    freq_hz: h.freq_hz,
+                    phase_rad: h.phase_rad,
+                });
+            }
+            fusion.push(m);
+        }
+        while let Some(r) = fusion.pop(now) {
+            let t = truth.pop_front().expect("truth of every sample");
+            assert_eq!(t.seq, r.seq, "one output per raw sample, in order");
+            if r.flags & rate_flags::STAND_IN != 0 {
+                stood += 1;
+            }
+            for a in 0..3 {
+                sum[a] += r.dtheta_rad[a];
+                if t.t_s > 5.0 {
+                    worst[a] = worst[a].max(((sum[a] - t.case_angle_rad[a]) / w[a]).abs());
+                }
+            }
+        }
+    }
+    (worst, stood)
+}
+
+/// The stand-in's bias is extrapolated from the worker's last 2 s (see
+/// `FrozenStrip`): its angle departs from the worker's by ~0.3 pulse per
+/// second of stand-in (median over 54 axis-outages of 1 s, up to ~1), as
+/// the V/F bias of these simulated gyros wanders at ~1e-3 counts/s.
+#[test]
+fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
+    let (none, n) = run(Fault::None, 1, 8.0);
+    assert_eq!(n, 0);
+    eprintln!("no fault: {none:?}");
+    for (f, axis) in [
+        (Fault::Death { down: 0.4 }, 1),
+        (Fault::Death { down: 1.0 }, 2),
+        (Fault::Stall { down: 1.0 }, 2),
+        (Fault::Stall { down: 3.0 }, 0),
+    ] {
+        let (e, n) = run(f, axis, 8.0);
+        eprintln!("{f:?} axis {axis}: {e:?}, {n} stood in");
+        assert!(n > 0);
+        let bound = (1.5 * n as f64 / 2000.0).max(1.0);
+        for a in 0..3 {
+            assert!(
+                e[a] < none[a] + bound,
+                "{f:?} axis {a}: {} vs {} without fault",
+                e[a],
+                none[a]
+            );
+        }
+    }
+}
