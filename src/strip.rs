@@ -97,13 +97,7 @@ impl Strippers {
             dtheta_rad: [0.0; 3],
             valid: 0,
         };
-        let input = |a: usize| AxisInput {
-            seq: s.seq,
-            span: s.span,
-            missing: s.missing,
-            rlg: s.rlg[a],
-            vf: s.vf[a],
-        };
+        let input = |a: usize| AxisInput::from_sample(s, a);
         match self {
             Strippers::Estimator(e) => {
                 let o = [

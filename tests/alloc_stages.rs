@@ -95,13 +95,7 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
         let raw = raw.expect("one raw");
         let mut m = AxisMsg::default();
         tally.1 += count(|| {
-            let o = est.update(AxisInput {
-                seq: raw.seq,
-                span: raw.span,
-                missing: raw.missing,
-                rlg: raw.rlg[0],
-                vf: raw.vf[0],
-            });
+            let o = est.update(AxisInput::from_sample(&raw.sample(), 0));
             m = rlgd::stages::worker::axis_msg(0, &raw, &o);
         });
         tally.0 += count(|| axis_out.publish(m).expect("publish axis"));

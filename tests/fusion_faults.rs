@@ -74,22 +74,10 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
             }
             // a continued worker drains its backlog first
             while let Some(b) = (a == axis).then(|| backlog.pop_front()).flatten() {
-                let o = est[a].update(AxisInput {
-                    seq: b.seq,
-                    span: b.span,
-                    missing: b.missing,
-                    rlg: b.rlg[a],
-                    vf: b.vf[a],
-                });
+                let o = est[a].update(AxisInput::from_sample(&b.sample(), a));
                 fusion.push(axis_msg(a, &b, &o));
             }
-            let o = est[a].update(AxisInput {
-                seq: raw.seq,
-                span: raw.span,
-                missing: raw.missing,
-                rlg: raw.rlg[a],
-                vf: raw.vf[a],
-            });
+            let o = est[a].update(AxisInput::from_sample(&s, a));
             let m = axis_msg(a, &raw, &o);
             if a == axis && t.t_s < at - 0.1 && m.valid != 0 {
                 let h = AxisHealth::from(&m);

@@ -51,6 +51,27 @@ fn prefix(tag: &str) -> String {
     format!("rlgdt{}{tag}_", std::process::id())
 }
 
+/// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.
+fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
+    let d = tempfile::tempdir().expect("tmp");
+    let cfg = d.path().join("c.toml");
+    std::fs::write(&cfg, config).expect("config");
+    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args([
+            "run",
+            "--duration",
+            &secs.to_string(),
+            "--quiet",
+            "--config",
+            cfg.to_str().expect("utf-8 path"),
+        ])
+        .env("RLGD_IOX2_PREFIX", p)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rlgd run");
+    (Guard(child), d)
+}
+
 /// Collects `rlg/rate` until `n` messages arrived or the child exited.
 fn collect(
     inbox: &Inbox<StrippedRate>,
@@ -88,31 +109,15 @@ fn run_on_the_simulator_matches_truth() {
         Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
     // the embedded default with a generous late-axis deadline: a VM freeze of
-    // a worker must not make fusion publish without it in this test
-    let d = tempfile::tempdir().expect("tmp");
-    let cfg = d.path().join("c.toml");
-    std::fs::write(
-        &cfg,
-        format!(
+    // a worker must not make fusion stand in for it in this test
+    let (mut g, _d) = spawn_run(
+        &p,
+        secs,
+        &format!(
             "{}\n[fusion]\nlate_ms = 2000\n",
             rlgd::config::EMBEDDED_DEFAULT
         ),
-    )
-    .expect("config");
-    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
-        .args([
-            "run",
-            "--duration",
-            &secs.to_string(),
-            "--quiet",
-            "--config",
-            cfg.to_str().unwrap(),
-        ])
-        .env("RLGD_IOX2_PREFIX", &p)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("rlgd run");
-    let mut g = Guard(child);
+    );
     let n = (secs * 2000.0) as usize;
     let msgs = collect(&inbox, &mut g.0, n, Duration::from_secs(60));
     assert_eq!(msgs.len(), n, "one message per sample");
@@ -302,26 +307,10 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let health =
         Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
     let secs = 16.0;
-    let d = tempfile::tempdir().expect("tmp");
-    let cfg = d.path().join("c.toml");
     // the default deadline (100 ms at 2 kHz: the backlog then released
     // fits this subscriber's 256-sample buffer)
-    std::fs::write(&cfg, rlgd::config::EMBEDDED_DEFAULT).expect("config");
-    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
-        .args([
-            "run",
-            "--duration",
-            &secs.to_string(),
-            "--quiet",
-            "--config",
-            cfg.to_str().unwrap(),
-        ])
-        .env("RLGD_IOX2_PREFIX", &p)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("rlgd run");
-    let sup = child.id();
-    let mut g = Guard(child);
+    let (mut g, _d) = spawn_run(&p, secs, rlgd::config::EMBEDDED_DEFAULT);
+    let sup = g.0.id();
     let n = (secs * 2000.0) as usize;
     let mut msgs = Vec::with_capacity(n);
     let t0 = Instant::now();

@@ -67,29 +67,6 @@ fn sim_samples(cfg: &Config, seed: u64, duration_s: Option<f64>) -> Result<Simul
     Simulator::new(&s).context("simulated gyro")
 }
 
-/// The driver's counters as published on `rlg/source`.
-pub fn source_health(st: &SourceStats, t_ns: u64) -> SourceHealth {
-    SourceHealth {
-        t_ns,
-        samples: st.samples,
-        gaps: st.gaps,
-        missing: st.missing,
-        spans: st.spans,
-        frames: st.frames,
-        lost_frames: st.lost_frames,
-        late_frames: st.late_frames,
-        unknown_ids: st.unknown_ids,
-        bad_dlc: st.bad_dlc,
-        other_frames: st.other_frames,
-        duplicates: st.duplicates,
-        reordered: st.reordered,
-        ambiguous: st.ambiguous,
-        resyncs: st.resyncs,
-        malformed_lines: st.malformed_lines,
-        dropped_frames: st.dropped_frames,
-    }
-}
-
 /// Publishes the source counters every [`STATS_MS`] (checked per sample: one
 /// clock read).
 struct StatsOut {
@@ -104,7 +81,10 @@ impl StatsOut {
     fn maybe(&mut self, st: &SourceStats, now_ns: u64) -> Result<()> {
         if now_ns >= self.next_ns {
             self.next_ns = now_ns.saturating_add(STATS_MS * 1_000_000);
-            self.out.send(source_health(st, now_ns))?;
+            self.out.send(SourceHealth {
+                t_ns: now_ns,
+                stats: *st,
+            })?;
         }
         Ok(())
     }

@@ -71,16 +71,6 @@ pub struct Fusion {
     raw_dropped: u64,
 }
 
-fn input(r: &RawMsg, a: usize) -> AxisInput {
-    AxisInput {
-        seq: r.seq,
-        span: r.span,
-        missing: r.missing,
-        rlg: r.rlg[a],
-        vf: r.vf[a],
-    }
-}
-
 impl Fusion {
     /// For the axes of `cfgs`; queues preallocated for `cap` samples each;
     /// the deadline is `late_ms` (`None`: min([`LATE_MS`], [`LATE_SAMPLES`] periods)).
@@ -159,8 +149,9 @@ impl Fusion {
             span: r.span.max(1),
             ..Default::default()
         };
+        let sample = r.sample();
         for a in 0..3 {
-            let i = input(&r, a);
+            let i = AxisInput::from_sample(&sample, a);
             let m = match self.queues[a].front() {
                 Some(m) if m.seq == r.seq => self.queues[a].pop_front(),
                 _ => None,
@@ -603,17 +594,15 @@ mod tests {
             };
             sut.published(&r, k * 1_000_000 + (k + 1) * 1_000); // latency 1..10 us
         }
-        let src = SourceHealth {
-            lost_frames: 4,
-            ..Default::default()
-        };
+        let mut src = SourceHealth::default();
+        src.stats.lost_frames = 4;
         let h = sut.take(100_000_000, &fusion, &src);
         assert_eq!((h.seq, h.published, h.gap_samples), (9, 10, 1));
         assert!((h.rate_hz - 100.0).abs() < 1e-9);
         assert_eq!(h.latency_us, [5.0, 9.0, 10.0]);
         assert_eq!(h.axes[1].k_gain, 0.86);
         assert!(h.axes[1].integrity_pulses.is_nan(), "no reference yet");
-        assert_eq!(h.source.lost_frames, 4);
+        assert_eq!(h.source.stats.lost_frames, 4);
         let h2 = sut.take(200_000_000, &fusion, &src);
         assert_eq!(h2.rate_hz, 0.0);
         assert!(h2.latency_us[0].is_nan());

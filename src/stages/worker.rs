@@ -110,13 +110,7 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         loop {
             match inbox.receive() {
                 Ok(Some(raw)) => {
-                    let o = est.update(AxisInput {
-                        seq: raw.seq,
-                        span: raw.span,
-                        missing: raw.missing,
-                        rlg: raw.rlg[axis],
-                        vf: raw.vf[axis],
-                    });
+                    let o = est.update(AxisInput::from_sample(&raw.sample(), axis));
                     if let Err(e) = out.publish(axis_msg(axis, &raw, &o)) {
                         failure = Some(e);
                         return CallbackProgression::Stop;

@@ -54,6 +54,20 @@ pub struct AxisInput {
     pub vf: i32,
 }
 
+impl AxisInput {
+    /// Axis `axis` (0, 1, 2) of a raw sample (ICD §3).
+    #[inline]
+    pub fn from_sample(s: &rlg_wire::RawSample, axis: usize) -> Self {
+        Self {
+            seq: s.seq,
+            span: s.span,
+            missing: s.missing,
+            rlg: s.rlg[axis],
+            vf: s.vf[axis],
+        }
+    }
+}
+
 /// Estimator state.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum State {

@@ -261,38 +261,8 @@ pub struct HealthMsg {
 pub struct SourceHealth {
     /// When it was made, CLOCK_MONOTONIC ns (0: no driver seen).
     pub t_ns: u64,
-    /// Samples delivered.
-    pub samples: u64,
-    /// Samples with pulses missing before them.
-    pub gaps: u64,
-    /// Sample periods whose pulses are missing.
-    pub missing: u64,
-    /// Samples covering `span > 1` periods (lost CAN frames, pulses kept).
-    pub spans: u64,
-    /// CAN frames seen.
-    pub frames: u64,
-    /// Frames whose partner never arrived.
-    pub lost_frames: u64,
-    /// Frames arriving after their sample was resolved.
-    pub late_frames: u64,
-    /// Frames with an unknown id.
-    pub unknown_ids: u64,
-    /// Frames of a layout id with the wrong length.
-    pub bad_dlc: u64,
-    /// Remote and error frames.
-    pub other_frames: u64,
-    /// Duplicated frames.
-    pub duplicates: u64,
-    /// Frames after a newer sample's (still paired).
-    pub reordered: u64,
-    /// Samples whose counter increment was ambiguous.
-    pub ambiguous: u64,
-    /// Resynchronisations (sender restarted).
-    pub resyncs: u64,
-    /// Malformed lines skipped (lenient replay).
-    pub malformed_lines: u64,
-    /// Frames dropped because the driver fell behind the bus.
-    pub dropped_frames: u64,
+    /// The counters.
+    pub stats: rlg_wire::SourceStats,
 }
 
 /// `rlg/health`.
@@ -515,17 +485,18 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
     }
 }
 
-/// Subscriber + listener of one service.
-pub struct Inbox<T: Debug + ZeroCopySend + 'static> {
+/// A subscriber without a listener: for a stream that is drained whenever
+/// the process wakes for another one (no wake-ups of its own, and the
+/// publisher's `notify` has no extra listener to signal).
+pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
     name: &'static str,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    listener: iceoryx2::port::listener::Listener<ipc::Service>,
     _svc: PubSubFactory<ipc::Service, T, ()>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
-    /// Opens (or creates) `service` for subscribing with a buffer of `buffer`
-    /// samples (at most the service's `max_buffer`; larger requests get that).
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
+    /// Opens (or creates) `service` with a buffer of `buffer` samples (at
+    /// most the service's `max_buffer`; larger requests get that).
     pub fn open(
         node: &Node<ipc::Service>,
         service: &'static str,
@@ -538,15 +509,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
             .buffer_size(buffer.min(q.max_buffer))
             .create()
             .map_err(|e| svc_err(service, e))?;
-        let ev = event(node, service, q)?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(|e| svc_err(service, e))?;
         Ok(Self {
             name: service,
             subscriber,
-            listener,
             _svc: svc,
         })
     }
@@ -559,6 +524,37 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
             .receive()
             .map_err(|e| svc_err(self.name, e))?
             .map(|s| *s))
+    }
+}
+
+/// Subscriber + listener of one service.
+pub struct Inbox<T: Debug + ZeroCopySend + 'static> {
+    sub: Subscription<T>,
+    listener: iceoryx2::port::listener::Listener<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    /// Opens (or creates) `service` for subscribing with a buffer of `buffer`
+    /// samples (at most the service's `max_buffer`; larger requests get that).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+        buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let sub = Subscription::open(node, service, q, buffer)?;
+        let ev = event(node, service, q)?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|e| svc_err(service, e))?;
+        Ok(Self { sub, listener })
+    }
+
+    /// The next message, if any (copied out of shared memory).
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, IpcError> {
+        self.sub.receive()
     }
 
     /// Consumes pending event notifications (a WaitSet callback must, or it spins).
@@ -575,47 +571,6 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     /// The listener, to attach to a WaitSet.
     pub fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         &self.listener
-    }
-}
-
-/// A subscriber without a listener: for a stream that is drained whenever
-/// the process wakes for another one (no wake-ups of its own, and the
-/// publisher's `notify` has no extra listener to signal).
-pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
-    name: &'static str,
-    subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    _svc: PubSubFactory<ipc::Service, T, ()>,
-}
-
-impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
-    /// Opens (or creates) `service` with a buffer of `buffer` samples.
-    pub fn open(
-        node: &Node<ipc::Service>,
-        service: &'static str,
-        q: Qos,
-        buffer: usize,
-    ) -> Result<Self, IpcError> {
-        let svc = pubsub::<T>(node, service, q)?;
-        let subscriber = svc
-            .subscriber_builder()
-            .buffer_size(buffer.min(q.max_buffer))
-            .create()
-            .map_err(|e| svc_err(service, e))?;
-        Ok(Self {
-            name: service,
-            subscriber,
-            _svc: svc,
-        })
-    }
-
-    /// The next message, if any (copied out of shared memory).
-    #[inline]
-    pub fn receive(&self) -> Result<Option<T>, IpcError> {
-        Ok(self
-            .subscriber
-            .receive()
-            .map_err(|e| svc_err(self.name, e))?
-            .map(|s| *s))
     }
 }
 

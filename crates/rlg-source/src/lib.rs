@@ -32,7 +32,7 @@ pub mod socketcan;
 mod sources;
 
 pub use assembler::{AssemblerConfig, CounterAssembler};
-pub use rlg_wire::RawSample;
+pub use rlg_wire::{RawSample, SourceStats};
 pub use socketcan::SocketCanSource;
 pub use sources::{CandumpSource, CsvSource};
 
@@ -73,43 +73,6 @@ pub enum SourceError {
         /// What failed.
         reason: String,
     },
-}
-
-/// Event counters of a source (all cumulative).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct SourceStats {
-    /// Samples delivered.
-    pub samples: u64,
-    /// Samples flagged [`rlg_wire::sample_flags::GAP`] (pulses missing before them).
-    pub gaps: u64,
-    /// Sample periods whose pulses are missing (sum of `missing`).
-    pub missing: u64,
-    /// Samples covering `span > 1` periods (lost CAN frames).
-    pub spans: u64,
-    /// CAN frames seen (candump records / socket frames of any id).
-    pub frames: u64,
-    /// Frames whose partner never arrived.
-    pub lost_frames: u64,
-    /// Frames arriving after their sample was already resolved.
-    pub late_frames: u64,
-    /// Frames with an id not in the layout.
-    pub unknown_ids: u64,
-    /// Frames of a layout id with the wrong payload length.
-    pub bad_dlc: u64,
-    /// Remote and error frames (skipped).
-    pub other_frames: u64,
-    /// Duplicated frames (ignored).
-    pub duplicates: u64,
-    /// Frames that arrived after a frame of a newer sample (still paired).
-    pub reordered: u64,
-    /// Samples flagged [`rlg_wire::sample_flags::COUNTER_AMBIGUITY`].
-    pub ambiguous: u64,
-    /// Resynchronisations (sender restarted, `seq` went back).
-    pub resyncs: u64,
-    /// Malformed lines skipped in lenient mode.
-    pub malformed_lines: u64,
-    /// Frames dropped because the consumer fell behind (live sources).
-    pub dropped_frames: u64,
 }
 
 /// A source of raw samples (file or bus).

@@ -27,13 +27,14 @@
 //! assert_eq!((s.seq, s.rlg, s.vf), (0, [118, -37, 12], [117, -36, 12]));
 //! ```
 #![warn(missing_docs)]
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 pub mod candump;
 mod csv_util;
 pub mod dbc;
 pub mod raw_csv;
 pub mod sample;
+pub mod stats;
 pub mod stripped_csv;
 
 pub use candump::{
@@ -46,4 +47,5 @@ pub use dbc::{
 };
 pub use raw_csv::{RawCsvReader, RawCsvWriter, RAW_COLUMNS};
 pub use sample::{sample_flags, RawSample, StrippedRow};
+pub use stats::SourceStats;
 pub use stripped_csv::{StrippedCsvReader, StrippedCsvWriter, StrippedRecord, STRIPPED_COLUMNS};

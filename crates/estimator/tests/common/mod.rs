@@ -38,13 +38,7 @@ pub fn est_config(cfg: &SimConfig, axis: usize) -> EstimatorConfig {
 }
 
 pub fn input(s: &rlg_wire::RawSample, axis: usize) -> AxisInput {
-    AxisInput {
-        seq: s.seq,
-        span: s.span,
-        missing: s.missing,
-        rlg: s.rlg[axis],
-        vf: s.vf[axis],
-    }
+    AxisInput::from_sample(s, axis)
 }
 
 /// A method under test: strips one axis' sample (truth for oracles only).
