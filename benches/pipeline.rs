@@ -113,7 +113,7 @@ fn run_role(args: &[String]) -> i32 {
             let rate: f64 = arg(1).parse().unwrap_or_else(|e| die("source rate", e));
             let count: u64 = arg(2).parse().unwrap_or_else(|e| die("source count", e));
             let service = if arg(3) == "hop" { HOP } else { RAW };
-            role_source(rate, count, service, arg(4) != "0")
+            role_source(rate, count, service, arg(4) != "0", arg(5) == "spin")
         }
         "relay" => role_relay(arg(1).parse().unwrap_or_else(|e| die("relay axis", e))),
         "merge" => role_merge(),
@@ -130,7 +130,9 @@ fn ready() {
 
 /// Publishes `count` `RawMsg`s at `rate` Hz, sample `i` due at start + i/rate
 /// (absolute deadlines, no drift); late samples go out in one batch with one notify.
-fn role_source(rate: f64, count: u64, service: &'static str, notify: bool) {
+/// With `spin` it polls the clock to each deadline (yielding between polls),
+/// as rlgd's driver does with `[realtime.driver] spin = true`.
+fn role_source(rate: f64, count: u64, service: &'static str, notify: bool, spin: bool) {
     let node = node("bench-source").unwrap_or_else(|e| die("node", e));
     let out =
         Outbox::<RawMsg>::open(&node, service, Qos::INTERNAL).unwrap_or_else(|e| die("outbox", e));
@@ -146,7 +148,11 @@ fn role_source(rate: f64, count: u64, service: &'static str, notify: bool) {
     while seq < count && !stopped() {
         let next = due(seq);
         if mono_ns() < next {
-            sleep_until(next);
+            if spin {
+                rlgd::stages::wait_until_ns(next, true);
+            } else {
+                sleep_until(next);
+            }
             continue;
         }
         loop {
@@ -767,12 +773,39 @@ fn open_rlgd_rate(node: &Node<ipc::Service>) -> Result<RlgdRate, String> {
     })
 }
 
-/// Receives in a WaitSet until `done` says so; CPU snapshots between wake-ups.
+/// Receives in a WaitSet (or, with `spin`, busy-polling) until `done` says
+/// so; CPU snapshots between wake-ups.
 fn measure<R: RateIn>(
     input: &R,
     cpu: &mut CpuTracker,
+    spin: bool,
     mut done: impl FnMut(&Rec, u64) -> bool,
 ) -> Result<Rec, String> {
+    if spin {
+        let mut rec = Rec::new();
+        let mut polls = 0u32;
+        loop {
+            match input.recv() {
+                Some(m) => rec.record(m.seq, m.t_ns, mono_ns()),
+                None => rlgd::stages::spin_idle(),
+            }
+            polls = polls.wrapping_add(1);
+            if polls.is_multiple_of(1024) {
+                input.consume();
+                let now = mono_ns();
+                if rec.first_seq.is_some() {
+                    cpu.tick(now);
+                }
+                if stopped() || done(&rec, now) {
+                    break;
+                }
+            }
+        }
+        if rec.first_seq.is_some() {
+            cpu.snapshot(mono_ns());
+        }
+        return Ok(rec);
+    }
     let ws = waitset();
     let guard = ws
         .attach_notification(input.listener())
@@ -878,7 +911,7 @@ fn run_bare(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     kids.send_line(source, "GO")?;
     let go = mono_ns();
     let end_nominal = go + (secs * 1e9) as u64;
-    let rec = measure(&sink, &mut cpu, |r, now| {
+    let rec = measure(&sink, &mut cpu, false, |r, now| {
         (r.first_seq.is_some() && r.last_seq + 1 >= count)
             || (now > end_nominal + 2 * S && now.saturating_sub(r.last_rx) > S)
             || now > end_nominal + 15 * S
@@ -898,8 +931,10 @@ fn run_bare(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     Ok(out)
 }
 
-/// source -> this process, spinning on `receive` (no WaitSet, no notify).
-fn run_busy_hop(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
+/// source -> this process, spinning on `receive` (no WaitSet, no notify);
+/// with `spin_source` the source also spins to its deadlines (no timer
+/// lateness in the stamps), as rlgd's spinning driver does.
+fn run_busy_hop(prefix: &str, rate: f64, secs: f64, spin_source: bool) -> Result<Outcome, String> {
     let node = node("bench-busy").map_err(|e| e.to_string())?;
     let inbox = Inbox::<RawMsg>::open(&node, HOP, Qos::INTERNAL, INTERNAL_BUFFER)
         .map_err(|e| e.to_string())?;
@@ -914,6 +949,7 @@ fn run_busy_hop(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
             count.to_string(),
             "hop".into(),
             "0".into(),
+            if spin_source { "spin" } else { "sleep" }.into(),
         ],
     )?;
     kids.await_ready(&[source], Duration::from_secs(15))?;
@@ -928,7 +964,7 @@ fn run_busy_hop(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     loop {
         match inbox.receive().map_err(|e| e.to_string())? {
             Some(m) => rec.record(m.seq, m.t_ns, mono_ns()),
-            None => std::hint::spin_loop(),
+            None => rlgd::stages::spin_idle(),
         }
         spins = spins.wrapping_add(1);
         if spins.is_multiple_of(4096) {
@@ -951,7 +987,10 @@ fn run_busy_hop(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     let unique = rec.received - rec.out_of_order;
     let window_s = (rec.last_rx.saturating_sub(rec.first_rx)) as f64 / 1e9;
     let out = Outcome {
-        label: format!("busy-polling single hop, {rate} Hz x {secs} s"),
+        label: format!(
+            "busy-polling single hop ({} source), {rate} Hz x {secs} s",
+            if spin_source { "spinning" } else { "sleeping" }
+        ),
         expected: count,
         drops: count.saturating_sub(unique),
         cpu: cpu.report(),
@@ -1008,10 +1047,23 @@ fn tail(path: &Path, n: usize) -> String {
 
 /// `rlgd run --rate-hz R --duration D` as a child; this process subscribes to `rlg/rate`.
 fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
+    run_rlgd_with(bin, prefix, rate, secs, false)
+}
+
+/// With `spin`: every stage busy-polls (`[realtime.*] spin = true`) and so
+/// does this subscriber.
+fn run_rlgd_with(
+    bin: &Path,
+    prefix: &str,
+    rate: f64,
+    secs: f64,
+    spin: bool,
+) -> Result<Outcome, String> {
     use std::os::unix::process::CommandExt;
     let log = std::env::temp_dir().join(format!("{prefix}rlgd.log"));
     let log_file = std::fs::File::create(&log).map_err(|e| format!("{}: {e}", log.display()))?;
     let log_err = log_file.try_clone().map_err(|e| e.to_string())?;
+    let spin_cfg = std::env::temp_dir().join(format!("{prefix}spin.toml"));
     let mut cmd = Command::new(bin);
     cmd.args([
         "run",
@@ -1019,12 +1071,20 @@ fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, S
         &rate.to_string(),
         "--duration",
         &secs.to_string(),
-    ])
-    .env("RLGD_IOX2_PREFIX", prefix)
-    .stdin(Stdio::null())
-    .stdout(log_file)
-    .stderr(log_err)
-    .process_group(0);
+    ]);
+    if spin {
+        let text = format!(
+            "{}\n[realtime.driver]\nspin = true\n[realtime.estimator]\nspin = true\n[realtime.fusion]\nspin = true\n",
+            rlgd::config::EMBEDDED_DEFAULT
+        );
+        std::fs::write(&spin_cfg, text).map_err(|e| format!("{}: {e}", spin_cfg.display()))?;
+        cmd.arg("--config").arg(&spin_cfg);
+    }
+    cmd.env("RLGD_IOX2_PREFIX", prefix)
+        .stdin(Stdio::null())
+        .stdout(log_file)
+        .stderr(log_err)
+        .process_group(0);
     die_with_parent(&mut cmd);
     let child = cmd.spawn().map_err(|e| format!("spawning rlgd: {e}"))?;
     let mut kids = Kids::default();
@@ -1056,7 +1116,7 @@ fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, S
     let opened = mono_ns();
     let mut exited_at: Option<u64> = None;
     let mut first_rx_seen = None;
-    let rec = measure(&input, &mut cpu, |r, now| {
+    let rec = measure(&input, &mut cpu, spin, |r, now| {
         if exited_at.is_none() && kids.exited(daemon) {
             exited_at = Some(now);
         }
@@ -1078,7 +1138,10 @@ fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, S
     }
     let window_s = (rec.last_rx.saturating_sub(rec.first_rx)) as f64 / 1e9;
     let out = Outcome {
-        label: format!("rlgd, {rate} Hz x {secs} s"),
+        label: format!(
+            "rlgd{}, {rate} Hz x {secs} s",
+            if spin { " busy-polling" } else { "" }
+        ),
         expected: (rate * secs).round() as u64,
         drops: rec.gaps,
         cpu: cpu.report(),
@@ -1087,6 +1150,7 @@ fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, S
     };
     kids.stop_all();
     let _ = std::fs::remove_file(&log);
+    let _ = std::fs::remove_file(&spin_cfg);
     Ok(out)
 }
 
@@ -1307,12 +1371,40 @@ fn run(opts: &Opts, prefix: &str) -> i32 {
         return 130;
     }
     let busy_secs = opts.busy_seconds.unwrap_or(secs.min(10.0));
-    match run_busy_hop(prefix, rate, busy_secs) {
+    // busy-polling: one bare hop (source spinning to its deadlines, this
+    // process spinning on receive) against rlgd with every stage spinning
+    // and this process spinning on rlg/rate: 3 hops (driver -> worker ->
+    // fusion -> subscriber)
+    let hop = match run_busy_hop(prefix, rate, busy_secs, true) {
         Ok(o) => {
             print_outcome(&o);
-            println!("== busy-polling single hop p50 {}", us(o.p(0.5)));
+            Some(o)
         }
-        Err(e) => println!("== busy-polling single hop: FAILED: {e}"),
+        Err(e) => {
+            println!("== busy-polling single hop: FAILED: {e}");
+            None
+        }
+    };
+    if stopped() {
+        return 130;
+    }
+    if let Ok(bin) = &rlgd {
+        match run_rlgd_with(bin, prefix, rate, busy_secs, true) {
+            Ok(o) => {
+                print_outcome(&o);
+                if let Some(h) = &hop {
+                    let target = 3.0 * h.p(0.5) as f64;
+                    println!(
+                        "== busy-polling: rlgd p50 {} vs 3 hops x bare hop p50 {} = {}: ratio {} (target <= 2)",
+                        us(o.p(0.5)),
+                        us(h.p(0.5)),
+                        us(target as u64),
+                        ratio(o.p(0.5) as f64, target)
+                    );
+                }
+            }
+            Err(e) => println!("== rlgd busy-polling: FAILED: {e}"),
+        }
     }
     0
 }

@@ -58,6 +58,7 @@ struct RawRealtime {
     priority: Option<Spanned<i64>>,
     cpus: Option<Spanned<Vec<i64>>>,
     mlockall: Option<Spanned<bool>>,
+    spin: Option<Spanned<bool>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -158,6 +159,10 @@ pub struct Realtime {
     pub cpus: Vec<usize>,
     /// Lock all memory (`mlockall(MCL_CURRENT | MCL_FUTURE)`).
     pub mlockall: bool,
+    /// Busy-poll instead of sleeping in a WaitSet (the driver spins to its
+    /// deadlines): for isolated cores. Between empty polls the stage yields
+    /// its CPU, so spinning stages can share cores.
+    pub spin: bool,
 }
 
 /// Index of a stage in [`Config::realtime`].
@@ -464,6 +469,7 @@ impl Config {
                     }
                 }
                 realtime[i].mlockall = r.mlockall.as_ref().map(|m| *m.get_ref()).unwrap_or(false);
+                realtime[i].spin = r.spin.as_ref().map(|m| *m.get_ref()).unwrap_or(false);
             }
         }
         let fusion_late_ms = match raw
@@ -568,12 +574,13 @@ impl Config {
         );
         for (name, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
             s += &format!(
-                "\n[realtime.{name}]\n{}cpus = {:?}\nmlockall = {}\n",
+                "\n[realtime.{name}]\n{}cpus = {:?}\nmlockall = {}\nspin = {}\n",
                 r.priority
                     .map(|p| format!("priority = {p}\n"))
                     .unwrap_or_else(|| "# priority: default scheduler\n".into()),
                 r.cpus,
-                r.mlockall
+                r.mlockall,
+                r.spin
             );
         }
         s += &match self.fusion_late_ms {

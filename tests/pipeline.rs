@@ -437,3 +437,30 @@ fn a_stalled_worker_is_stood_in_for_and_no_pulse_is_lost() {
     let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     run_with_fault(Fault::StallWorkerZ(1.0), 8.0, "s");
 }
+
+#[test]
+fn busy_polling_stages_deliver_every_sample() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    watchdog(Duration::from_secs(90));
+    let p = prefix("p");
+    std::env::set_var("RLGD_IOX2_PREFIX", &p);
+    let node = rlg_ipc::node("test-subscriber-p").expect("node");
+    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let secs = 4.0;
+    let (mut g, _d) = spawn_run(
+        &p,
+        secs,
+        &format!(
+            "{}\n[realtime.driver]\nspin = true\n[realtime.estimator]\nspin = true\n\
+             [realtime.fusion]\nspin = true\n[fusion]\nlate_ms = 2000\n",
+            rlgd::config::EMBEDDED_DEFAULT
+        ),
+    );
+    let n = (secs * 2000.0) as usize;
+    let msgs = collect(&inbox, &mut g.0, n, Duration::from_secs(60));
+    assert_eq!(msgs.len(), n, "one message per sample");
+    for (k, m) in msgs.iter().enumerate() {
+        assert_eq!(m.seq, k as u64, "contiguous seq");
+    }
+    assert_eq!(msgs[n - 1].valid, 0b111, "converged");
+}

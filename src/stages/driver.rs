@@ -10,8 +10,7 @@
 //! what fusion has published on `rlg/rate` (credit-based flow control).
 
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use anyhow::{Context, Result};
@@ -23,7 +22,7 @@ use rlg_ipc::{
 use rlg_source::SourceStats;
 use rlg_wire::RawSample;
 
-use super::{monotonic_ns, sleep_until_ns};
+use super::{monotonic_ns, wait_until_ns};
 use crate::config::Config;
 use crate::strip::InputFormat;
 
@@ -98,14 +97,10 @@ impl StatsOut {
 
 /// Runs the driver until the source ends or a signal arrives.
 pub fn run(cfg: &Config, source: &Source) -> Result<()> {
-    let stop = Arc::new(AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
-    }
-    super::apply_realtime(
-        "driver",
-        &cfg.realtime[crate::config::StageKind::Driver as usize],
-    );
+    let stop = super::stop_flag()?;
+    let rt = &cfg.realtime[crate::config::StageKind::Driver as usize];
+    super::apply_realtime("driver", rt);
+    let spin = rt.spin;
     let node = rlg_ipc::node("rlgd-driver")?;
     let out = Outbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
     let mut stats = StatsOut {
@@ -131,7 +126,7 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 }
                 // sample k latches at t0 + (k+1) T
                 let t_ns = t0 + (s.seq + 1) * period_ns;
-                sleep_until_ns(t_ns);
+                wait_until_ns(t_ns, spin);
                 out.send(RawMsg::from_sample(&s, t_ns))?;
                 n += 1;
                 sim_stats.samples += 1;
@@ -220,7 +215,7 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                     }
                     (None, Some((t_s0, t0))) => {
                         let t = t0 + ((s.t_s - t_s0).max(0.0) * 1e9) as u64;
-                        sleep_until_ns(t);
+                        wait_until_ns(t, spin);
                         t
                     }
                 };

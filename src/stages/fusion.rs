@@ -345,36 +345,17 @@ impl HealthState {
 /// Health period, ms (~10 Hz).
 pub const HEALTH_MS: u64 = 100;
 
-/// Runs fusion until SIGINT/SIGTERM.
+/// Runs fusion until SIGINT/SIGTERM: in a WaitSet woken by the workers'
+/// output, or busy-polling with `[realtime.fusion] spin = true`.
 pub fn run(cfg: &Config) -> Result<()> {
-    super::apply_realtime(
-        "fusion",
-        &cfg.realtime[crate::config::StageKind::Fusion as usize],
-    );
+    let rt = &cfg.realtime[crate::config::StageKind::Fusion as usize];
+    super::apply_realtime("fusion", rt);
     let node = rlg_ipc::node("rlgd-fusion")?;
     let rate = Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE)?;
     let health_out = Outbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH)?;
     let mut health = Box::new(HealthState::new(monotonic_ns()));
-    let inboxes = [
-        Inbox::<AxisMsg>::open(
-            &node,
-            AXIS_SERVICES[0],
-            Qos::INTERNAL,
-            Qos::INTERNAL.max_buffer,
-        )?,
-        Inbox::<AxisMsg>::open(
-            &node,
-            AXIS_SERVICES[1],
-            Qos::INTERNAL,
-            Qos::INTERNAL.max_buffer,
-        )?,
-        Inbox::<AxisMsg>::open(
-            &node,
-            AXIS_SERVICES[2],
-            Qos::INTERNAL,
-            Qos::INTERNAL.max_buffer,
-        )?,
-    ];
+    // raw samples do not wake fusion (a wake-up per sample more): any live
+    // worker's output does, and the tick notices deadlines when none is
     let raw_in =
         Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
     let source_in = Subscription::<SourceHealth>::open(&node, SOURCE_SERVICE, Qos::HEALTH, 4)?;
@@ -384,22 +365,76 @@ pub fn run(cfg: &Config) -> Result<()> {
         Qos::INTERNAL.max_buffer,
         cfg.fusion_late_ms,
     ));
+    // one pass: raw first (an axis message never arrives before its raw
+    // sample), the axes, the source counters; publish what is complete or
+    // late (ICD §7: notify after every publish), health every HEALTH_MS;
+    // true if anything arrived
+    let mut step = |axes: [&Subscription<AxisMsg>; 3]| -> Result<bool, rlg_ipc::IpcError> {
+        let mut any = false;
+        while let Some(m) = raw_in.receive()? {
+            fusion.push_raw(m, monotonic_ns());
+            any = true;
+        }
+        for sub in axes {
+            while let Some(m) = sub.receive()? {
+                health.axis(&m);
+                fusion.push(m);
+                any = true;
+            }
+        }
+        while let Some(s) = source_in.receive()? {
+            source = s;
+        }
+        let now = monotonic_ns();
+        while let Some(msg) = fusion.pop(now) {
+            rate.send(msg)?;
+            health.published(&msg, monotonic_ns());
+        }
+        if now.saturating_sub(health.period_start_ns) >= HEALTH_MS * 1_000_000 {
+            health_out.send(health.take(now, &fusion, &source))?;
+        }
+        Ok(any)
+    };
+    if rt.spin {
+        let open = |a: usize| {
+            Subscription::<AxisMsg>::open(
+                &node,
+                AXIS_SERVICES[a],
+                Qos::INTERNAL,
+                Qos::INTERNAL.max_buffer,
+            )
+        };
+        let axes = [open(0)?, open(1)?, open(2)?];
+        let stop = super::stop_flag()?;
+        tracing::info!(stage = "fusion", "running (busy-polling)");
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if !step([&axes[0], &axes[1], &axes[2]])? {
+                super::spin_idle();
+            }
+        }
+        tracing::info!(stage = "fusion", "stopped");
+        return Ok(());
+    }
+    let open = |a: usize| {
+        Inbox::<AxisMsg>::open(
+            &node,
+            AXIS_SERVICES[a],
+            Qos::INTERNAL,
+            Qos::INTERNAL.max_buffer,
+        )
+    };
+    let inboxes = [open(0)?, open(1)?, open(2)?];
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .context("waitset")?;
-    let guards = [
-        waitset
-            .attach_notification(inboxes[0].listener())
-            .context("attach x")?,
-        waitset
-            .attach_notification(inboxes[1].listener())
-            .context("attach y")?,
-        waitset
-            .attach_notification(inboxes[2].listener())
-            .context("attach z")?,
-    ];
-    // raw samples do not wake fusion (a wake-up per sample more): any live
-    // worker's output does, and the tick notices deadlines when none is
+    let mut guards = Vec::with_capacity(3);
+    for (a, inbox) in inboxes.iter().enumerate() {
+        guards.push(
+            waitset
+                .attach_notification(inbox.listener())
+                .with_context(|| format!("attach {}", AXIS_SERVICES[a]))?,
+        );
+    }
     let _tick = waitset
         .attach_interval(Duration::from_millis(50))
         .context("interval")?;
@@ -411,49 +446,14 @@ pub fn run(cfg: &Config) -> Result<()> {
                 inbox.consume_events();
             }
         }
-        // raw first: an axis message never arrives before its raw sample
-        loop {
-            match raw_in.receive() {
-                Ok(Some(m)) => fusion.push_raw(m, monotonic_ns()),
-                Ok(None) => break,
-                Err(e) => {
-                    failure = Some(e);
-                    return CallbackProgression::Stop;
-                }
-            }
-        }
-        for inbox in &inboxes {
-            loop {
-                match inbox.receive() {
-                    Ok(Some(m)) => {
-                        health.axis(&m);
-                        fusion.push(m);
-                    }
-                    Ok(None) => break,
-                    Err(e) => {
-                        failure = Some(e);
-                        return CallbackProgression::Stop;
-                    }
-                }
-            }
-        }
-        while let Ok(Some(s)) = source_in.receive() {
-            source = s;
-        }
-        let now = monotonic_ns();
-        while let Some(msg) = fusion.pop(now) {
-            // ICD §7: the event service is notified after every publish
-            if let Err(e) = rate.send(msg) {
-                failure = Some(e);
-                return CallbackProgression::Stop;
-            }
-            health.published(&msg, monotonic_ns());
-        }
-        if now.saturating_sub(health.period_start_ns) >= HEALTH_MS * 1_000_000 {
-            if let Err(e) = health_out.send(health.take(now, &fusion, &source)) {
-                failure = Some(e);
-                return CallbackProgression::Stop;
-            }
+        let subs = [
+            inboxes[0].subscription(),
+            inboxes[1].subscription(),
+            inboxes[2].subscription(),
+        ];
+        if let Err(e) = step(subs) {
+            failure = Some(e);
+            return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
     });

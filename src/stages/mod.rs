@@ -53,6 +53,35 @@ pub fn sleep_until_ns(t_ns: u64) {
     }
 }
 
+/// Waits until CLOCK_MONOTONIC reaches `t_ns`: sleeping (absolute
+/// deadline), or with `spin` polling the clock, yielding the CPU between
+/// polls (no timer wake-up latency; for isolated cores).
+pub fn wait_until_ns(t_ns: u64, spin: bool) {
+    if !spin {
+        return sleep_until_ns(t_ns);
+    }
+    while monotonic_ns() < t_ns {
+        std::thread::yield_now();
+    }
+}
+
+/// A flag set by SIGINT or SIGTERM (for loops that do not sleep in a WaitSet).
+pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&stop))
+            .map_err(|e| anyhow::anyhow!("signal handler: {e}"))?;
+    }
+    Ok(stop)
+}
+
+/// The idle step of a busy-polling loop: yield the CPU (returns at once when
+/// nothing else is runnable on it).
+#[inline]
+pub fn spin_idle() {
+    std::thread::yield_now();
+}
+
 /// Applies a stage's real-time settings (`[realtime.<stage>]`): SCHED_FIFO
 /// priority, CPU affinity, mlockall. Each one that the system refuses (no
 /// CAP_SYS_NICE, RLIMIT_MEMLOCK, ...) is logged as a warning and the stage
@@ -110,14 +139,14 @@ mod tests {
         let rt = crate::config::Realtime {
             priority: None,
             cpus: vec![0],
-            mlockall: false,
+            ..Default::default()
         };
         assert_eq!(apply_realtime("test", &rt), vec!["affinity"]);
         // an impossible CPU set is refused by the kernel: warning, no panic
         let rt = crate::config::Realtime {
             priority: None,
             cpus: vec![1000],
-            mlockall: false,
+            ..Default::default()
         };
         assert!(apply_realtime("test", &rt).is_empty());
     }

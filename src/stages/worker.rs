@@ -10,7 +10,8 @@ use iceoryx2::prelude::*;
 use rlg_estimator::WarmStart;
 use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, State};
 use rlg_ipc::{
-    AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, AXIS_SERVICES, HEALTH_SERVICE, RAW_SERVICE,
+    AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, Subscription, AXIS_SERVICES, HEALTH_SERVICE,
+    RAW_SERVICE,
 };
 
 use crate::config::Config;
@@ -66,15 +67,13 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
     None
 }
 
-/// Runs the worker of `axis` until SIGINT/SIGTERM.
+/// Runs the worker of `axis` until SIGINT/SIGTERM: in a WaitSet, or
+/// busy-polling with `[realtime.estimator] spin = true`.
 pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
-    super::apply_realtime(
-        "estimator",
-        &cfg.realtime[crate::config::StageKind::Estimator as usize],
-    );
+    let rt = &cfg.realtime[crate::config::StageKind::Estimator as usize];
+    super::apply_realtime("estimator", rt);
     let node = rlg_ipc::node(&format!("rlgd-estimator-{name}"))?;
-    let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
     let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;
     let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
     // a restarted worker warm-starts from the parameters fusion last
@@ -90,6 +89,38 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         );
         est.restart(Some(w));
     }
+    // drains every pending sample, publishes one message each and notifies
+    // once per batch; true if there was any
+    let mut drain = |sub: &Subscription<RawMsg>| -> Result<bool, rlg_ipc::IpcError> {
+        let mut any = false;
+        while let Some(raw) = sub.receive()? {
+            let o = est.update(AxisInput::from_sample(&raw.sample(), axis));
+            out.publish(axis_msg(axis, &raw, &o))?;
+            any = true;
+        }
+        if any {
+            out.notify()?;
+        }
+        Ok(any)
+    };
+    if rt.spin {
+        let sub = Subscription::<RawMsg>::open(
+            &node,
+            RAW_SERVICE,
+            Qos::INTERNAL,
+            Qos::INTERNAL.max_buffer,
+        )?;
+        let stop = super::stop_flag()?;
+        tracing::info!(stage = "estimator", axis = name, "running (busy-polling)");
+        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+            if !drain(&sub)? {
+                super::spin_idle();
+            }
+        }
+        tracing::info!(stage = "estimator", axis = name, "stopped");
+        return Ok(());
+    }
+    let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
         .context("waitset")?;
@@ -106,29 +137,9 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
             inbox.consume_events();
         }
         // drain on events and on ticks alike (a lost wake-up costs at most 100 ms)
-        let mut any = false;
-        loop {
-            match inbox.receive() {
-                Ok(Some(raw)) => {
-                    let o = est.update(AxisInput::from_sample(&raw.sample(), axis));
-                    if let Err(e) = out.publish(axis_msg(axis, &raw, &o)) {
-                        failure = Some(e);
-                        return CallbackProgression::Stop;
-                    }
-                    any = true;
-                }
-                Ok(None) => break,
-                Err(e) => {
-                    failure = Some(e);
-                    return CallbackProgression::Stop;
-                }
-            }
-        }
-        if any {
-            if let Err(e) = out.notify() {
-                failure = Some(e);
-                return CallbackProgression::Stop;
-            }
+        if let Err(e) = drain(inbox.subscription()) {
+            failure = Some(e);
+            return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
     });

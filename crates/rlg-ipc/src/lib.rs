@@ -572,6 +572,11 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
     pub fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         &self.listener
     }
+
+    /// The subscriber side.
+    pub fn subscription(&self) -> &Subscription<T> {
+        &self.sub
+    }
 }
 
 #[cfg(test)]
