@@ -306,6 +306,8 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
     let health =
         Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
+    let stages = Inbox::<rlg_ipc::StagesMsg>::open(&node, rlg_ipc::STAGES_SERVICE, Qos::HEALTH, 64)
+        .expect("rlg/stages");
     let secs = 16.0;
     // the default deadline (100 ms at 2 kHz: the backlog then released
     // fits this subscriber's 256-sample buffer)
@@ -417,6 +419,34 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         h.axes.map(|a| a.integrity_pulses)
     );
     assert_eq!(h.axes[axis].stand_in_samples, stood.len() as u64);
+    // rlg/stages (1 Hz): every stage up, the killed worker restarted once
+    let mut views = Vec::new();
+    while let Some(v) = stages.receive().expect("stages") {
+        views.push(v);
+    }
+    let v = views
+        .iter()
+        .rev()
+        .find(|v| v.stages.iter().all(|s| s.up == 1))
+        .expect("a stages message with every stage up");
+    eprintln!(
+        "stages: {:?}",
+        v.stages.map(|s| (s.pid, s.restarts, s.cpu_pct, s.rss_kib))
+    );
+    let restarted = match fault {
+        Fault::KillWorkerY => 1,
+        Fault::StallWorkerZ(_) => 0,
+    };
+    for (k, s) in v.stages.iter().enumerate() {
+        let want = u32::from(k == 2 && restarted == 1);
+        assert_eq!(s.restarts, want, "{}: restarts", rlg_ipc::STAGE_NAMES[k]);
+        assert!(s.pid > 0 && s.rss_kib > 1000, "{:?}", s);
+    }
+    assert!(
+        v.stages[4].cpu_pct > 1.0,
+        "driver CPU {}",
+        v.stages[4].cpu_pct
+    );
     for a in 0..3 {
         assert!(
             h.axes[a].integrity_pulses.abs() < 3.0,

@@ -424,9 +424,8 @@ pub fn run(cfg: &Config) -> Result<()> {
         )
     };
     let inboxes = [open(0)?, open(1)?, open(2)?];
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .context("waitset")?;
+    let stop = super::stop_flag()?;
+    let waitset = super::waitset()?;
     let mut guards = Vec::with_capacity(3);
     for (a, inbox) in inboxes.iter().enumerate() {
         guards.push(
@@ -440,7 +439,7 @@ pub fn run(cfg: &Config) -> Result<()> {
         .context("interval")?;
     tracing::info!(stage = "fusion", "running");
     let mut failure = None;
-    let r = waitset.wait_and_process(|id| {
+    let r = super::run_waitset(&waitset, &stop, |id| {
         for (g, inbox) in guards.iter().zip(&inboxes) {
             if id.has_event_from(g) {
                 inbox.consume_events();
@@ -456,7 +455,7 @@ pub fn run(cfg: &Config) -> Result<()> {
             return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
-    });
+    })?;
     if let Some(e) = failure {
         return Err(e.into());
     }

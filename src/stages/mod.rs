@@ -75,6 +75,45 @@ pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBoo
     Ok(stop)
 }
 
+/// Runs `waitset` until `stop` is set (SIGINT/SIGTERM, see [`stop_flag`]) or
+/// the callback asks to stop. The WaitSet must be built with signal
+/// handling disabled: an interrupted wait (a signal, or a `SIGSTOP`/`SIGCONT`
+/// pair, which makes `epoll_wait` fail with EINTR) is resumed unless `stop`
+/// is set, so a stalled and continued stage carries on.
+pub fn run_waitset<F>(
+    waitset: &iceoryx2::prelude::WaitSet<iceoryx2::prelude::ipc::Service>,
+    stop: &std::sync::atomic::AtomicBool,
+    mut callback: F,
+) -> anyhow::Result<iceoryx2::waitset::WaitSetRunResult>
+where
+    F: FnMut(
+        iceoryx2::prelude::WaitSetAttachmentId<iceoryx2::prelude::ipc::Service>,
+    ) -> iceoryx2::prelude::CallbackProgression,
+{
+    use iceoryx2::waitset::WaitSetRunResult;
+    loop {
+        let r = waitset
+            .wait_and_process(&mut callback)
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let stopping = stop.load(std::sync::atomic::Ordering::Relaxed);
+        match r {
+            WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest if !stopping => {
+                continue
+            }
+            other => return Ok(other),
+        }
+    }
+}
+
+/// A WaitSet for [`run_waitset`] (iceoryx2's signal handling disabled).
+pub fn waitset() -> anyhow::Result<iceoryx2::prelude::WaitSet<iceoryx2::prelude::ipc::Service>> {
+    use iceoryx2::prelude::*;
+    WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
+}
+
 /// The idle step of a busy-polling loop: yield the CPU (returns at once when
 /// nothing else is runnable on it).
 #[inline]

@@ -2,7 +2,8 @@
 //! nodes, starts the stages as child processes (fusion, the three estimator
 //! workers, then the driver), restarts a crashed one with backoff, stops them
 //! in order (driver, workers, fusion) on SIGINT/SIGTERM or when the source
-//! ends, and prints one status line per second.
+//! ends, prints one status line per second and publishes the stages' pid,
+//! CPU, memory and restarts on `rlg/stages` (1 Hz).
 
 use std::path::PathBuf;
 use std::process::{Child, Command};
@@ -13,7 +14,10 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use rlg_ipc::{AxisMsg, Inbox, Qos, StrippedRate, AXIS_SERVICES, RATE_SERVICE};
+use rlg_ipc::{
+    AxisMsg, Inbox, Outbox, Qos, RawMsg, ServiceWatch, StageHealth, StagesMsg, StrippedRate,
+    AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE, STAGE_NAMES,
+};
 
 use super::monotonic_ns;
 use crate::config::Config;
@@ -24,6 +28,7 @@ struct Stage {
     args: Vec<String>,
     child: Option<Child>,
     restarts: u32,
+    cpu: CpuMeter,
     backoff: Duration,
     next_start: Option<Instant>,
     finished: bool,
@@ -36,6 +41,7 @@ impl Stage {
             args,
             child: None,
             restarts: 0,
+            cpu: CpuMeter::new(),
             backoff: Duration::from_millis(100),
             next_start: None,
             finished: false,
@@ -50,7 +56,22 @@ impl Stage {
             .with_context(|| format!("starting {}", self.name))?;
         tracing::info!(stage = self.name, pid = child.id(), "started");
         self.child = Some(child);
+        self.cpu = CpuMeter::new();
         Ok(())
+    }
+
+    /// The stage's line of `rlg/stages`.
+    fn health(&mut self) -> StageHealth {
+        let pid = self.child.as_ref().map(|c| c.id()).unwrap_or(0);
+        let usage = (pid != 0).then(|| proc_usage(pid)).flatten();
+        StageHealth {
+            cpu_pct: usage.map(|(c, _)| self.cpu.percent(c)).unwrap_or(0.0),
+            rss_kib: usage.map(|(_, r)| r).unwrap_or(0),
+            restarts: self.restarts,
+            pid,
+            up: u8::from(usage.is_some()),
+            pad: [0; 7],
+        }
     }
 
     /// Terminates (SIGTERM, then SIGKILL after `grace`) and reaps.
@@ -69,6 +90,45 @@ impl Stage {
             let _ = c.wait();
             tracing::warn!(stage = self.name, "killed after {grace:?}");
         }
+    }
+}
+
+/// CPU time (user + system) of a process, s, and its resident set, KiB,
+/// from `/proc/<pid>/stat` and `/proc/<pid>/statm` (`None` once it is gone).
+fn proc_usage(pid: u32) -> Option<(f64, u64)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // pid (comm) state ppid ... utime(14) stime(15), counted after the comm
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+    // SAFETY: as above.
+    let page_kib = (unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) / 1024) as u64;
+    let statm = std::fs::read_to_string(format!("/proc/{pid}/statm")).ok()?;
+    let rss_pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
+    Some((ticks / hz, rss_pages * page_kib))
+}
+
+/// CPU % of one core between two readings of [`proc_usage`].
+struct CpuMeter {
+    last: Option<(f64, Instant)>,
+}
+
+impl CpuMeter {
+    fn new() -> Self {
+        Self { last: None }
+    }
+
+    /// Percent since the last call with the same process (`0` at the first).
+    fn percent(&mut self, cpu_s: f64) -> f64 {
+        let now = Instant::now();
+        let pct = match self.last {
+            Some((c, t)) if now > t => 100.0 * (cpu_s - c) / (now - t).as_secs_f64(),
+            _ => 0.0,
+        };
+        self.last = Some((cpu_s, now));
+        pct.max(0.0)
     }
 }
 
@@ -144,6 +204,8 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[1], Qos::INTERNAL, 16)?,
         Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[2], Qos::INTERNAL, 16)?,
     ];
+    let stages_out = Outbox::<StagesMsg>::open(&node, STAGES_SERVICE, Qos::HEALTH)?;
+    let mut own_cpu = CpuMeter::new();
     let common = common_args(o);
     let with = |stage: &[&str], extra: &[String]| -> Vec<String> {
         stage
@@ -160,14 +222,29 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         Stage::new("estimator-z", with(&["estimator", "--axis", "z"], &[])),
         Stage::new("driver", with(&["driver"], &o.driver_args)),
     ];
+    // the consumers first, and the driver only once all four of them
+    // (fusion, three workers) subscribe to rlg/raw: a sample published
+    // before a worker listens would be stood in for with nominal parameters
+    let raw_watch = ServiceWatch::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
     for s in stages.iter_mut() {
+        if s.name == "driver" {
+            let t = Instant::now();
+            while raw_watch.subscribers() < 4 && !stop.load(Ordering::Relaxed) {
+                if t.elapsed() > Duration::from_secs(10) {
+                    tracing::warn!(
+                        subscribers = raw_watch.subscribers(),
+                        "not every stage subscribed to rlg/raw within 10 s; starting the driver anyway"
+                    );
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            tracing::info!(
+                wait_ms = t.elapsed().as_millis() as u64,
+                "stages subscribed"
+            );
+        }
         s.start()?;
-        // the consumers first, so that the driver's first samples are seen
-        std::thread::sleep(Duration::from_millis(if s.name == "fusion" {
-            150
-        } else {
-            50
-        }));
     }
     let mut last_axis = [AxisMsg::default(); 3];
     let (mut count, mut last_seq, mut valid) = (0u64, 0u64, 0u16);
@@ -228,6 +305,19 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         }
         if Instant::now() >= next_status {
             next_status += Duration::from_secs(1);
+            let mut msg = StagesMsg {
+                t_ns: monotonic_ns(),
+                supervisor_cpu_pct: proc_usage(std::process::id())
+                    .map(|(c, _)| own_cpu.percent(c))
+                    .unwrap_or(0.0),
+                ..Default::default()
+            };
+            for (slot, name) in msg.stages.iter_mut().zip(STAGE_NAMES) {
+                if let Some(s) = stages.iter_mut().find(|s| s.name == name) {
+                    *slot = s.health();
+                }
+            }
+            stages_out.send(msg)?;
             if !o.quiet {
                 lat_us.sort_by(f64::total_cmp);
                 let p = |q: f64| {

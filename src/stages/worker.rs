@@ -121,9 +121,8 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         return Ok(());
     }
     let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .context("waitset")?;
+    let stop = super::stop_flag()?;
+    let waitset = super::waitset()?;
     let guard = waitset
         .attach_notification(inbox.listener())
         .context("attach")?;
@@ -132,7 +131,7 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         .context("interval")?;
     tracing::info!(stage = "estimator", axis = name, "running");
     let mut failure = None;
-    let r = waitset.wait_and_process(|id| {
+    let r = super::run_waitset(&waitset, &stop, |id| {
         if id.has_event_from(&guard) {
             inbox.consume_events();
         }
@@ -142,7 +141,7 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
             return CallbackProgression::Stop;
         }
         CallbackProgression::Continue
-    });
+    })?;
     if let Some(e) = failure {
         return Err(e.into());
     }

@@ -265,6 +265,51 @@ pub struct SourceHealth {
     pub stats: rlg_wire::SourceStats,
 }
 
+/// One stage process in a [`StagesMsg`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdStageHealth")]
+#[repr(C)]
+pub struct StageHealth {
+    /// CPU over the last period, % of one core.
+    pub cpu_pct: f64,
+    /// Resident memory, KiB.
+    pub rss_kib: u64,
+    /// Times the supervisor restarted it.
+    pub restarts: u32,
+    /// Process id (0: not running).
+    pub pid: u32,
+    /// Running now.
+    pub up: u8,
+    /// Padding (zero).
+    pub pad: [u8; 7],
+}
+
+/// The supervisor's view of its stage processes, ~1 Hz on `rlg/stages`, in
+/// the order of [`STAGE_NAMES`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("RlgdStages")]
+#[repr(C)]
+pub struct StagesMsg {
+    /// When it was made, CLOCK_MONOTONIC ns.
+    pub t_ns: u64,
+    /// The supervisor's own CPU over the last period, % of one core.
+    pub supervisor_cpu_pct: f64,
+    /// Per stage.
+    pub stages: [StageHealth; 5],
+}
+
+/// Stage names of [`StagesMsg::stages`], in order.
+pub const STAGE_NAMES: [&str; 5] = [
+    "fusion",
+    "estimator-x",
+    "estimator-y",
+    "estimator-z",
+    "driver",
+];
+
+/// `rlg/stages` (the supervisor's [`StagesMsg`]).
+pub const STAGES_SERVICE: &str = "rlg/stages";
+
 /// `rlg/health`.
 pub const HEALTH_SERVICE: &str = "rlg/health";
 /// `rlg/raw`.
@@ -416,6 +461,27 @@ fn event(
         .max_nodes(q.max_nodes)
         .open_or_create()
         .map_err(|e| svc_err(service, e))
+}
+
+/// A handle on a publish-subscribe service that only looks at it (who is
+/// connected), for the supervisor's start-up barrier.
+pub struct ServiceWatch<T: Debug + ZeroCopySend + 'static> {
+    svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> ServiceWatch<T> {
+    /// Opens (or creates) `service`.
+    pub fn open(node: &Node<ipc::Service>, service: &str, q: Qos) -> Result<Self, IpcError> {
+        Ok(Self {
+            svc: pubsub::<T>(node, service, q)?,
+        })
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        use iceoryx2::service::port_factory::PortFactory as _;
+        self.svc.dynamic_config().number_of_subscribers()
+    }
 }
 
 /// Publisher + notifier of one service. `send` never blocks (safe overflow).
