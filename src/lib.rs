@@ -6,12 +6,15 @@
 //! * [`strip`]: `rlgd strip` (ICD §5), the estimator (or a baseline) over a
 //!   recording, the same per-sample step as the daemon;
 //! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator;
+//! * [`report`]: `rlgd report`, the paper's validation figures and every
+//!   method compared on one recording or simulation;
 //! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor.
 
 // Textbook index loops over the three axes read closer to the equations.
 #![allow(clippy::needless_range_loop)]
 
 pub mod config;
+pub mod report;
 pub mod sim;
 pub mod stages;
 pub mod strip;

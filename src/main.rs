@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use rlgd::config::Config;
+use rlgd::report::{ReportInput, ReportOptions};
 use rlgd::sim::SimOptions;
 use rlgd::strip::{InputFormat, Method, StripOptions};
 
@@ -79,6 +80,82 @@ enum Cmd {
         /// Do not write the candump log.
         #[arg(long)]
         no_candump: bool,
+        /// No progress display.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Reproduce the paper's validation on a recording or a simulation:
+    /// figures (PNG), a table comparing every method, report.md.
+    ///
+    /// Runs rlgd's estimator, the paper's fixed-frequency batch LSE, the
+    /// STD-ratio gain, differentiation, trapping and (with truth) the oracle
+    /// (the same reconstruction with the true K, bias and phase) on the same
+    /// samples, and writes into --out:
+    ///
+    /// * <run>-angle.png: integrated angle per axis over the whole run,
+    ///   stripped vs trapped vs truth, and the error in RLG pulses.
+    ///
+    /// * <run>-start-end.png: the first and the last second at INS rate, in
+    ///   pulses (the paper's Figs. 3-4: stripped within quantisation of
+    ///   trapped over the run).
+    ///
+    /// * <run>-rapid.png: 50 ms around each axis' largest |rate| (from the
+    ///   truth, else from the trapped angle), stripped vs trapped at INS rate
+    ///   (the paper's Fig. 2: trapping updates once per dither cycle).
+    ///
+    /// * <run>-estimates.png: V/F bias, gain K, dither frequency and phase
+    ///   lag over time, truth beside them.
+    ///
+    /// * <run>-spectrum.png: the stripped rate's spectrum around each dither
+    ///   frequency (residual dither), oracle and baselines beside it.
+    ///
+    /// * report.md (the table, the figures, the definitions) and metrics.csv
+    ///   (the table at full precision).
+    ///
+    /// Table columns, per method and axis (x / y / z): max and RMS
+    /// integrated-angle error after the warm-up, in RLG pulses and arcsec;
+    /// drift, the least-squares slope of that error (deg/h); residual dither,
+    /// the mean amplitude at the dither frequency in 1 s blocks (counts);
+    /// output rate, outputs carrying new information per second (the sample
+    /// rate for strippers, one per dither cycle for trapping); lag, the group
+    /// delay by construction, and its fit against the true rate when there
+    /// is motion. The reference is the truth (--truth, or --scenario);
+    /// without truth it is trapping at whole dither cycles (so a constant
+    /// offset cannot show) and the oracle is left out.
+    ///
+    /// Examples:
+    ///   rlgd report --scenario paper --out report/
+    ///   rlgd report --config rec/config.toml --input rec/raw.csv --truth rec/truth.csv --out rec/report/
+    Report {
+        /// Configuration of the recording (ICD §2).
+        #[arg(long, value_name = "FILE.toml", required_unless_present = "scenario")]
+        config: Option<PathBuf>,
+        /// Recording: raw CSV (ICD §3) or candump log (ICD §6).
+        #[arg(long, value_name = "RAW", required_unless_present = "scenario")]
+        input: Option<PathBuf>,
+        /// Format of --input; default from the extension (.csv, .log).
+        #[arg(long, value_enum)]
+        format: Option<InputFormat>,
+        /// The truth CSV written by `rlgd sim` (errors against it, oracle).
+        #[arg(long, value_name = "T")]
+        truth: Option<PathBuf>,
+        /// Simulate instead of reading a recording: a preset of `rlgd sim`;
+        /// `paper` runs the paper's two tests (2000 s static and the
+        /// maneuver run).
+        #[arg(long, conflicts_with_all = ["config", "input", "truth", "format"])]
+        scenario: Option<gyro_sim::Scenario>,
+        /// Seed of the simulation.
+        #[arg(long, default_value_t = 1, requires = "scenario")]
+        seed: u64,
+        /// Duration of every simulated run, s (default: the preset's).
+        #[arg(long, requires = "scenario")]
+        duration: Option<f64>,
+        /// Start of the error statistics, s from the start.
+        #[arg(long, default_value_t = rlgd::report::DEFAULT_WARMUP_S)]
+        warmup: f64,
+        /// Output folder (created).
+        #[arg(long, value_name = "DIR")]
+        out: PathBuf,
         /// No progress display.
         #[arg(long, short)]
         quiet: bool,
@@ -314,6 +391,60 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
         }
+        Cmd::Report {
+            config,
+            input,
+            format,
+            truth,
+            scenario,
+            seed,
+            duration,
+            warmup,
+            out,
+            quiet,
+        } => {
+            let input = match (scenario, config, input) {
+                (Some(scenario), _, _) => {
+                    if let Some(d) = duration {
+                        anyhow::ensure!(
+                            d.is_finite() && d > 0.0,
+                            "--duration: must be a finite number > 0, got {d}"
+                        );
+                    }
+                    ReportInput::Scenario {
+                        scenario,
+                        seed,
+                        duration_s: duration,
+                    }
+                }
+                (None, Some(config), Some(input)) => ReportInput::Recording {
+                    config,
+                    input,
+                    format,
+                    truth,
+                },
+                _ => anyhow::bail!("give --config and --input, or --scenario"),
+            };
+            let o = ReportOptions {
+                input,
+                out,
+                warmup_s: warmup,
+                progress: !quiet,
+                command: command_line(),
+            };
+            let s = rlgd::report::run(&o)?;
+            // the binary's one line: where the report is
+            println!("{}", s.report_md.display());
+            if !quiet {
+                eprintln!(
+                    "report: {} run(s), {} figures, metrics {} ({:.1} s)",
+                    s.runs.len(),
+                    s.runs.iter().map(|r| r.figures.len()).sum::<usize>(),
+                    s.metrics_csv.display(),
+                    s.seconds
+                );
+            }
+        }
         Cmd::Run {
             common,
             source,
@@ -351,6 +482,21 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The command line as typed (arguments with spaces quoted), for the report.
+fn command_line() -> String {
+    let mut args = std::env::args();
+    let mut v = vec!["rlgd".to_string()];
+    args.next();
+    v.extend(args.map(|a| {
+        if a.contains(char::is_whitespace) {
+            format!("'{a}'")
+        } else {
+            a
+        }
+    }));
+    v.join(" ")
 }
 
 fn main() -> ExitCode {

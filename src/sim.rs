@@ -158,3 +158,162 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
         ..files
     })
 }
+
+/// One row of `truth.csv` ([`TRUTH_HEADER`]), per axis x, y, z.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TruthRow {
+    /// Sample index.
+    pub seq: u64,
+    /// Latch time, s.
+    pub t_s: f64,
+    /// Case angle since t = 0, rad.
+    pub theta_rad: [f64; 3],
+    /// True gain K, RLG counts per V/F count.
+    pub k: [f64; 3],
+    /// True V/F bias of the interval, V/F counts.
+    pub bias_counts: [f64; 3],
+    /// True dither frequency, Hz.
+    pub dither_hz: [f64; 3],
+    /// True V/F phase lag, rad.
+    pub lag_rad: [f64; 3],
+}
+
+impl From<&Truth> for TruthRow {
+    fn from(t: &Truth) -> Self {
+        Self {
+            seq: t.seq,
+            t_s: t.t_s,
+            theta_rad: t.case_angle_rad,
+            k: t.k,
+            bias_counts: t.vf_bias_counts,
+            dither_hz: t.dither_hz,
+            lag_rad: t.phase_lag_rad,
+        }
+    }
+}
+
+/// Error reading a truth CSV: names the file and line.
+#[derive(Debug, thiserror::Error)]
+pub enum TruthError {
+    /// The file could not be opened.
+    #[error("{file}: cannot open: {source}")]
+    Open {
+        /// The file.
+        file: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// Malformed content.
+    #[error("{file}:{line}: {message}")]
+    Malformed {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: u64,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Reads `truth.csv` as written by `rlgd sim` (columns found by header name).
+pub struct TruthReader<R: std::io::Read> {
+    rdr: csv::Reader<R>,
+    rec: csv::ByteRecord,
+    cols: [usize; 17],
+    file: String,
+}
+
+impl TruthReader<std::io::BufReader<File>> {
+    /// Opens `path`.
+    pub fn open(path: &Path) -> Result<Self, TruthError> {
+        let file = path.display().to_string();
+        let f = File::open(path).map_err(|source| TruthError::Open {
+            file: file.clone(),
+            source,
+        })?;
+        Self::new(std::io::BufReader::with_capacity(1 << 16, f), file)
+    }
+}
+
+impl<R: std::io::Read> TruthReader<R> {
+    /// Reads the header of `rdr` (`file` names it in errors).
+    pub fn new(rdr: R, file: String) -> Result<Self, TruthError> {
+        let mut rdr = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(false)
+            .from_reader(rdr);
+        let malformed = |line: u64, message: String| TruthError::Malformed {
+            file: file.clone(),
+            line,
+            message,
+        };
+        let header = rdr
+            .byte_headers()
+            .map_err(|e| malformed(1, e.to_string()))?
+            .clone();
+        let mut cols = [0usize; 17];
+        for (c, name) in cols.iter_mut().zip(TRUTH_HEADER.split(',')) {
+            *c = header
+                .iter()
+                .position(|h| h == name.as_bytes())
+                .ok_or_else(|| malformed(1, format!("header has no column `{name}`")))?;
+        }
+        Ok(Self {
+            rdr,
+            rec: csv::ByteRecord::new(),
+            cols,
+            file,
+        })
+    }
+
+    /// The next row; `Ok(None)` at the end.
+    pub fn read_row(&mut self) -> Result<Option<TruthRow>, TruthError> {
+        let err = |line: u64, message: String| TruthError::Malformed {
+            file: self.file.clone(),
+            line,
+            message,
+        };
+        match self.rdr.read_byte_record(&mut self.rec) {
+            Ok(true) => {}
+            Ok(false) => return Ok(None),
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line());
+                return Err(err(line, e.to_string()));
+            }
+        }
+        let line = self.rec.position().map_or(0, |p| p.line());
+        let mut v = [0.0f64; 17];
+        for (i, (x, &c)) in v.iter_mut().zip(&self.cols).enumerate() {
+            let field = self.rec.get(c).unwrap_or_default();
+            let parsed = std::str::from_utf8(field)
+                .ok()
+                .and_then(|s| s.trim().parse::<f64>().ok())
+                .filter(|x| x.is_finite());
+            *x = parsed.ok_or_else(|| {
+                let name = TRUTH_HEADER.split(',').nth(i).unwrap_or("?");
+                err(
+                    line,
+                    format!(
+                        "column `{name}`: not a finite number: `{}`",
+                        String::from_utf8_lossy(&field[..field.len().min(40)])
+                    ),
+                )
+            })?;
+        }
+        let seq = self.rec.get(self.cols[0]).unwrap_or_default();
+        let seq = std::str::from_utf8(seq)
+            .ok()
+            .and_then(|s| s.trim().parse::<u64>().ok())
+            .ok_or_else(|| err(line, "column `seq`: not an unsigned integer".into()))?;
+        let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
+        Ok(Some(TruthRow {
+            seq,
+            t_s: v[1],
+            theta_rad: three(2),
+            k: three(5),
+            bias_counts: three(8),
+            dither_hz: three(11),
+            lag_rad: three(14),
+        }))
+    }
+}

@@ -97,13 +97,7 @@ impl Strippers {
             dtheta_rad: [0.0; 3],
             valid: 0,
         };
-        let input = |a: usize| AxisInput {
-            seq: s.seq,
-            span: s.span,
-            missing: s.missing,
-            rlg: s.rlg[a],
-            vf: s.vf[a],
-        };
+        let input = |a: usize| axis_input(s, a);
         match self {
             Strippers::Estimator(e) => {
                 let o = [
@@ -130,6 +124,18 @@ impl Strippers {
                 (row, None)
             }
         }
+    }
+}
+
+/// Axis `a` of a raw sample, as every method takes it.
+#[inline]
+pub fn axis_input(s: &RawSample, a: usize) -> AxisInput {
+    AxisInput {
+        seq: s.seq,
+        span: s.span,
+        missing: s.missing,
+        rlg: s.rlg[a],
+        vf: s.vf[a],
     }
 }
 
@@ -185,19 +191,30 @@ pub fn frame_layout(cfg: &Config) -> Result<FrameLayout> {
 
 /// Opens the recording of `o` (format from the extension or `o.format`).
 pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
-    let format = match o.format.or_else(|| InputFormat::from_path(&o.input)) {
+    open_input(cfg, &o.input, o.format, o.lenient)
+}
+
+/// Opens the recording `input` (format from the extension or `format`;
+/// `lenient`: skip malformed candump lines).
+pub fn open_input(
+    cfg: &Config,
+    input: &Path,
+    format: Option<InputFormat>,
+    lenient: bool,
+) -> Result<Box<dyn SampleSource + Send>> {
+    let format = match format.or_else(|| InputFormat::from_path(input)) {
         Some(f) => f,
         None => bail!(
             "{}: cannot tell the format from the extension (use .csv or .log, or --format csv|candump)",
-            o.input.display()
+            input.display()
         ),
     };
     Ok(match format {
-        InputFormat::Csv => Box::new(CsvSource::open(&o.input)?),
+        InputFormat::Csv => Box::new(CsvSource::open(input)?),
         InputFormat::Candump => {
             let layout = frame_layout(cfg)?;
             let ac = AssemblerConfig::new(cfg.max_counts_per_period());
-            Box::new(CandumpSource::open(&o.input, layout, ac, o.lenient)?)
+            Box::new(CandumpSource::open(input, layout, ac, lenient)?)
         }
     })
 }
