@@ -152,8 +152,9 @@ pub struct Frame {
     pub trapped: [f64; 3],
     /// Time of the dither cycle end that this sample emitted (NaN if none), s.
     pub cycle_t: [f64; 3],
-    /// Truth at that cycle end, interpolated in the sample (NaN if none).
-    pub cycle_truth: [f64; 3],
+    /// The reference at that cycle end, interpolated in the sample: the
+    /// truth, or without truth rlgd's stripped angle (NaN if none).
+    pub cycle_ref: [f64; 3],
 }
 
 /// Error figures of one row and axis.
@@ -610,14 +611,16 @@ impl Analyzer {
             stripped: self.sum[EST],
             trapped: self.sum[TRAP],
             cycle_t: NAN3,
-            cycle_truth: NAN3,
+            cycle_ref: NAN3,
         };
         for a in 0..3 {
             if let Some(f) = crossing[a] {
                 frame.cycle_t[a] = t - (1.0 - f) / self.rate_hz;
-                if truth.is_some() {
-                    frame.cycle_truth[a] = truth_prev[a] + f * (self.truth[a] - truth_prev[a]);
-                }
+                frame.cycle_ref[a] = if truth.is_some() {
+                    truth_prev[a] + f * (self.truth[a] - truth_prev[a])
+                } else {
+                    self.sum[EST][a] - (1.0 - f) * self.d[EST][a]
+                };
             }
         }
         for a in 0..3 {

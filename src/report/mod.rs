@@ -501,39 +501,60 @@ fn figure_text(r: &ReportRun, file: &str) -> String {
     } else {
         "trapping at cycle ends"
     };
+    let reference_angle = if res.has_truth {
+        "truth"
+    } else {
+        "stripped angle"
+    };
     let stem = file
         .strip_prefix(&format!("{}-", r.name))
         .and_then(|f| f.strip_suffix(".png"))
         .unwrap_or(file);
     match stem {
         "angle" => format!(
-            "Integrated angle per axis over the whole run (top, deg): rlgd's stripped output, \
-             trapping held at INS rate (shifted by its start constant) and the truth; below, \
+            "Integrated angle per axis over the whole run (top, deg): rlgd's stripped output{}; \
+             below, \
              the error against {reference} in RLG pulses after the {:.0} s warm-up: light \
              bands are min/max per pixel column (quantisation), lines the mean per column \
              (offsets and drift).",
+            if res.has_truth {
+                ", trapping held at INS rate (shifted by its start constant) and the truth"
+            } else {
+                " and trapping held at INS rate (shifted onto rlgd's angle)"
+            },
             res.warmup_s
         ),
         "start-end" => format!(
             "The paper's Figs. 3-4: integrated angle at INS rate in RLG pulses, over the first \
              {} s after the warm-up (left) and the last {} s of the run (right), \
-             counted from the window's first value; where the truth moves more than {:.0} \
-             pulses in a window, minus the truth (the motion would hide pulse-level \
-             differences), with trapping at its cycle ends only (dots: held, it lags by \
-             hundreds of pulses, see the rapid-change figure).",
+             counted from the window's first value; where the {reference_angle} moves more \
+             than {:.0} pulses in a window, minus the {reference_angle} (the motion would \
+             hide pulse-level differences), with trapping at its cycle ends only (dots: \
+             held, it lags by hundreds of pulses, see the rapid-change figure).",
             analysis::ZOOM_S,
             analysis::ZOOM_S,
             plots::ZOOM_MOTION_PULSES
         ),
         "rapid" => {
             let mut s = format!(
-                "The paper's Fig. 2: the {:.0} ms around each axis' largest |rate| ({}), \
-                 stripped vs trapped at INS rate; below, the error in arcsec. Windows:",
+                "The paper's Fig. 2: the {:.0} ms around each axis' largest |rate| ({:.0} ms \
+                 differences of the {}), stripped vs trapped at INS rate; below, {} in arcsec. \
+                 Windows:",
                 2e3 * analysis::RAPID_HALF_S,
-                if res.has_truth {
-                    "from the truth over 10 ms"
+                1e3 * if res.has_truth {
+                    analysis::RATE_SPAN_TRUTH_S
                 } else {
-                    "from the trapped angle over 20 ms"
+                    analysis::RATE_SPAN_TRAPPED_S
+                },
+                if res.has_truth {
+                    "true angle"
+                } else {
+                    "trapped angle"
+                },
+                if res.has_truth {
+                    "the error against the truth"
+                } else {
+                    "trapped minus stripped"
                 }
             );
             for (a, w) in res.figures.rapid.iter().enumerate() {

@@ -398,9 +398,10 @@ fn padded((lo, hi): (f64, f64), pad: f64) -> (f64, f64) {
 }
 
 /// Tick label of a linear axis: few digits, no float noise.
-fn tick(v: f64) -> String {
+fn tick(v: f64, span: f64) -> String {
     let a = v.abs();
-    if a == 0.0 {
+    // zero up to the rounding of the tick arithmetic
+    if a <= 1e-9 * span.abs() {
         "0".into()
     } else if !(1e-3..1e5).contains(&a) {
         format!("{v:.1e}")
@@ -438,9 +439,9 @@ fn draw_panel(
         .y_label_area_size(62)
         .build_cartesian_2d(x0..x1, y0..y1)
         .map_err(&err)?;
-    let x_fmt = |v: &f64| tick(*v);
+    let x_fmt = |v: &f64| tick(*v, x1 - x0);
     let y_fmt = |v: &f64| match p.y_scale {
-        YScale::Linear => tick(*v),
+        YScale::Linear => tick(*v, y1 - y0),
         YScale::Log10 => format!("{:.0e}", 10f64.powf(*v)),
     };
     chart
@@ -458,6 +459,9 @@ fn draw_panel(
         .draw()
         .map_err(&err)?;
     for c in &p.curves {
+        if !c.points.iter().any(|q| q.0.is_finite() && q.1.is_finite()) {
+            continue; // nothing to draw, no legend entry (e.g. truth without truth)
+        }
         if c.fill {
             let outline: Vec<(f64, f64)> = c
                 .points
@@ -635,39 +639,37 @@ pub fn angle_panels(r: &RunResult) -> Vec<Panel> {
     top.into_iter().chain(bottom).collect()
 }
 
-/// Above this range of the true angle in a zoom window (pulses) the window
-/// shows the angle minus truth: the motion would hide pulse-level
-/// differences.
+/// Above this range of the reference angle in a zoom window (pulses) the
+/// window shows the angles minus the reference: the motion would hide
+/// pulse-level differences.
 pub const ZOOM_MOTION_PULSES: f64 = 50.0;
 
 /// Angle of `frames` in RLG pulses from the window's first reference value
-/// (or, when the truth moves more than [`ZOOM_MOTION_PULSES`], minus the
-/// truth, where the trapped angle is drawn only at its cycle ends: held, it
-/// lags by hundreds of pulses; otherwise the held staircase shows them);
-/// the flag says which.
+/// (the truth, else rlgd's stripped angle), or, when the reference moves
+/// more than [`ZOOM_MOTION_PULSES`], minus the reference, where the trapped
+/// angle is drawn only at its cycle ends (held, it lags by hundreds of
+/// pulses; otherwise the held staircase shows them). The flag says which.
 fn window_curves(frames: &[Frame], a: usize, w_rad: f64) -> (Vec<Curve>, bool) {
     let t0 = frames.first().map_or(0.0, |x| x.t);
+    let reference = |f: &Frame| {
+        if f.truth[a].is_finite() {
+            f.truth[a]
+        } else {
+            f.stripped[a]
+        }
+    };
     let (lo, hi) = frames
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| {
-            (lo.min(f.truth[a]), hi.max(f.truth[a]))
+            (lo.min(reference(f)), hi.max(reference(f)))
         });
-    let minus_truth = (hi - lo) / w_rad > ZOOM_MOTION_PULSES;
-    let base = frames
-        .first()
-        .map(|f| {
-            if f.truth[a].is_finite() {
-                f.truth[a]
-            } else {
-                f.stripped[a]
-            }
-        })
-        .unwrap_or(0.0);
+    let minus = (hi - lo) / w_rad > ZOOM_MOTION_PULSES;
+    let base = frames.first().map_or(0.0, reference);
     let series = |pick: &dyn Fn(&Frame) -> f64| -> Vec<(f64, f64)> {
         frames
             .iter()
             .map(|f| {
-                let r = if minus_truth { f.truth[a] } else { base };
+                let r = if minus { reference(f) } else { base };
                 (f.t - t0, (pick(f) - r) / w_rad)
             })
             .collect()
@@ -676,12 +678,12 @@ fn window_curves(frames: &[Frame], a: usize, w_rad: f64) -> (Vec<Curve>, bool) {
         .iter()
         .filter(|f| f.cycle_t[a].is_finite())
         .map(|f| {
-            let r = if minus_truth { f.cycle_truth[a] } else { base };
+            let r = if minus { f.cycle_ref[a] } else { base };
             (f.cycle_t[a] - t0, (f.trapped[a] - r) / w_rad)
         })
         .collect::<Vec<_>>();
     let mut v = Vec::new();
-    if !minus_truth {
+    if !minus {
         v.push(Curve::new(
             "trapped (held at INS rate)",
             color_of(MethodId::Trapping),
@@ -696,7 +698,7 @@ fn window_curves(frames: &[Frame], a: usize, w_rad: f64) -> (Vec<Curve>, bool) {
         series(&|f| f.stripped[a]),
     ));
     v.push(Curve::new("truth", TRUTH, 2, series(&|f| f.truth[a])));
-    if minus_truth {
+    if minus {
         v.push(Curve {
             dots: Some(3),
             ..Curve::new(
@@ -707,7 +709,7 @@ fn window_curves(frames: &[Frame], a: usize, w_rad: f64) -> (Vec<Curve>, bool) {
             )
         });
     }
-    (v, minus_truth)
+    (v, minus)
 }
 
 fn w_rad(r: &RunResult, a: usize) -> f64 {
@@ -725,19 +727,24 @@ pub fn start_end_panels(r: &RunResult) -> Vec<Panel> {
             .enumerate()
         {
             let t0 = frames.first().map_or(0.0, |x| x.t);
-            let (curves, minus_truth) = window_curves(frames, a, w_rad(r, a));
+            let (curves, minus) = window_curves(frames, a, w_rad(r, a));
+            let reference = if r.has_truth { "truth" } else { "stripped" };
             let mut p = Panel::new(
                 format!(
                     "axis {}: {name}, from t = {:.1} s{}",
                     AXES[a],
                     t0,
-                    if minus_truth { " (minus truth)" } else { "" }
+                    if minus {
+                        format!(" (minus {reference})")
+                    } else {
+                        String::new()
+                    }
                 ),
                 "time in window (s)",
-                if minus_truth {
-                    "angle - truth (RLG pulses)"
+                &if minus {
+                    format!("angle - {reference} (RLG pulses)")
                 } else {
-                    "angle (RLG pulses)"
+                    "angle (RLG pulses)".to_string()
                 },
             );
             p.legend = a == 0 && i == 0;
@@ -800,7 +807,12 @@ pub fn rapid_panels(r: &RunResult) -> Vec<Panel> {
                 &|f: &Frame| f.stripped[a],
             )
         };
-        let mut q = Panel::new(title, "time from peak rate (ms)", "error (arcsec)");
+        let y_desc = if r.has_truth {
+            "error (arcsec)"
+        } else {
+            "trapped - stripped (arcsec)"
+        };
+        let mut q = Panel::new(title, "time from peak rate (ms)", y_desc);
         q.legend = a == 0;
         q.curves.push(Curve::new(
             "trapped (held at INS rate)",
