@@ -55,27 +55,31 @@ fn simulate(dir: &Path) -> PathBuf {
     rec
 }
 
+/// `rlgd CMD --config rec/config.toml --input rec/INPUT` and `more`.
+fn on_recording(cmd: &str, rec: &Path, input: &str, more: &[&str]) -> Vec<String> {
+    let mut v = vec![
+        cmd.to_string(),
+        "--config".into(),
+        s(&rec.join("config.toml")).into(),
+        "--input".into(),
+        s(&rec.join(input)).into(),
+    ];
+    v.extend(more.iter().map(|x| x.to_string()));
+    v
+}
+
+fn strs(v: &[String]) -> Vec<&str> {
+    v.iter().map(String::as_str).collect()
+}
+
 /// `rlgd report` on the recording (with its truth unless `truth` is false).
 fn report(rec: &Path, input: &str, truth: bool, out: &Path) {
-    let (c, i, t) = (
-        rec.join("config.toml"),
-        rec.join(input),
-        rec.join("truth.csv"),
-    );
-    let mut args = vec![
-        "report",
-        "--config",
-        s(&c),
-        "--input",
-        s(&i),
-        "--out",
-        s(out),
-        "-q",
-    ];
+    let t = rec.join("truth.csv");
+    let mut more = vec!["--out", s(out), "-q"];
     if truth {
-        args.extend(["--truth", s(&t)]);
+        more.extend(["--truth", s(&t)]);
     }
-    let o = ok(&args);
+    let o = ok(&strs(&on_recording("report", rec, input, &more)));
     assert_eq!(
         String::from_utf8_lossy(&o.stdout).trim(),
         out.join("report.md").display().to_string(),
@@ -242,18 +246,8 @@ fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
         "trapping",
     ] {
         let csv = dir.path().join(format!("{method}.csv"));
-        ok(&[
-            "strip",
-            "--config",
-            s(&rec.join("config.toml")),
-            "--input",
-            s(&rec.join("raw.csv")),
-            "--output",
-            s(&csv),
-            "--method",
-            method,
-            "-q",
-        ]);
+        let more = ["--output", s(&csv), "--method", method, "-q"];
+        ok(&strs(&on_recording("strip", &rec, "raw.csv", &more)));
         // trapping's start constant (its RLG sum carries the dither angle at
         // t = 0) is the report's: checked for plausibility, then used
         let offset: [f64; 3] = std::array::from_fn(|a| {
@@ -491,18 +485,9 @@ fn bad_truth_names_the_file_and_fails() {
     let short: String = truth.lines().take(1000).map(|l| format!("{l}\n")).collect();
     let bad = dir.path().join("short_truth.csv");
     std::fs::write(&bad, short).expect("write");
-    let o = rlgd(&[
-        "report",
-        "--config",
-        s(&rec.join("config.toml")),
-        "--input",
-        s(&rec.join("raw.csv")),
-        "--truth",
-        s(&bad),
-        "--out",
-        s(&dir.path().join("report")),
-        "-q",
-    ]);
+    let out = dir.path().join("report");
+    let more = ["--truth", s(&bad), "--out", s(&out), "-q"];
+    let o = rlgd(&strs(&on_recording("report", &rec, "raw.csv", &more)));
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

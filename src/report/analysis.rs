@@ -100,14 +100,8 @@ const STD: usize = 3;
 const DIFF: usize = 4;
 const TRAP: usize = 5;
 const LANES: usize = 6;
-const LANE_ROWS: [MethodId; LANES] = [
-    MethodId::Estimator,
-    MethodId::Oracle,
-    MethodId::Paper,
-    MethodId::StdRatio,
-    MethodId::Differentiation,
-    MethodId::Trapping,
-];
+/// Lane `l` is the row `MethodId::ALL[l]`.
+const LANE_ROWS: &[MethodId] = MethodId::ALL.split_at(LANES).0;
 /// The strippers other than the estimator, as `rlgd strip --method` runs them.
 const BASELINES: [(usize, Method); 3] = [
     (PAPER, Method::Paper),
