@@ -271,33 +271,17 @@ fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
         for a in 0..3 {
             let what = |c: &str| format!("{method} axis {a} {c}");
             assert_eq!(get(method, a, "n") as usize, r.n, "{}", what("n"));
-            close(get(method, a, "max_pulses"), r.max[a], 1e-9, &what("max"));
-            close(get(method, a, "rms_pulses"), r.rms[a], 1e-9, &what("rms"));
-            close(
-                get(method, a, "max_arcsec"),
-                r.max[a] * arcsec[a],
-                1e-9,
-                &what("max arcsec"),
-            );
-            close(
-                get(method, a, "rms_arcsec"),
-                r.rms[a] * arcsec[a],
-                1e-9,
-                &what("rms arcsec"),
-            );
             // deg/h = pulses/s x arcsec per pulse
-            close(
-                get(method, a, "drift_deg_h"),
-                r.slope[a] * arcsec[a],
-                1e-6,
-                &what("drift"),
-            );
-            close(
-                get(method, a, "residual_counts"),
-                r.residual[a],
-                1e-9,
-                &what("residual"),
-            );
+            for (c, want, rel) in [
+                ("max_pulses", r.max[a], 1e-9),
+                ("rms_pulses", r.rms[a], 1e-9),
+                ("max_arcsec", r.max[a] * arcsec[a], 1e-9),
+                ("rms_arcsec", r.rms[a] * arcsec[a], 1e-9),
+                ("drift_deg_h", r.slope[a] * arcsec[a], 1e-6),
+                ("residual_counts", r.residual[a], 1e-9),
+            ] {
+                close(get(method, a, c), want, rel, &what(c));
+            }
         }
         let rate = get(method, 0, "output_rate_hz");
         if method == "trapping" {
