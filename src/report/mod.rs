@@ -462,7 +462,7 @@ pub fn table(r: &RunResult) -> String {
         let col = |f: &dyn Fn(&MethodRow) -> Option<f64>| -> [Option<f64>; 3] {
             std::array::from_fn(|a| f(rows[a]))
         };
-        let reference = rows.iter().all(|x| x.errors.is_none());
+        let reference = !r.has_truth && m == MethodId::Trapping;
         let err_cells = if reference {
             vec!["reference".to_string(); 5]
         } else {
@@ -619,6 +619,15 @@ pub fn markdown(o: &ReportOptions, runs: &[ReportRun]) -> String {
             res.rlg_pulse_arcsec.map(|v| format!("{v}")).join(" / "),
             res.warmup_s
         );
+        if res.duration_s <= res.warmup_s {
+            tracing::warn!(run = %r.name, "the run is not longer than the warm-up: no errors");
+            let _ = writeln!(
+                s,
+                "**The run ({:.1} s) is not longer than the warm-up ({} s): nothing is compared \
+                 (use --warmup).**\n",
+                res.duration_s, res.warmup_s
+            );
+        }
         s.push_str(&table(res));
         let invalid: Vec<String> = res
             .rows

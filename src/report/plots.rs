@@ -458,9 +458,13 @@ fn draw_panel(
         .bold_line_style(RGBColor(205, 205, 205))
         .draw()
         .map_err(&err)?;
+    let mut labeled = 0;
     for c in &p.curves {
         if !c.points.iter().any(|q| q.0.is_finite() && q.1.is_finite()) {
             continue; // nothing to draw, no legend entry (e.g. truth without truth)
+        }
+        if !c.label.is_empty() {
+            labeled += 1;
         }
         if c.fill {
             let outline: Vec<(f64, f64)> = c
@@ -507,7 +511,7 @@ fn draw_panel(
             });
         }
     }
-    if p.legend {
+    if p.legend && labeled > 0 {
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperLeft)
