@@ -15,7 +15,9 @@ use rlgd::strip::{InputFormat, Method, StripOptions};
 ///
 /// Offline: `rlgd sim` makes a recording of a simulated gyro (with its truth
 /// and config); `rlgd strip` runs a recording through exactly the estimator
-/// the daemon runs. Units are SI (rad, s) unless a name says otherwise.
+/// the daemon runs; `rlgd report` draws the paper's validation figures and
+/// compares every method on a recording or simulation. Units are SI (rad, s)
+/// unless a name says otherwise.
 #[derive(Debug, Parser)]
 #[command(name = "rlgd", version, about, long_about, propagate_version = true)]
 struct Cli {
@@ -95,9 +97,10 @@ enum Cmd {
     /// * <run>-angle.png: integrated angle per axis over the whole run,
     ///   stripped vs trapped vs truth, and the error in RLG pulses.
     ///
-    /// * <run>-start-end.png: the first and the last second at INS rate, in
-    ///   pulses (the paper's Figs. 3-4: stripped within quantisation of
-    ///   trapped over the run).
+    /// * <run>-start-end.png: the first 0.25 s after the warm-up and the last
+    ///   0.25 s at INS rate, in pulses (the paper's Figs. 3-4: stripped within
+    ///   quantisation of trapped over the run; under motion, minus the
+    ///   reference, with trapping at its cycle ends).
     ///
     /// * <run>-rapid.png: 50 ms around each axis' largest |rate| (from the
     ///   truth, else from the trapped angle), stripped vs trapped at INS rate
@@ -123,9 +126,9 @@ enum Cmd {
     /// without truth it is trapping at whole dither cycles (so a constant
     /// offset cannot show) and the oracle is left out.
     ///
-    /// Examples:
-    ///   rlgd report --scenario paper --out report/
-    ///   rlgd report --config rec/config.toml --input rec/raw.csv --truth rec/truth.csv --out rec/report/
+    /// Example (the README's figures, ~12 s): rlgd report --scenario paper --out report/
+    ///
+    /// Example: rlgd report --config rec/config.toml --input rec/raw.csv --truth rec/truth.csv --out rec/report/
     Report {
         /// Configuration of the recording (ICD §2).
         #[arg(long, value_name = "FILE.toml", required_unless_present = "scenario")]

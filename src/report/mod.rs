@@ -225,6 +225,7 @@ fn analyze(
         });
         let mut failure = None;
         'outer: for batch in rx {
+            let n = batch.len() as u64;
             for item in batch {
                 match item {
                     Ok((s, t)) => an.push(&s, t.as_ref()),
@@ -235,7 +236,7 @@ fn analyze(
                 }
             }
             if let Some(b) = bar {
-                b.inc(BATCH as u64);
+                b.inc(n);
             }
         }
         reader
