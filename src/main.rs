@@ -200,6 +200,11 @@ enum Cmd {
     Fusion {
         #[command(flatten)]
         common: StageArgs,
+        /// Continue `rlg/rate` after this sample (the last one a predecessor
+        /// published), from the internal services' history: the supervisor
+        /// passes it when it restarts fusion.
+        #[arg(long, value_name = "SEQ")]
+        resume_after: Option<u64>,
     },
     /// Validate a configuration and print the effective settings, defaults
     /// filled in.
@@ -254,6 +259,13 @@ struct SourceArgs {
     /// Stop the simulated gyro after this many seconds.
     #[arg(long)]
     duration: Option<f64>,
+    /// Continue after this sample (the last one a predecessor published):
+    /// the supervisor passes it when it restarts the driver.
+    #[arg(long, value_name = "SEQ", requires = "resume_t0_ns")]
+    resume_after: Option<u64>,
+    /// The time origin of the run being resumed (CLOCK_MONOTONIC ns).
+    #[arg(long, value_name = "NS", requires = "resume_after")]
+    resume_t0_ns: Option<u64>,
 }
 
 impl SourceArgs {
@@ -465,16 +477,23 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Driver { common, source } => {
             let cfg = common.load()?;
-            rlgd::stages::driver::run(&cfg, &source.source()?)?;
+            let resume = source
+                .resume_after
+                .zip(source.resume_t0_ns)
+                .map(|(seq, t0_ns)| rlgd::stages::driver::Resume { seq, t0_ns });
+            rlgd::stages::driver::run(&cfg, &source.source()?, resume)?;
         }
         Cmd::Estimator { common, axis } => {
             let cfg = common.load()?;
             let a = ["x", "y", "z"].iter().position(|n| *n == axis).unwrap_or(0);
             rlgd::stages::worker::run(&cfg, a)?;
         }
-        Cmd::Fusion { common } => {
+        Cmd::Fusion {
+            common,
+            resume_after,
+        } => {
             let cfg = common.load()?;
-            rlgd::stages::fusion::run(&cfg)?;
+            rlgd::stages::fusion::run(&cfg, resume_after)?;
         }
         Cmd::CheckConfig { file } => {
             let cfg = match &file {

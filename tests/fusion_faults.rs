@@ -136,3 +136,88 @@ fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
         }
     }
 }
+
+/// A fusion killed after publishing sample 15999 and restarted 0.1 s later
+/// (`resume_after`): it takes the samples it missed from the services'
+/// history (the last 2048 of each), publishes every one once, and its own
+/// integrity check starts anew and holds.
+#[test]
+fn a_restarted_fusion_continues_from_the_history() {
+    let cfg = Config::embedded_default();
+    let mut sc = Scenario::Demo.config(1);
+    sc.drift_horizon_s = Some(sc.duration_s);
+    sc.duration_s = 16.0;
+    let period_ns = 500_000u64;
+    let mut est = cfg.estimators.clone().map(AxisEstimator::new);
+    let mut fusion = Fusion::new(&cfg.estimators, 4096, None);
+    let (last_published, restart_at) = (15_999u64, 16_200u64);
+    let mut history: std::collections::VecDeque<(RawMsg, [rlg_ipc::AxisMsg; 3])> =
+        Default::default();
+    let w: [f64; 3] = std::array::from_fn(|a| cfg.estimators[a].rlg_pulse_rad);
+    let (mut sum, mut worst) = ([0.0; 3], [0.0f64; 3]);
+    let mut truth = std::collections::VecDeque::new();
+    let mut next = 0u64;
+    for (s, t) in Simulator::new(&sc).expect("sim") {
+        let now = s.seq * period_ns + 1_000_000_000;
+        let raw = RawMsg::from_sample(&s, now);
+        truth.push_back(t);
+        let msgs: [rlg_ipc::AxisMsg; 3] = std::array::from_fn(|a| {
+            let o = est[a].update(AxisInput::from_sample(&s, a));
+            axis_msg(a, &raw, &o)
+        });
+        history.push_back((raw, msgs));
+        if history.len() > 2048 {
+            history.pop_front();
+        }
+        if s.seq <= last_published || s.seq >= restart_at {
+            if s.seq == restart_at {
+                // the successor: resumes after the last sample published, from the history
+                fusion = Fusion::new(&cfg.estimators, 4096, None);
+                fusion.resume_after(last_published);
+                for (r, ms) in &history {
+                    fusion.push_raw(*r, now);
+                    for m in ms {
+                        fusion.push(*m);
+                    }
+                }
+            } else {
+                fusion.push_raw(raw, now);
+                for m in msgs {
+                    fusion.push(m);
+                }
+            }
+        }
+        while let Some(r) = fusion.pop(now) {
+            assert_eq!(r.seq, next, "every sample once, in order");
+            assert_eq!(r.flags & rate_flags::GAP, 0);
+            next += 1;
+            while truth.front().is_some_and(|t| t.seq < r.seq) {
+                truth.pop_front();
+            }
+            let t = truth.pop_front().expect("truth");
+            for a in 0..3 {
+                sum[a] += r.dtheta_rad[a];
+                if t.t_s > 5.0 {
+                    worst[a] = worst[a].max(((sum[a] - t.case_angle_rad[a]) / w[a]).abs());
+                }
+            }
+        }
+    }
+    assert_eq!(next, 32_000);
+    let mut h = AxisHealth::default();
+    let integrity: Vec<f64> = (0..3)
+        .map(|a| {
+            fusion.axis_health(a, &mut h);
+            h.integrity_pulses
+        })
+        .collect();
+    eprintln!("angle vs truth {worst:?}, integrity after the restart {integrity:?}");
+    for a in 0..3 {
+        assert!(worst[a] < 1.5, "axis {a}: {}", worst[a]);
+        assert!(
+            integrity[a].abs() < 1.5,
+            "axis {a}: integrity {}",
+            integrity[a]
+        );
+    }
+}

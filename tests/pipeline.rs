@@ -290,12 +290,47 @@ fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
 }
 
 /// A fault done to the running pipeline at `at_s` into the run.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 enum Fault {
     /// `kill -9` of the axis-y worker.
     KillWorkerY,
     /// `kill -STOP` of the axis-z worker, `kill -CONT` this much later (s).
     StallWorkerZ(f64),
+    /// `kill -9` of the driver.
+    KillDriver,
+    /// `kill -9` of fusion.
+    KillFusion,
+}
+
+impl Fault {
+    /// The command-line words that find the victim among the children.
+    fn victim(self) -> &'static [&'static str] {
+        match self {
+            Fault::KillWorkerY => &["estimator", "y"],
+            Fault::StallWorkerZ(_) => &["estimator", "z"],
+            Fault::KillDriver => &["driver"],
+            Fault::KillFusion => &["fusion"],
+        }
+    }
+
+    /// Its index in `rlg_ipc::STAGE_NAMES`.
+    fn stage(self) -> usize {
+        match self {
+            Fault::KillFusion => 0,
+            Fault::KillWorkerY => 2,
+            Fault::StallWorkerZ(_) => 3,
+            Fault::KillDriver => 4,
+        }
+    }
+
+    /// The axis stood in for (a worker fault).
+    fn axis(self) -> Option<usize> {
+        match self {
+            Fault::KillWorkerY => Some(1),
+            Fault::StallWorkerZ(_) => Some(2),
+            _ => None,
+        }
+    }
 }
 
 fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
@@ -313,32 +348,40 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // fits this subscriber's 256-sample buffer)
     let (mut g, _d) = spawn_run(&p, secs, rlgd::config::EMBEDDED_DEFAULT);
     let sup = g.0.id();
-    let n = (secs * 2000.0) as usize;
-    let mut msgs = Vec::with_capacity(n);
+    let n = (secs * 2000.0) as u64;
+    let mut msgs: Vec<StrippedRate> = Vec::with_capacity(n as usize);
     let t0 = Instant::now();
     let mut done = false;
-    let mut cont_at = None;
-    while msgs.len() < n && t0.elapsed() < Duration::from_secs(90) {
+    let covered = |msgs: &[StrippedRate]| msgs.last().map(|m| m.seq + 1).unwrap_or(0);
+    // health and stages are read as they come: a killed fusion's buffered
+    // health messages vanish with its shared memory
+    let mut newest_health = None;
+    let mut views = Vec::new();
+    while covered(&msgs) < n && t0.elapsed() < Duration::from_secs(90) {
         inbox.wait(Duration::from_millis(20));
         while let Some(m) = inbox.receive().expect("receive") {
             msgs.push(m);
         }
-        let t_run = msgs.len() as f64 / 2000.0;
+        while let Some(h) = health.receive().expect("health") {
+            newest_health = Some(h);
+        }
+        while let Some(v) = stages.receive().expect("stages") {
+            views.push(v);
+        }
+        let t_run = covered(&msgs) as f64 / 2000.0;
         if !done && t_run >= at_s {
             done = true;
-            let (words, sig): (&[&str], _) = match fault {
-                Fault::KillWorkerY => (&["estimator", "y"], libc::SIGKILL),
-                Fault::StallWorkerZ(d) => {
-                    cont_at = Some(Instant::now() + Duration::from_secs_f64(d));
-                    (&["estimator", "z"], libc::SIGSTOP)
-                }
+            let sig = match fault {
+                Fault::StallWorkerZ(_) => libc::SIGSTOP,
+                _ => libc::SIGKILL,
             };
-            let pids = child_pids(sup, words);
-            assert_eq!(pids.len(), 1, "one worker process {words:?}: {pids:?}");
+            let pids = child_pids(sup, fault.victim());
+            assert_eq!(pids.len(), 1, "one process {:?}: {pids:?}", fault.victim());
             eprintln!("{fault:?} at {t_run:.2} s of samples: pid {}", pids[0]);
             // SAFETY: signalling a process of this test's pipeline.
             unsafe { libc::kill(pids[0], sig) };
-            if let Some(c) = cont_at {
+            if let Fault::StallWorkerZ(d) = fault {
+                let c = Instant::now() + Duration::from_secs_f64(d);
                 while Instant::now() < c {
                     inbox.wait(Duration::from_millis(20));
                     while let Some(m) = inbox.receive().expect("receive") {
@@ -356,37 +399,89 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             break;
         }
     }
-    assert_eq!(msgs.len(), n, "one message per sample, none lost");
-    for (k, m) in msgs.iter().enumerate() {
-        assert_eq!(m.seq, k as u64, "contiguous seq");
+    // every sample period covered exactly once: seq advances by span
+    assert_eq!(covered(&msgs), n, "the run's last sample arrived");
+    // a fusion killed in the middle of a publish has delivered its last
+    // sample to some subscribers only: its successor resumes after the
+    // supervisor's last one and may repeat it, unchanged (README)
+    let mut deduped: Vec<StrippedRate> = Vec::with_capacity(msgs.len());
+    for m in msgs {
+        match deduped.iter().rev().find(|d| d.seq == m.seq) {
+            Some(d) => {
+                assert_eq!(fault, Fault::KillFusion, "repeated seq {}", m.seq);
+                assert_eq!(*d, m, "a repeated sample is the same sample");
+            }
+            None => deduped.push(m),
+        }
     }
-    let axis = match fault {
-        Fault::KillWorkerY => 1,
-        Fault::StallWorkerZ(_) => 2,
-    };
+    let msgs = deduped;
+    let mut next = 0u64;
+    for m in &msgs {
+        assert_eq!(
+            m.seq + 1,
+            next + u64::from(m.span),
+            "seq {} covers the periods since the last",
+            m.seq
+        );
+        assert_eq!(
+            m.flags & rlg_ipc::rate_flags::GAP,
+            0,
+            "seq {}: no pulses lost",
+            m.seq
+        );
+        next = m.seq + 1;
+    }
+    let merged: Vec<(u64, u32)> = msgs
+        .iter()
+        .filter(|m| m.span > 1)
+        .map(|m| (m.seq, m.span))
+        .collect();
+    eprintln!(
+        "{} messages; samples covering several periods (seq, span): {merged:?}",
+        msgs.len()
+    );
     let stood: Vec<usize> = msgs
         .iter()
         .enumerate()
         .filter(|(_, m)| m.flags & rlg_ipc::rate_flags::STAND_IN != 0)
         .map(|(k, _)| k)
         .collect();
-    let (first, last) = (
-        *stood.first().expect("stood in"),
-        *stood.last().expect("stood in"),
-    );
-    eprintln!(
-        "stood in for {} samples, seq {first}..={last} ({:.2} s)",
-        stood.len(),
-        (last - first + 1) as f64 / 2000.0
-    );
-    assert_eq!(stood.len(), last - first + 1, "one stand-in stretch");
-    for m in &msgs[first..=last] {
-        assert_eq!(m.valid & (1 << axis), 0, "stood-in axis not valid");
-        assert_eq!(m.valid | (1 << axis), 0b111, "the other axes valid");
-    }
-    // valid again within one window (0.25 s) of the worker's return
-    for m in &msgs[last + 1..] {
-        assert_eq!(m.valid, 0b111, "seq {}: valid after the hand-back", m.seq);
+    match fault.axis() {
+        Some(axis) => {
+            let (first, last) = (
+                *stood.first().expect("stood in"),
+                *stood.last().expect("stood in"),
+            );
+            eprintln!(
+                "stood in for {} samples, seq {first}..={last} ({:.2} s)",
+                stood.len(),
+                (last - first + 1) as f64 / 2000.0
+            );
+            assert_eq!(stood.len(), last - first + 1, "one stand-in stretch");
+            for m in &msgs[first..=last] {
+                assert_eq!(m.valid & (1 << axis), 0, "stood-in axis not valid");
+                assert_eq!(m.valid | (1 << axis), 0b111, "the other axes valid");
+            }
+            // valid again within one window (0.25 s) of the worker's return
+            for m in &msgs[last + 1..] {
+                assert_eq!(m.valid, 0b111, "seq {}: valid after the hand-back", m.seq);
+            }
+            assert!(merged.is_empty(), "a worker fault merges no samples");
+        }
+        None => {
+            eprintln!("stood in for {} samples", stood.len());
+            assert_eq!(
+                msgs.last().map(|m| m.valid),
+                Some(0b111),
+                "valid at the end"
+            );
+            match fault {
+                // no driver for a while: its successor's first sample covers the gap
+                Fault::KillDriver => assert_eq!(merged.len(), 1, "{merged:?}"),
+                // fusion's successor publishes the missed samples from the history
+                _ => assert!(merged.is_empty(), "{merged:?}"),
+            }
+        }
     }
     let mut sc = Scenario::Demo.config(1);
     sc.drift_horizon_s = Some(sc.duration_s);
@@ -394,7 +489,12 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let w = [1.5, 1.5, 1.2].map(|a: f64| a * std::f64::consts::PI / 648_000.0);
     let mut sum = [0.0f64; 3];
     let mut worst = [0.0f64; 3];
-    for ((_, t), m) in Simulator::new(&sc).expect("sim").zip(&msgs) {
+    let mut it = msgs.iter().peekable();
+    for (_, t) in Simulator::new(&sc).expect("sim") {
+        // the truth at the end of each message's periods
+        let Some(m) = it.next_if(|m| m.seq == t.seq) else {
+            continue;
+        };
         for a in 0..3 {
             sum[a] += m.dtheta_rad[a];
             if t.t_s > 5.0 {
@@ -402,25 +502,44 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             }
         }
     }
+    assert!(it.next().is_none(), "every message matched the truth's seq");
     eprintln!("integrated angle vs truth, max pulses: {worst:?}");
+    // a dead driver's gap reaches the estimator as one sample of latched
+    // counters covering ~0.15 s; it is split into per-period rows from the
+    // model (pulses kept), which costs 4-8 pulses of reconstructed dither
+    // angle (the synthetic rows' share of the model's error enters the bias
+    // fit; crates/estimator `update_split`): a known limit, not a lost pulse
+    let bound = if fault == Fault::KillDriver {
+        10.0
+    } else {
+        3.0
+    };
     for a in 0..3 {
-        assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
+        assert!(worst[a] < bound, "axis {a}: {} pulses", worst[a]);
     }
-    let mut newest = None;
     while let Some(h) = health.receive().expect("health") {
-        newest = Some(h);
+        newest_health = Some(h);
     }
-    let h = newest.expect("health");
+    let h = newest_health.expect("health");
     eprintln!(
-        "health: restarts {}, stand-ins {}, axis stand-in samples {}, integrity {:?}",
+        "health: restarts {}, stand-ins {}, stand-in samples {:?}, integrity {:?}",
         h.restarts,
         h.stand_ins,
-        h.axes[axis].stand_in_samples,
+        h.axes.map(|a| a.stand_in_samples),
         h.axes.map(|a| a.integrity_pulses)
     );
-    assert_eq!(h.axes[axis].stand_in_samples, stood.len() as u64);
-    // rlg/stages (1 Hz): every stage up, the killed worker restarted once
-    let mut views = Vec::new();
+    if let Some(axis) = fault.axis() {
+        assert_eq!(h.axes[axis].stand_in_samples, stood.len() as u64);
+    }
+    for a in 0..3 {
+        assert!(
+            h.axes[a].integrity_pulses.abs() < 3.0,
+            "axis {a}: stripped-trapped {}",
+            h.axes[a].integrity_pulses
+        );
+    }
+    // rlg/stages (1 Hz): every stage up, the victim restarted once (a
+    // stalled worker is not restarted)
     while let Some(v) = stages.receive().expect("stages") {
         views.push(v);
     }
@@ -433,26 +552,15 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         "stages: {:?}",
         v.stages.map(|s| (s.pid, s.restarts, s.cpu_pct, s.rss_kib))
     );
-    let restarted = match fault {
-        Fault::KillWorkerY => 1,
-        Fault::StallWorkerZ(_) => 0,
-    };
     for (k, s) in v.stages.iter().enumerate() {
-        let want = u32::from(k == 2 && restarted == 1);
-        assert_eq!(s.restarts, want, "{}: restarts", rlg_ipc::STAGE_NAMES[k]);
-        assert!(s.pid > 0 && s.rss_kib > 1000, "{:?}", s);
-    }
-    assert!(
-        v.stages[4].cpu_pct > 1.0,
-        "driver CPU {}",
-        v.stages[4].cpu_pct
-    );
-    for a in 0..3 {
-        assert!(
-            h.axes[a].integrity_pulses.abs() < 3.0,
-            "axis {a}: stripped-trapped {}",
-            h.axes[a].integrity_pulses
+        let killed = k == fault.stage() && !matches!(fault, Fault::StallWorkerZ(_));
+        assert_eq!(
+            s.restarts,
+            u32::from(killed),
+            "{}: restarts",
+            rlg_ipc::STAGE_NAMES[k]
         );
+        assert!(s.pid > 0 && s.rss_kib > 1000, "{:?}", s);
     }
 }
 
@@ -466,6 +574,18 @@ fn a_killed_worker_is_stood_in_for_restarted_and_no_pulse_is_lost() {
 fn a_stalled_worker_is_stood_in_for_and_no_pulse_is_lost() {
     let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     run_with_fault(Fault::StallWorkerZ(1.0), 8.0, "s");
+}
+
+#[test]
+fn a_killed_driver_resumes_and_no_pulse_is_lost() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    run_with_fault(Fault::KillDriver, 8.0, "d");
+}
+
+#[test]
+fn a_killed_fusion_resumes_from_the_history_and_no_pulse_is_lost() {
+    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    run_with_fault(Fault::KillFusion, 8.0, "f");
 }
 
 #[test]

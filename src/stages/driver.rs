@@ -95,8 +95,38 @@ impl StatsOut {
     }
 }
 
+/// Where a restarted driver continues: after the last sample its
+/// predecessor published (the supervisor knows it from `rlg/raw`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Resume {
+    /// Last published sample index.
+    pub seq: u64,
+    /// The simulated gyro's time origin (sample `k` latches at `t0 + (k+1) T`).
+    pub t0_ns: u64,
+}
+
+/// Sums consecutive samples into one covering all their periods (latched
+/// counters: no pulse lost).
+fn merge(into: &mut RawSample, s: &RawSample) {
+    into.seq = s.seq;
+    into.t_s = s.t_s;
+    into.span += s.span;
+    into.missing += s.missing;
+    into.flags |= s.flags;
+    for a in 0..3 {
+        into.rlg[a] = into.rlg[a].saturating_add(s.rlg[a]);
+        into.vf[a] = into.vf[a].saturating_add(s.vf[a]);
+    }
+}
+
 /// Runs the driver until the source ends or a signal arrives.
-pub fn run(cfg: &Config, source: &Source) -> Result<()> {
+///
+/// With `resume`, the simulated gyro continues on its predecessor's time
+/// base: the samples latched while no driver ran go out as one sample
+/// covering their periods (`span`), then pacing goes on; a replay skips the
+/// samples already published; a live bus cannot resume (its counters
+/// restart; the gap is flagged downstream).
+pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> {
     let stop = super::stop_flag()?;
     let rt = &cfg.realtime[crate::config::StageKind::Driver as usize];
     super::apply_realtime("driver", rt);
@@ -111,9 +141,39 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
     let mut n = 0u64;
     match source {
         Source::Sim { seed, duration_s } => {
-            let sim = sim_samples(cfg, *seed, *duration_s)?;
+            let mut sim = sim_samples(cfg, *seed, *duration_s)?;
             let mut sim_stats = SourceStats::default();
-            let t0 = monotonic_ns();
+            let t0 = resume.map(|r| r.t0_ns).unwrap_or_else(monotonic_ns);
+            if let Some(r) = resume {
+                // the periods latched while no driver ran, up to now, as one sample
+                let mut merged: Option<RawSample> = None;
+                for (s, _) in sim.by_ref() {
+                    if s.seq <= r.seq {
+                        continue;
+                    }
+                    match merged.as_mut() {
+                        Some(m) => merge(m, &s),
+                        None => merged = Some(s),
+                    }
+                    if t0 + (s.seq + 2) * period_ns > monotonic_ns() {
+                        break;
+                    }
+                }
+                if let Some(m) = merged {
+                    tracing::info!(
+                        stage = "driver",
+                        after = r.seq,
+                        seq = m.seq,
+                        span = m.span,
+                        "resumed: the periods since the predecessor's last sample in one sample"
+                    );
+                    let t_ns = t0 + (m.seq + 1) * period_ns;
+                    out.send(RawMsg::from_sample(&m, t_ns))?;
+                    n += 1;
+                    sim_stats.samples += 1;
+                    sim_stats.spans += 1;
+                }
+            }
             tracing::info!(
                 stage = "driver",
                 source = "sim",
@@ -141,6 +201,13 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
         Source::Can { iface } => {
             let layout = crate::strip::frame_layout(cfg)?;
             let ac = rlg_source::AssemblerConfig::new(cfg.max_counts_per_period());
+            if let Some(r) = resume {
+                tracing::warn!(
+                    stage = "driver",
+                    after = r.seq,
+                    "a live bus cannot resume: the counters start anew (the gap is flagged)"
+                );
+            }
             let mut src = rlg_source::SocketCanSource::open(iface, layout, ac)?;
             tracing::info!(stage = "driver", source = %iface, kernel_timestamps = src.kernel_timestamps(), "running");
             while let Some(s) = rlg_source::SampleSource::next_sample(&mut src) {
@@ -190,6 +257,9 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                     break;
                 }
                 let s: RawSample = s?;
+                if resume.is_some_and(|r| s.seq <= r.seq) {
+                    continue; // published by the predecessor
+                }
                 let t_ns = match (&rate, first) {
                     (Some(r), _) => {
                         // credit-based flow control: never more than MAX_IN_FLIGHT ahead

@@ -69,6 +69,7 @@ pub struct Fusion {
     last_source: [AxisSource; 3],
     stand_in_samples: [u64; 3],
     raw_dropped: u64,
+    floor: Option<u64>,
 }
 
 impl Fusion {
@@ -93,11 +94,23 @@ impl Fusion {
             last_source: [AxisSource::Worker; 3],
             stand_in_samples: [0; 3],
             raw_dropped: 0,
+            floor: None,
         }
+    }
+
+    /// Continues after sample `seq` (a restarted fusion: the last sample its
+    /// predecessor published): older raw samples (the services' history) are
+    /// skipped until the first newer one is published; if that is not
+    /// `seq + 1`, it is flagged `GAP` (the history did not reach back).
+    pub fn resume_after(&mut self, seq: u64) {
+        self.floor = Some(seq);
     }
 
     /// Adds a raw sample (the driver's), received at `now_ns`.
     pub fn push_raw(&mut self, m: RawMsg, now_ns: u64) {
+        if self.floor.is_some_and(|f| m.seq <= f) {
+            return;
+        }
         if self.raw.len() == self.raw.capacity() {
             // never grow on the sample path; the oldest sample's pulses are lost
             self.raw.pop_front();
@@ -201,6 +214,17 @@ impl Fusion {
         }
         if r.missing > 0 || r.flags & (sample_flags::GAP | sample_flags::RESYNC) != 0 {
             out.flags |= rate_flags::GAP;
+        }
+        if let Some(f) = self.floor.take() {
+            if r.seq != f + 1 {
+                tracing::warn!(
+                    stage = "fusion",
+                    after = f,
+                    first = r.seq,
+                    "resumed: the samples between are not in the history (pulses lost)"
+                );
+                out.flags |= rate_flags::GAP;
+            }
         }
         if r.flags & sample_flags::COUNTER_AMBIGUITY != 0 {
             out.flags |= rate_flags::AMBIGUOUS;
@@ -347,7 +371,11 @@ pub const HEALTH_MS: u64 = 100;
 
 /// Runs fusion until SIGINT/SIGTERM: in a WaitSet woken by the workers'
 /// output, or busy-polling with `[realtime.fusion] spin = true`.
-pub fn run(cfg: &Config) -> Result<()> {
+///
+/// `resume_after`: the last sample a predecessor published (the supervisor
+/// restarting fusion passes it); publishing continues with the next one,
+/// taken from the internal services' history.
+pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
     let rt = &cfg.realtime[crate::config::StageKind::Fusion as usize];
     super::apply_realtime("fusion", rt);
     let node = rlg_ipc::node("rlgd-fusion")?;
@@ -365,6 +393,10 @@ pub fn run(cfg: &Config) -> Result<()> {
         Qos::INTERNAL.max_buffer,
         cfg.fusion_late_ms,
     ));
+    if let Some(seq) = resume_after {
+        tracing::info!(stage = "fusion", after = seq, "resuming");
+        fusion.resume_after(seq);
+    }
     // one pass: raw first (an axis message never arrives before its raw
     // sample), the axes, the source counters; publish what is complete or
     // late (ICD §7: notify after every publish), health every HEALTH_MS;
@@ -575,6 +607,31 @@ mod tests {
         let r = sut.pop(1000).expect("no wait");
         assert_eq!((r.seq, r.valid), (7, 0b011));
         assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+    }
+
+    #[test]
+    fn a_resumed_fusion_continues_after_its_predecessor() {
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        sut.resume_after(5);
+        for seq in 4..8 {
+            sut.push_raw(raw(seq), 1000);
+            for a in 0..3 {
+                sut.push(m(a, seq));
+            }
+        }
+        let r = sut.pop(1000).expect("6");
+        assert_eq!((r.seq, r.flags), (6, 0));
+        assert_eq!(sut.pop(1000).expect("7").seq, 7);
+        assert!(sut.pop(1000).is_none());
+        // history that does not reach back: flagged
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        sut.resume_after(5);
+        sut.push_raw(raw(9), 1000);
+        for a in 0..3 {
+            sut.push(m(a, 9));
+        }
+        let r = sut.pop(1000).expect("9");
+        assert_ne!(r.flags & rate_flags::GAP, 0);
     }
 
     #[test]

@@ -16,16 +16,23 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use rlg_ipc::{
     AxisMsg, Inbox, Outbox, Qos, RawMsg, ServiceWatch, StageHealth, StagesMsg, StrippedRate,
-    AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE, STAGE_NAMES,
+    Subscription, AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE, STAGE_NAMES,
 };
 
 use super::monotonic_ns;
 use crate::config::Config;
 
+/// Delay before the first restart of a crashed stage, ms (doubling per
+/// crash up to 5 s): short, because a dead driver's gap is stripped as one
+/// long sample and a dead worker is stood in for until its successor runs.
+const FIRST_BACKOFF_MS: u64 = 20;
+
 /// One stage as a child process.
 struct Stage {
     name: &'static str,
     args: Vec<String>,
+    /// Appended at the next start (where a restarted stage resumes).
+    resume: Vec<String>,
     child: Option<Child>,
     restarts: u32,
     cpu: CpuMeter,
@@ -39,10 +46,11 @@ impl Stage {
         Self {
             name,
             args,
+            resume: Vec::new(),
             child: None,
             restarts: 0,
             cpu: CpuMeter::new(),
-            backoff: Duration::from_millis(100),
+            backoff: Duration::from_millis(FIRST_BACKOFF_MS),
             next_start: None,
             finished: false,
         }
@@ -52,6 +60,7 @@ impl Stage {
         let exe = std::env::current_exe().context("own executable")?;
         let child = Command::new(exe)
             .args(&self.args)
+            .args(std::mem::take(&mut self.resume))
             .spawn()
             .with_context(|| format!("starting {}", self.name))?;
         tracing::info!(stage = self.name, pid = child.id(), "started");
@@ -246,6 +255,10 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         }
         s.start()?;
     }
+    // the newest raw sample: where a restarted driver resumes
+    let raw_view = Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, 16)?;
+    let mut last_raw: Option<RawMsg> = None;
+    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let mut last_axis = [AxisMsg::default(); 3];
     let (mut count, mut last_seq, mut valid) = (0u64, 0u64, 0u16);
     let mut lat_us: Vec<f64> = Vec::with_capacity(8192);
@@ -254,7 +267,8 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut last_msg = Instant::now();
     let t0 = Instant::now();
     while !stop.load(Ordering::Relaxed) {
-        rate.wait(Duration::from_millis(50));
+        // 10 ms: a crashed stage is noticed (and restarted) within a few periods
+        rate.wait(Duration::from_millis(10));
         while let Some(m) = rate.receive()? {
             count += 1;
             last_seq = m.seq;
@@ -268,6 +282,9 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             while let Some(m) = inbox.receive()? {
                 last_axis[a] = m;
             }
+        }
+        while let Some(m) = raw_view.receive()? {
+            last_raw = Some(m);
         }
         for s in stages.iter_mut() {
             let exited = match s.child.as_mut().map(|c| c.try_wait()) {
@@ -284,6 +301,36 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     tracing::error!(stage = s.name, status = %st, "exited; restarting in {:?}", s.backoff);
                     s.next_start = Some(Instant::now() + s.backoff);
                     s.backoff = (s.backoff * 2).min(Duration::from_secs(5));
+                }
+                // where its successor resumes: what the dead stage published last
+                match s.name {
+                    "fusion" => {
+                        while let Some(m) = rate.receive()? {
+                            count += 1;
+                            last_seq = m.seq;
+                        }
+                        if count > 0 {
+                            s.resume = vec!["--resume-after".into(), last_seq.to_string()];
+                        }
+                    }
+                    "driver" if !s.finished => {
+                        while let Some(m) = raw_view.receive()? {
+                            last_raw = Some(m);
+                        }
+                        if let Some(r) = last_raw {
+                            let t0 = r.t_ns.saturating_sub((r.seq + 1) * period_ns);
+                            s.resume = vec![
+                                "--resume-after".into(),
+                                r.seq.to_string(),
+                                "--resume-t0-ns".into(),
+                                t0.to_string(),
+                            ];
+                        }
+                    }
+                    _ => {}
+                }
+                if !s.resume.is_empty() {
+                    tracing::info!(stage = s.name, resume = ?s.resume, "the successor resumes");
                 }
             }
             if let Some(t) = s.next_start {

@@ -268,6 +268,11 @@ pub struct AxisEstimator {
     amp: (f64, f64),
 }
 
+/// A sample covering up to this many windows of periods (latched counters
+/// after lost frames or a driver restart) is split into one-period samples
+/// (see `update_split`); a longer one is stripped whole, left out of the fit.
+pub const MAX_SPLIT_WINDOWS: usize = 16;
+
 /// Samples between refreshes of `K` and the phase taps.
 const GAIN_EVERY: u32 = 4;
 
@@ -431,7 +436,7 @@ impl AxisEstimator {
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
         let n = self.cfg.n_window;
         let span = input.span.max(1);
-        if span > 1 && self.state != State::Warming && (span as usize) <= (n / 4).max(1) {
+        if span > 1 && self.state != State::Warming && (span as usize) <= MAX_SPLIT_WINDOWS * n {
             return self.update_split(input);
         }
         self.update_one(In {
@@ -453,35 +458,43 @@ impl AxisEstimator {
     /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
     fn update_split(&mut self, input: AxisInput) -> AxisOutput {
         let m = input.span as usize;
-        let mut pred = [[0.0f64; 2]; 64];
-        let m = m.min(pred.len());
         let f = self.last;
-        let mut osc = self.osc;
-        osc.skip(input.missing as u64);
         let inv_n = 1.0 / self.cfg.n_window as f64;
-        let mut sums = [0.0f64; 2];
-        for (j, p) in pred.iter_mut().take(m).enumerate() {
+        // the model's increment of period j (1-based) after the gap
+        let predict = |osc: &mut Osc, j: usize| -> [f64; 2] {
             osc.step();
-            let tau = (j + 1) as f64 * inv_n;
-            for c in 0..2 {
+            let tau = j as f64 * inv_n;
+            std::array::from_fn(|c| {
                 let x = f.x[c];
-                p[c] = x[0] * osc.re + x[1] * osc.im + x[2] + x[3] * tau;
-                sums[c] += p[c];
-            }
+                x[0] * osc.re + x[1] * osc.im + x[2] + x[3] * tau
+            })
+        };
+        // pass 1: the predictions' sums; pass 2 recomputes them one by one
+        // (no buffer: any span up to MAX_SPLIT_WINDOWS windows)
+        let mut osc0 = self.osc;
+        osc0.skip(input.missing as u64);
+        let mut osc = osc0;
+        let mut sums = [0.0f64; 2];
+        for j in 1..=m {
+            let p = predict(&mut osc, j);
+            sums[0] += p[0];
+            sums[1] += p[1];
         }
         let share = [
             (input.vf as f64 - sums[0]) / m as f64,
             (input.rlg as f64 - sums[1]) / m as f64,
         ];
         let base = input.seq - m as u64;
+        let mut osc = osc0;
         let mut out = None::<AxisOutput>;
         let mut total = 0.0;
         let mut restarted = false;
-        for (j, p) in pred.iter().take(m).enumerate() {
+        for j in 1..=m {
+            let p = predict(&mut osc, j);
             let o = self.update_one(In {
-                seq: base + j as u64 + 1,
+                seq: base + j as u64,
                 span: 1,
-                missing: if j == 0 { input.missing } else { 0 },
+                missing: if j == 1 { input.missing } else { 0 },
                 rlg: p[1] + share[1],
                 vf: p[0] + share[0],
             });

@@ -287,7 +287,9 @@ impl FrozenStrip {
 /// bias (drift), a phase error. A wrong `K` is invisible here (its residue is
 /// zero at the crossings) and shows in the residual dither instead.
 ///
-/// `D` is quantized to ~1 pulse per crossing: it is smoothed by an EMA over
+/// The first second of crossings is skipped (the detector's own start-up:
+/// a check started mid-stream, by a restarted fusion, begins at an arbitrary
+/// dither phase). `D` is quantized to ~1 pulse per crossing: it is smoothed by an EMA over
 /// `tau_s` of crossings and referenced once, after the stripped output has
 /// been valid without a break over `settle_s` of crossings (the average
 /// starting at the first of them); the check reports the smoothed
@@ -302,6 +304,7 @@ pub struct Integrity {
     crossings: u64,
     valid_crossings: u64,
     settle: u64,
+    detector_settle: u64,
     reference: Option<f64>,
     worst: f64,
 }
@@ -318,6 +321,7 @@ impl Integrity {
             crossings: 0,
             valid_crossings: 0,
             settle: (settle_s * f).ceil() as u64,
+            detector_settle: f.ceil() as u64,
             reference: None,
             worst: 0.0,
         }
@@ -336,6 +340,11 @@ impl Integrity {
         }
         let d = s_prev + self.trap.crossing_fraction() * dtheta_counts - self.trap.trapped_counts();
         self.crossings += 1;
+        if self.crossings <= self.detector_settle {
+            // the crossing detector's own start-up (its running mean and
+            // leaky integrator settle over ~0.1 s): not yet comparable
+            return;
+        }
         if self.reference.is_none() {
             // before the reference the average runs over valid output only,
             // from its first valid crossing (the warm-up's steps stay out)

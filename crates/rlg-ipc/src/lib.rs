@@ -332,29 +332,40 @@ pub struct Qos {
     pub max_publishers: usize,
     /// Nodes admitted.
     pub max_nodes: usize,
+    /// Samples a publisher keeps for subscribers that connect later (a
+    /// restarted stage resumes from them).
+    pub history: usize,
 }
 
 impl Qos {
-    /// Internal services: 2 s of buffer at 2 kHz rides out VM freezes.
+    /// Internal services: 2 s of buffer at 2 kHz rides out VM freezes; 1 s
+    /// of history lets a restarted fusion (or worker) pick up the samples
+    /// published while it was down.
     pub const INTERNAL: Qos = Qos {
         max_buffer: 4096,
         max_subscribers: 8,
         max_publishers: 2,
         max_nodes: 32,
+        history: 2048,
     };
-    /// `rlg/health`: a few seconds of history for monitors.
+    /// `rlg/health`, `rlg/source`, `rlg/stages`: a few seconds of buffer for
+    /// monitors; the newest few for late joiners (a restarted worker's warm
+    /// start, a monitor's first screen).
     pub const HEALTH: Qos = Qos {
         max_buffer: 64,
         max_subscribers: 16,
         max_publishers: 2,
         max_nodes: 32,
+        history: 4,
     };
-    /// `rlg/rate`: >= 8 subscribers with up to 256 samples each (ICD §7).
+    /// `rlg/rate`: >= 8 subscribers with up to 256 samples each (ICD §7); no
+    /// history (a navigation process starts with the present).
     pub const RATE: Qos = Qos {
         max_buffer: 256,
         max_subscribers: 16,
         max_publishers: 2,
         max_nodes: 32,
+        history: 0,
     };
 }
 
@@ -439,7 +450,7 @@ fn pubsub<T: Debug + ZeroCopySend + 'static>(
     node.service_builder(&name)
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(q.max_buffer)
-        .history_size(0)
+        .history_size(q.history)
         .max_subscribers(q.max_subscribers)
         .max_publishers(q.max_publishers)
         .max_nodes(q.max_nodes)
