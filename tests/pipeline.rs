@@ -13,6 +13,9 @@
 #![allow(clippy::needless_range_loop)]
 
 use std::process::{Child, Command, Stdio};
+
+mod common;
+use common::{watchdog, Guard};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -20,32 +23,6 @@ use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
 
 static SERIAL: Mutex<()> = Mutex::new(());
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
-    });
-}
 
 fn prefix(tag: &str) -> String {
     format!("rlgdt{}{tag}_", std::process::id())

@@ -57,10 +57,22 @@ impl Stage {
     }
 
     fn start(&mut self) -> Result<()> {
+        use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().context("own executable")?;
-        let child = Command::new(exe)
-            .args(&self.args)
-            .args(std::mem::take(&mut self.resume))
+        let mut cmd = Command::new(exe);
+        cmd.args(&self.args).args(std::mem::take(&mut self.resume));
+        // SAFETY: prctl is async-signal-safe; it only sets this child's
+        // parent-death signal: a stage whose supervisor died (kill -9) gets
+        // SIGTERM and shuts down instead of running on as an orphan
+        unsafe {
+            cmd.pre_exec(|| {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                Ok(())
+            });
+        }
+        let child = cmd
             .spawn()
             .with_context(|| format!("starting {}", self.name))?;
         tracing::info!(stage = self.name, pid = child.id(), "started");

@@ -460,13 +460,20 @@ pub enum SeqEvent {
         /// Sample periods lost.
         missing: u64,
     },
-    /// `seq` did not advance (daemon restarted, or a duplicate): the
-    /// tracker continues from this message.
+    /// `seq` did not advance and the message says why (flag `GAP`: the
+    /// source restarted): the tracker continues from this message and sums it.
     Reset {
         /// Previous `seq`.
         from: u64,
         /// This message's `seq`.
         to: u64,
+    },
+    /// `seq` did not advance without a reason: a sample seen before, sent
+    /// again (a fusion restarted in the middle of a publish repeats it,
+    /// unchanged). Not summed; the tracker stays where it was.
+    Duplicate {
+        /// This message's `seq`.
+        seq: u64,
     },
 }
 
@@ -481,6 +488,7 @@ pub enum SeqEvent {
 pub struct SeqTracker {
     last_seq: Option<u64>,
     messages: u64,
+    duplicates: u64,
     gaps: u64,
     missing_periods: u64,
     resets: u64,
@@ -501,6 +509,10 @@ impl SeqTracker {
         let span = u64::from(msg.span.max(1));
         let event = match self.last_seq {
             None => SeqEvent::First,
+            Some(last) if msg.seq <= last && msg.flags & rate_flags::GAP == 0 => {
+                self.duplicates += 1;
+                return SeqEvent::Duplicate { seq: msg.seq };
+            }
             Some(last) if msg.seq <= last => {
                 self.resets += 1;
                 SeqEvent::Reset {
@@ -537,9 +549,14 @@ impl SeqTracker {
         event
     }
 
-    /// Messages observed.
+    /// Messages observed (duplicates not counted).
     pub fn messages(&self) -> u64 {
         self.messages
+    }
+
+    /// Repeated messages skipped.
+    pub fn duplicates(&self) -> u64 {
+        self.duplicates
     }
 
     /// Gaps found (each one or more lost messages).
@@ -605,10 +622,13 @@ mod tests {
         assert_eq!(t.observe(&msg(14, 3, 1.0)), SeqEvent::InOrder);
         // Consumer loss: messages 15 and 16 never seen.
         assert_eq!(t.observe(&msg(17, 1, 1.0)), SeqEvent::Gap { missing: 2 });
-        assert_eq!(
-            t.observe(&msg(3, 1, 1.0)),
-            SeqEvent::Reset { from: 17, to: 3 }
-        );
+        // a repeat (no reason given): skipped, not summed
+        assert_eq!(t.observe(&msg(17, 1, 1.0)), SeqEvent::Duplicate { seq: 17 });
+        let restart = StrippedRate {
+            flags: rate_flags::GAP,
+            ..msg(3, 1, 1.0)
+        };
+        assert_eq!(t.observe(&restart), SeqEvent::Reset { from: 17, to: 3 });
         assert_eq!(
             t.observe(&msg(4, 0, 1.0)),
             SeqEvent::InOrder,
@@ -618,6 +638,7 @@ mod tests {
             (t.messages(), t.gaps(), t.missing_periods(), t.resets()),
             (6, 1, 2, 1)
         );
+        assert_eq!(t.duplicates(), 1);
         assert_eq!(t.periods(), 1 + 1 + 3 + 1 + 1 + 1);
         assert_eq!(t.last_seq(), Some(4));
         assert_eq!(t.angle_rad(), [6.0, -6.0, 12.0]);

@@ -1,0 +1,201 @@
+//! Consumer faults (issue 6): eight subscribers on `rlg/rate` at once, two
+//! of them stuck (subscribed, never reading), one killed with `kill -9`
+//! mid-run. The daemon must neither block nor slow down: every reading
+//! consumer gets every sample, `rlg/health` keeps reporting the full rate,
+//! and the run ends on time. Consumers are this test binary re-executed in
+//! a role (`consumer_role`), linking `rlg-client` as a navigation process
+//! would.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+mod common;
+use common::{watchdog, Guard};
+use rlg_client::{RateClient, SeqTracker};
+use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
+
+const ROLE: &str = "RLGD_CONSUMER_ROLE";
+
+struct Kill(Child);
+
+impl Drop for Kill {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Not a test of its own: the consumer process of
+/// `stuck_and_killed_consumers_do_not_block_the_daemon` (returns at once
+/// unless started in a role). `read`: receive until no message for 2 s,
+/// then print `messages gaps duplicates`; `stuck`: open and never read.
+#[test]
+fn consumer_role() {
+    let Ok(role) = std::env::var(ROLE) else {
+        return;
+    };
+    let name = format!("consumer-{role}-{}", std::process::id());
+    // a consumer opens rlg/rate (never creates it): wait for the daemon
+    let t = Instant::now();
+    let mut client = loop {
+        match RateClient::builder(&name).buffer(256).open() {
+            Ok(c) => break c,
+            Err(e) if t.elapsed() < Duration::from_secs(20) => {
+                let _ = e;
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            Err(e) => panic!("rlg/rate did not open: {e}"),
+        }
+    };
+    println!("OPEN");
+    if role == "stuck" {
+        std::thread::sleep(Duration::from_secs(120));
+        return;
+    }
+    let mut seq = SeqTracker::new();
+    let mut idle = Instant::now();
+    while idle.elapsed() < Duration::from_secs(2) {
+        if let Some(m) = client
+            .recv_timeout(Duration::from_millis(50))
+            .expect("recv")
+        {
+            seq.observe(&m);
+            idle = Instant::now();
+        }
+    }
+    println!("{} {} {}", seq.messages(), seq.gaps(), seq.duplicates());
+}
+
+fn consumer(role: &str, prefix: &str) -> (Kill, BufReader<std::process::ChildStdout>) {
+    let mut child = Command::new(std::env::current_exe().expect("test binary"))
+        .args([
+            "--exact",
+            "consumer_role",
+            "--nocapture",
+            "--test-threads",
+            "1",
+        ])
+        .env(ROLE, role)
+        .env("RLGD_IOX2_PREFIX", prefix)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("consumer");
+    let out = BufReader::new(child.stdout.take().expect("stdout"));
+    (Kill(child), out)
+}
+
+fn wait_line(out: &mut BufReader<std::process::ChildStdout>, want: &str) -> String {
+    let mut line = String::new();
+    loop {
+        line.clear();
+        if out.read_line(&mut line).expect("read") == 0 {
+            panic!("consumer ended before `{want}`");
+        }
+        if line.contains(want) || want.is_empty() {
+            return line.trim().to_string();
+        }
+    }
+}
+
+#[test]
+fn stuck_and_killed_consumers_do_not_block_the_daemon() {
+    watchdog(Duration::from_secs(120));
+    let prefix = format!("rlgdc{}_", std::process::id());
+    std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
+    let d = tempfile::tempdir().expect("tmp");
+    let cfg = d.path().join("c.toml");
+    // a generous deadline: a VM freeze of a worker must not stand in here
+    std::fs::write(
+        &cfg,
+        format!(
+            "{}\n[fusion]\nlate_ms = 2000\n",
+            rlgd::config::EMBEDDED_DEFAULT
+        ),
+    )
+    .expect("config");
+    let secs = 10.0;
+    let n = (secs * 2000.0) as u64;
+    let started = Instant::now();
+    let daemon = Guard(
+        Command::new(env!("CARGO_BIN_EXE_rlgd"))
+            .args([
+                "run",
+                "--quiet",
+                "--duration",
+                &secs.to_string(),
+                "--config",
+            ])
+            .arg(&cfg)
+            .env("RLGD_IOX2_PREFIX", &prefix)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("rlgd run"),
+    );
+    // this test's own subscriber, and rlg/health
+    let node = rlg_ipc::node("consumers-test").expect("node");
+    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rate");
+    let health = Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("health");
+    // eight consumers: five reading, two stuck, one killed mid-run
+    let roles = [
+        "read", "read", "read", "read", "read", "stuck", "stuck", "read",
+    ];
+    let mut kids: Vec<_> = roles.iter().map(|r| consumer(r, &prefix)).collect();
+    for (_, out) in kids.iter_mut() {
+        wait_line(out, "OPEN");
+    }
+    let mut got = Vec::with_capacity(n as usize);
+    let mut rates = Vec::new();
+    let mut killed = false;
+    while got.last().map(|m: &StrippedRate| m.seq + 1).unwrap_or(0) < n
+        && started.elapsed() < Duration::from_secs(60)
+    {
+        rate.wait(Duration::from_millis(20));
+        while let Some(m) = rate.receive().expect("receive") {
+            got.push(m);
+        }
+        while let Some(h) = health.receive().expect("health") {
+            if h.published > 4000 {
+                rates.push(h.rate_hz);
+            }
+        }
+        if !killed && got.len() as u64 > n / 2 {
+            killed = true;
+            let victim = &mut kids[7].0 .0;
+            // SAFETY: signalling our own child.
+            unsafe { libc::kill(victim.id() as libc::pid_t, libc::SIGKILL) };
+            let _ = victim.wait();
+        }
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+    assert_eq!(got.len() as u64, n, "every sample reached this subscriber");
+    for (k, m) in got.iter().enumerate() {
+        assert_eq!(m.seq, k as u64, "contiguous");
+        assert_eq!(m.flags & rlg_ipc::rate_flags::STAND_IN, 0, "no stand-in");
+    }
+    // every reading consumer got every sample (the stuck ones lose their
+    // own oldest samples only)
+    for (k, (_, out)) in kids.iter_mut().enumerate().take(5) {
+        let line = wait_line(out, "");
+        let v: Vec<u64> = line
+            .split(' ')
+            .map(|x| x.parse().expect("number"))
+            .collect();
+        assert_eq!(v, vec![n, 0, 0], "consumer {k}: messages gaps duplicates");
+    }
+    eprintln!(
+        "rate from rlg/health: min {:.1} max {:.1} Hz over {} reports; run took {elapsed:.1} s",
+        rates.iter().cloned().fold(f64::INFINITY, f64::min),
+        rates.iter().cloned().fold(0.0, f64::max),
+        rates.len()
+    );
+    assert!(rates.len() > 20, "{} health reports", rates.len());
+    // per 100 ms period, ~200 samples: the stuck and killed consumers never
+    // held fusion back for a period (a VM hiccup shifts one period's count
+    // into the next, hence the 25 % band)
+    for r in &rates {
+        assert!((1500.0..2500.0).contains(r), "rate {r} Hz");
+    }
+    drop(daemon);
+}
