@@ -106,6 +106,24 @@ pub enum Reason {
 }
 
 impl Reason {
+    /// Every reason, in the order of their wire [`code`](Reason::code)s.
+    pub const ALL: [Reason; 9] = [
+        Reason::Ok,
+        Reason::WindowFilling,
+        Reason::Settling,
+        Reason::DitherLost,
+        Reason::VfLost,
+        Reason::GainOutOfRange,
+        Reason::FrequencyAtLimit,
+        Reason::IllConditioned,
+        Reason::Gap,
+    ];
+
+    /// The reason of a wire code (`None` for a code this version does not know).
+    pub fn from_code(code: u8) -> Option<Reason> {
+        Reason::ALL.get(usize::from(code)).copied()
+    }
+
     /// Stable code of the reason on the wire (`rlg/axis/*`, `rlg/health`):
     /// 0 ok, 1 window-filling, 2 settling, 3 dither-lost, 4 vf-lost,
     /// 5 gain-out-of-range, 6 frequency-at-limit, 7 ill-conditioned, 8 gap.
@@ -1116,4 +1134,18 @@ fn dema_in_order<'a>(
         *v = (2.0 * e1 - e2) * m;
     }
     st
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Reason;
+
+    #[test]
+    fn reason_codes_round_trip() {
+        for (k, r) in Reason::ALL.iter().enumerate() {
+            assert_eq!(usize::from(r.code()), k);
+            assert_eq!(Reason::from_code(r.code()), Some(*r));
+        }
+        assert_eq!(Reason::from_code(9), None);
+    }
 }
