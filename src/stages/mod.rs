@@ -15,16 +15,9 @@ pub mod fusion;
 pub mod supervisor;
 pub mod worker;
 
-/// CLOCK_MONOTONIC now, ns.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes the timespec we pass; CLOCK_MONOTONIC always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+/// CLOCK_MONOTONIC now, ns (the clock of every `t_ns` on the wire; it lives
+/// in `rlg-ipc` so that monitors read the same clock).
+pub use rlg_ipc::monotonic_ns;
 
 /// Sleeps until CLOCK_MONOTONIC reaches `t_ns` (absolute deadline; returns
 /// at once if it already passed: a late `clock_nanosleep` still costs ~30 us

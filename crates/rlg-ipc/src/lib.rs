@@ -10,6 +10,9 @@
 //!
 //! Navigation processes use `rlg-client`, which only *opens* `rlg/rate`
 //! (ICD §7); [`Inbox::open`] opens or creates and is for rlgd's own stages.
+//! Monitors use [`Subscription::open_existing`], which never creates a
+//! service (a monitor that did would leave services behind and mistake its
+//! own empty service for a running daemon).
 //!
 //! ```no_run
 //! use rlg_ipc::{node, Outbox, StrippedRate, RATE_SERVICE, Qos};
@@ -377,6 +380,23 @@ pub enum IpcError {
         /// iceoryx2's error.
         reason: String,
     },
+    /// An open-only constructor found no service to open, or one without a
+    /// publisher: no daemon runs with this `RLGD_IOX2_PREFIX`, or it is
+    /// going away.
+    #[error("iceoryx2 service `{service}`: {detail}")]
+    Absent {
+        /// Service name.
+        service: String,
+        /// What was found.
+        detail: &'static str,
+    },
+}
+
+fn absent(service: &str, detail: &'static str) -> IpcError {
+    IpcError::Absent {
+        service: service.to_string(),
+        detail,
+    }
 }
 
 fn svc_err(service: &str, e: impl Debug) -> IpcError {
@@ -384,6 +404,18 @@ fn svc_err(service: &str, e: impl Debug) -> IpcError {
         service: service.to_string(),
         reason: format!("{e:?}"),
     }
+}
+
+/// CLOCK_MONOTONIC now, ns: the clock of every `t_ns` in these messages
+/// (comparable between processes of one machine).
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes the timespec we pass; CLOCK_MONOTONIC always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// The iceoryx2 config: default, with `global.prefix` from `RLGD_IOX2_PREFIX`
@@ -430,22 +462,41 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
         .map_err(|e| err(&e))
 }
 
+/// How a constructor gets its service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Access {
+    /// Open it, or create it if it does not exist (rlgd's stages).
+    OpenOrCreate,
+    /// Open it only if it exists (monitors).
+    OpenExisting,
+}
+
 fn pubsub<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     service: &str,
     q: Qos,
+    access: Access,
 ) -> Result<PubSubFactory<ipc::Service, T, ()>, IpcError> {
+    use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError as E;
     let name = ServiceName::new(service).map_err(|e| svc_err(service, e))?;
-    node.service_builder(&name)
+    // on open, these settings are requirements the existing service must meet
+    let builder = node
+        .service_builder(&name)
         .publish_subscribe::<T>()
         .subscriber_max_buffer_size(q.max_buffer)
         .history_size(0)
         .max_subscribers(q.max_subscribers)
         .max_publishers(q.max_publishers)
         .max_nodes(q.max_nodes)
-        .enable_safe_overflow(true)
-        .open_or_create()
-        .map_err(|e| svc_err(service, e))
+        .enable_safe_overflow(true);
+    match access {
+        Access::OpenOrCreate => builder.open_or_create().map_err(|e| svc_err(service, e)),
+        Access::OpenExisting => builder.open().map_err(|e| match e {
+            E::DoesNotExist => absent(service, "service does not exist"),
+            E::IsMarkedForDestruction => absent(service, "service is being removed"),
+            other => svc_err(service, other),
+        }),
+    }
 }
 
 fn event(
@@ -463,6 +514,13 @@ fn event(
         .map_err(|e| svc_err(service, e))
 }
 
+fn publishers<T: Debug + ZeroCopySend + 'static>(
+    svc: &PubSubFactory<ipc::Service, T, ()>,
+) -> usize {
+    use iceoryx2::service::port_factory::PortFactory as _;
+    svc.dynamic_config().number_of_publishers()
+}
+
 /// A handle on a publish-subscribe service that only looks at it (who is
 /// connected), for the supervisor's start-up barrier.
 pub struct ServiceWatch<T: Debug + ZeroCopySend + 'static> {
@@ -473,7 +531,7 @@ impl<T: Debug + ZeroCopySend + 'static> ServiceWatch<T> {
     /// Opens (or creates) `service`.
     pub fn open(node: &Node<ipc::Service>, service: &str, q: Qos) -> Result<Self, IpcError> {
         Ok(Self {
-            svc: pubsub::<T>(node, service, q)?,
+            svc: pubsub::<T>(node, service, q, Access::OpenOrCreate)?,
         })
     }
 
@@ -499,7 +557,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         service: &'static str,
         q: Qos,
     ) -> Result<Self, IpcError> {
-        let svc = pubsub::<T>(node, service, q)?;
+        let svc = pubsub::<T>(node, service, q, Access::OpenOrCreate)?;
         let publisher = svc
             .publisher_builder()
             .create()
@@ -557,7 +615,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
 pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
     name: &'static str,
     subscriber: iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
-    _svc: PubSubFactory<ipc::Service, T, ()>,
+    svc: PubSubFactory<ipc::Service, T, ()>,
 }
 
 impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
@@ -569,7 +627,32 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
         q: Qos,
         buffer: usize,
     ) -> Result<Self, IpcError> {
-        let svc = pubsub::<T>(node, service, q)?;
+        let svc = pubsub::<T>(node, service, q, Access::OpenOrCreate)?;
+        Self::subscribe(svc, service, q, buffer)
+    }
+
+    /// Opens `service` only if it exists and has a publisher, never creating
+    /// it ([`IpcError::Absent`] otherwise), with the settings of `q` as
+    /// requirements and a buffer of `buffer` samples (at most `q.max_buffer`).
+    pub fn open_existing(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+        buffer: usize,
+    ) -> Result<Self, IpcError> {
+        let svc = pubsub::<T>(node, service, q, Access::OpenExisting)?;
+        if publishers(&svc) == 0 {
+            return Err(absent(service, "service has no publisher"));
+        }
+        Self::subscribe(svc, service, q, buffer)
+    }
+
+    fn subscribe(
+        svc: PubSubFactory<ipc::Service, T, ()>,
+        service: &'static str,
+        q: Qos,
+        buffer: usize,
+    ) -> Result<Self, IpcError> {
         let subscriber = svc
             .subscriber_builder()
             .buffer_size(buffer.min(q.max_buffer))
@@ -578,8 +661,14 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
         Ok(Self {
             name: service,
             subscriber,
-            _svc: svc,
+            svc,
         })
+    }
+
+    /// Publishers registered on the service now (0: its publisher is gone;
+    /// a killed one is removed when some process next cleans up dead nodes).
+    pub fn publishers(&self) -> usize {
+        publishers(&self.svc)
     }
 
     /// The next message, if any (copied out of shared memory).
