@@ -137,14 +137,14 @@ fn draw_view(
     ui: &UiState,
     paused_at: Option<&str>,
 ) {
-    let n_problems = s.problems.len().clamp(1, 6) as u16;
+    let n_problems = s.problems.len().min(6) as u16;
     let rows = Layout::default()
         .direction(Direction::Vertical)
         .constraints([
             Constraint::Length(1),
             Constraint::Length(n_problems + 3),
-            Constraint::Min(19),
-            Constraint::Length(9),
+            Constraint::Length(19),
+            Constraint::Min(9),
             Constraint::Length(1),
         ])
         .split(f.area());
@@ -432,6 +432,7 @@ fn pipeline(f: &mut Frame, area: Rect, s: &Snapshot) {
             format!("{:.1} Hz (nominal {:.0})", p.rate_hz, p.nominal_rate_hz),
         ),
         kv("seq", format!("{}  published {}", p.seq, p.published)),
+        kv("source", format!("{} samples", src.samples)),
         kv(
             "latency",
             format!(
@@ -521,7 +522,14 @@ fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], a: usi
     f.render_widget(block, area);
     let rows = Layout::default()
         .direction(Direction::Vertical)
-        .constraints([Constraint::Length(1); 7])
+        .constraints([
+            Constraint::Length(1),
+            Constraint::Fill(1),
+            Constraint::Length(1),
+            Constraint::Fill(1),
+            Constraint::Length(1),
+            Constraint::Fill(1),
+        ])
         .split(inner);
     let now = s.axes.as_deref().and_then(|ax| ax.get(a));
     type Series = (
