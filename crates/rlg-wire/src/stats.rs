@@ -7,9 +7,11 @@ use iceoryx2::prelude::ZeroCopySend;
 /// Event counters of a source (all cumulative).
 ///
 /// `repr(C)` of `u64`s: with the `iox2` feature it is an iceoryx2 payload
-/// (rlgd's driver publishes it on `rlg/source`).
+/// (rlgd's driver publishes it on `rlg/source`); with `serde` it serialises
+/// as an object of its counters (rlgmon's JSON).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "iox2", derive(ZeroCopySend), type_name("RlgdSourceStats"))]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[repr(C)]
 pub struct SourceStats {
     /// Samples delivered.

@@ -266,66 +266,6 @@ pub struct Latency {
     pub max: Option<f64>,
 }
 
-/// The driver's source counters (cumulative since the driver started).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-pub struct SourceView {
-    /// Samples delivered.
-    pub samples: u64,
-    /// Samples with pulses missing before them.
-    pub gaps: u64,
-    /// Sample periods whose pulses are missing.
-    pub missing: u64,
-    /// Samples covering more than one period (lost CAN frames).
-    pub spans: u64,
-    /// CAN frames seen.
-    pub frames: u64,
-    /// Frames whose partner never arrived.
-    pub lost_frames: u64,
-    /// Frames after their sample was resolved.
-    pub late_frames: u64,
-    /// Frames with an id not in the layout.
-    pub unknown_ids: u64,
-    /// Frames of a layout id with a wrong length.
-    pub bad_dlc: u64,
-    /// Remote and error frames.
-    pub other_frames: u64,
-    /// Duplicated frames.
-    pub duplicates: u64,
-    /// Frames after a frame of a newer sample.
-    pub reordered: u64,
-    /// Counter ambiguities.
-    pub ambiguous: u64,
-    /// Resynchronisations.
-    pub resyncs: u64,
-    /// Malformed lines skipped.
-    pub malformed_lines: u64,
-    /// Frames dropped (consumer behind).
-    pub dropped_frames: u64,
-}
-
-impl From<&SourceStats> for SourceView {
-    fn from(s: &SourceStats) -> Self {
-        Self {
-            samples: s.samples,
-            gaps: s.gaps,
-            missing: s.missing,
-            spans: s.spans,
-            frames: s.frames,
-            lost_frames: s.lost_frames,
-            late_frames: s.late_frames,
-            unknown_ids: s.unknown_ids,
-            bad_dlc: s.bad_dlc,
-            other_frames: s.other_frames,
-            duplicates: s.duplicates,
-            reordered: s.reordered,
-            ambiguous: s.ambiguous,
-            resyncs: s.resyncs,
-            malformed_lines: s.malformed_lines,
-            dropped_frames: s.dropped_frames,
-        }
-    }
-}
-
 /// The counters whose growth degrades the pipeline, with their names.
 fn error_counters(h: &HealthMsg) -> [(&'static str, u64); 10] {
     let s = &h.source.stats;
@@ -367,8 +307,8 @@ pub struct PipelineView {
     /// Age of the driver's counters when fusion sent them, s (`None`: no
     /// driver seen).
     pub source_age_s: Option<f64>,
-    /// The driver's counters.
-    pub source: SourceView,
+    /// The driver's counters (cumulative since the driver started).
+    pub source: SourceStats,
     /// Sum of the error counters (gaps, missing, lost/late frames, bad DLC,
     /// ambiguous, resyncs, malformed lines, dropped frames, fusion dropped).
     pub errors: u64,
@@ -884,7 +824,7 @@ impl Monitor {
             gap_samples: m.gap_samples,
             fusion_dropped: m.fusion_dropped,
             source_age_s: (m.source.t_ns != 0).then(|| secs(m.t_ns.saturating_sub(m.source.t_ns))),
-            source: SourceView::from(&m.source.stats),
+            source: m.source.stats,
             errors,
             errors_in_window,
             window_s: self.window_span_s(),

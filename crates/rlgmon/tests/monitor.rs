@@ -93,6 +93,15 @@ fn stages(t_s: f64, restarts_y: u32) -> StagesMsg {
     m
 }
 
+/// The axis as the estimator reports a stopped V/F counter (degraded,
+/// `vf-lost`), with V/F dither amplitude `amp_vf`.
+fn stop_vf(h: &mut AxisHealth, amp_vf: f64) {
+    h.state = 2;
+    h.reason = 4;
+    h.valid = 0;
+    h.amp_vf_counts = amp_vf;
+}
+
 /// A monitor fed `secs` of health at 10 Hz (each message altered by
 /// `edit`), stages at 1 Hz; returns it and the receive time of the last.
 fn feed(secs: f64, mut edit: impl FnMut(f64, &mut HealthMsg)) -> (Monitor, u64) {
@@ -167,10 +176,7 @@ mod verdict {
     fn stopped_vf_degrades_the_axis_with_exit_code_1_and_says_why() {
         let (mon, now) = feed(5.0, |t, h| {
             if t > 3.0 {
-                h.axes[0].state = 2;
-                h.axes[0].reason = 4;
-                h.axes[0].valid = 0;
-                h.axes[0].amp_vf_counts = 0.0;
+                stop_vf(&mut h.axes[0], 0.0);
             }
         });
         let s = mon.snapshot(now);
@@ -429,10 +435,7 @@ mod dashboard {
     fn a_stopped_vf_shows_vf_lost_in_its_column() {
         let (mon, now) = feed(10.0, |t, h| {
             if t > 6.0 {
-                h.axes[0].state = 2;
-                h.axes[0].reason = 4;
-                h.axes[0].valid = 0;
-                h.axes[0].amp_vf_counts = 0.3;
+                stop_vf(&mut h.axes[0], 0.3);
             }
         });
         let l = screen(&mon, &UiState::new(), now);
