@@ -8,12 +8,14 @@
 //! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator;
 //! * [`report`]: `rlgd report`, the paper's validation figures and every
 //!   method compared on one recording or simulation;
-//! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor.
+//! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor;
+//! * [`monitor`]: what the `rlgmon` binary needs of a configuration.
 
 // Textbook index loops over the three axes read closer to the equations.
 #![allow(clippy::needless_range_loop)]
 
 pub mod config;
+pub mod monitor;
 pub mod report;
 pub mod sim;
 pub mod stages;

@@ -12,65 +12,15 @@
 
 #![allow(clippy::needless_range_loop)]
 
+mod common;
+
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+use common::{prefix, spawn_run, watchdog, Guard, SERIAL};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
-
-static SERIAL: Mutex<()> = Mutex::new(());
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
-    });
-}
-
-fn prefix(tag: &str) -> String {
-    format!("rlgdt{}{tag}_", std::process::id())
-}
-
-/// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.
-fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
-    let d = tempfile::tempdir().expect("tmp");
-    let cfg = d.path().join("c.toml");
-    std::fs::write(&cfg, config).expect("config");
-    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
-        .args([
-            "run",
-            "--duration",
-            &secs.to_string(),
-            "--quiet",
-            "--config",
-            cfg.to_str().expect("utf-8 path"),
-        ])
-        .env("RLGD_IOX2_PREFIX", p)
-        .stdout(Stdio::null())
-        .spawn()
-        .expect("rlgd run");
-    (Guard(child), d)
-}
 
 /// Collects `rlg/rate` until `n` messages arrived or the child exited.
 fn collect(

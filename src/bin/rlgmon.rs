@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Parser};
 use rlgd::config::Config;
-use rlgmon::{app, AxisNominal, Nominal};
+use rlgmon::app;
 
 /// Exit code when rlgmon itself fails (bad arguments or config, terminal,
 /// iceoryx2 errors): UNKNOWN in the monitoring plugin convention.
@@ -58,22 +58,6 @@ struct Cli {
     stale_s: f64,
 }
 
-fn nominal(cfg: &Config) -> Nominal {
-    Nominal {
-        source: cfg.source.clone(),
-        rate_hz: cfg.rate_hz,
-        axes: std::array::from_fn(|a| {
-            let s = &cfg.estimators[a].settings;
-            AxisNominal {
-                dither_hz: s.dither_hz,
-                rlg_pulse_arcsec: s.rlg_pulse_arcsec,
-                vf_pulse_arcsec: s.vf_pulse_arcsec,
-                min_dither_fraction: s.min_dither_fraction,
-            }
-        }),
-    }
-}
-
 fn run(cli: Cli) -> Result<u8> {
     anyhow::ensure!(
         cli.stale_s.is_finite() && cli.stale_s > 0.0,
@@ -85,7 +69,7 @@ fn run(cli: Cli) -> Result<u8> {
         None => Config::embedded_default(),
     };
     let o = app::Options {
-        nominal: nominal(&cfg),
+        nominal: rlgd::monitor::nominal(&cfg),
         stale_s: cli.stale_s,
         node_name: "rlgmon".into(),
     };

@@ -1,0 +1,65 @@
+//! Helpers of the tests that start real `rlgd` processes: a guard that
+//! stops a child (SIGTERM, then SIGKILL), a watchdog for anything that can
+//! hang, per-test iceoryx2 prefixes and `rlgd run` on the simulator.
+#![allow(dead_code)] // each test binary uses its own subset
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// Serialises the process tests of one test binary (2 cores, shared).
+pub static SERIAL: Mutex<()> = Mutex::new(());
+
+/// A child process, stopped when dropped: SIGTERM, SIGKILL after 5 s.
+pub struct Guard(pub Child);
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let t = Instant::now();
+        while t.elapsed() < Duration::from_secs(5) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// Aborts the test process if it is still running after `limit`.
+pub fn watchdog(limit: Duration) {
+    std::thread::spawn(move || {
+        std::thread::sleep(limit);
+        eprintln!("watchdog: test hung for {limit:?}, aborting");
+        std::process::abort();
+    });
+}
+
+/// An iceoryx2 prefix of this test process and `tag`.
+pub fn prefix(tag: &str) -> String {
+    format!("rlgdt{}{tag}_", std::process::id())
+}
+
+/// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.
+pub fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
+    let d = tempfile::tempdir().expect("tmp");
+    let cfg = d.path().join("c.toml");
+    std::fs::write(&cfg, config).expect("config");
+    let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args([
+            "run",
+            "--duration",
+            &secs.to_string(),
+            "--quiet",
+            "--config",
+            cfg.to_str().expect("utf-8 path"),
+        ])
+        .env("RLGD_IOX2_PREFIX", p)
+        .stdout(Stdio::null())
+        .spawn()
+        .expect("rlgd run");
+    (Guard(child), d)
+}
