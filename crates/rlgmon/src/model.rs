@@ -553,14 +553,20 @@ impl Monitor {
                 self.history.pop_front();
             }
             let rate = self.nominal.rate_hz;
+            // a warming axis' values are no estimates yet (zeros, nominal K,
+            // settling transients): gaps in the sparklines
+            let v = |a: usize, x: f64| if m.axes[a].state == 0 { f64::NAN } else { x };
             self.history.push_back(HistPoint {
                 t_ns: m.t_ns,
                 bias_deg_h: std::array::from_fn(|a| {
                     let h = &m.axes[a];
-                    bias_deg_h(h.bias_counts, h.k_gain, rate, &self.nominal.axes[a])
+                    v(
+                        a,
+                        bias_deg_h(h.bias_counts, h.k_gain, rate, &self.nominal.axes[a]),
+                    )
                 }),
-                k_gain: m.axes.map(|h| h.k_gain),
-                amp_rlg_counts: m.axes.map(|h| h.amp_rlg_counts),
+                k_gain: std::array::from_fn(|a| v(a, m.axes[a].k_gain)),
+                amp_rlg_counts: std::array::from_fn(|a| v(a, m.axes[a].amp_rlg_counts)),
             });
         }
         self.latest = Some((m, recv_ns));
@@ -791,7 +797,13 @@ impl Monitor {
 
     fn dither_warning(&self, h: &AxisHealth, a: usize) -> Option<DitherWarning> {
         let amp = h.amp_rlg_counts;
-        // a NaN amplitude is no evidence either way (window not solved yet)
+        // no evidence either way before the first fit: no axis message yet
+        // (K 0), the window still filling, or a NaN amplitude
+        let fitted = h.k_gain > 0.0
+            && !(h.state == 0 && Reason::from_code(h.reason) == Some(Reason::WindowFilling));
+        if !fitted {
+            return None;
+        }
         if amp.is_finite() && amp.abs() < DITHER_FLOOR_COUNTS {
             return Some(DitherWarning::Stopped);
         }

@@ -524,6 +524,7 @@ fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], a: usi
         .direction(Direction::Vertical)
         .constraints([
             Constraint::Length(1),
+            Constraint::Length(1),
             Constraint::Fill(1),
             Constraint::Length(1),
             Constraint::Fill(1),
@@ -532,6 +533,21 @@ fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], a: usi
         ])
         .split(inner);
     let now = s.axes.as_deref().and_then(|ax| ax.get(a));
+    let facts = match now {
+        Some(v) => format!(
+            "{} ({}) │ dither cycles {} │ last seq {} │ strip - trap {} p, worst {} │ stand-in samples {}",
+            v.state,
+            v.reason,
+            v.dither_cycles,
+            v.last_seq,
+            signed(v.integrity_pulses, 2),
+            fixed(v.integrity_worst_pulses, 2),
+            v.stand_in_samples
+        ),
+        None => "no current values (see the status above); the history stays".into(),
+    };
+    f.render_widget(Paragraph::new(facts), rows[0]);
+    let rows = &rows[1..];
     type Series = (
         &'static str,
         fn(&HistPoint, usize) -> f64,

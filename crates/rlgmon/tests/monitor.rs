@@ -316,6 +316,32 @@ mod verdict {
     }
 
     #[test]
+    fn no_lock_in_warning_before_the_first_fit() {
+        // fusion's health before any axis message, then a filling window
+        let (mon, now) = feed(1.0, |t, h| {
+            let filling = AxisHealth {
+                reason: 1,
+                k_gain: 0.8,
+                ..Default::default()
+            };
+            h.axes = [AxisHealth::default(), filling, filling];
+            if t > 0.5 {
+                h.axes[2].reason = 2; // settling: the window is full
+            }
+        });
+        let s = mon.snapshot(now);
+        let w: Vec<_> = s
+            .axes
+            .expect("axes")
+            .iter()
+            .map(|a| a.dither_warning)
+            .collect();
+        assert_eq!(w, [None, None, Some(DitherWarning::Stopped)]);
+        // and warming values stay out of the sparkline history
+        assert!(mon.history().all(|p| p.k_gain[1].is_nan()));
+    }
+
+    #[test]
     fn a_restarted_stage_degrades_for_ten_seconds() {
         let (mut mon, now) = feed(3.0, |_, _| {});
         mon.on_stages(stages(3.0, 1), now);
