@@ -15,7 +15,9 @@
 //!   valid; an axis stood in for by fusion; an integrity alarm
 //!   (|stripped - trapped| > 3 RLG pulses); the dither stopped or collapsed
 //!   (lock-in risk); source error counters or fusion's drops grew within the
-//!   last 10 s; estimator or stage restarts within the last 10 s; a stage
+//!   last 10 s; sample periods skipped on `rlg/rate` within the last 10 s
+//!   (`seq` advanced more than `published` and the source's gaps explain);
+//!   estimator or stage restarts within the last 10 s; a stage
 //!   down; `rlg/stages` stale (supervisor gone, > 3 s).
 //! * **ok** (0): none of these.
 
@@ -166,7 +168,8 @@ pub struct Problem {
     /// Stable kebab-case code (`no-daemon`, `stale`, `no-samples`,
     /// `no-axis-valid`, `axis-warming`, `axis-degraded`, `axis-invalid`,
     /// `stand-in`, `integrity-alarm`, `dither-stopped`, `dither-collapsed`,
-    /// `source-errors`, `restarts`, `stage-down`, `stages-stale`).
+    /// `source-errors`, `samples-skipped`, `restarts`, `stage-down`,
+    /// `stages-stale`).
     pub code: &'static str,
     /// The axis it is about, if any.
     pub axis: Option<&'static str>,
@@ -418,7 +421,10 @@ pub struct HistPoint {
 #[derive(Debug, Clone, Copy)]
 struct Counters {
     t_ns: u64,
+    seq: u64,
     published: u64,
+    missing: u64,
+    spans: u64,
     errors: [u64; 10],
     restarts: u64,
 }
@@ -427,7 +433,10 @@ impl Counters {
     fn of(h: &HealthMsg) -> Self {
         Self {
             t_ns: h.t_ns,
+            seq: h.seq,
             published: h.published,
+            missing: h.source.stats.missing,
+            spans: h.source.stats.spans,
             errors: error_counters(h).map(|(_, v)| v),
             restarts: h.restarts,
         }
@@ -436,6 +445,7 @@ impl Counters {
     /// No counter went down (a restarted fusion starts from 0).
     fn follows(&self, earlier: &Counters) -> bool {
         self.published >= earlier.published
+            && self.seq >= earlier.seq
             && self.restarts >= earlier.restarts
             && self.errors.iter().zip(&earlier.errors).all(|(a, b)| a >= b)
     }
@@ -906,6 +916,24 @@ impl Monitor {
                     format!(
                         "source errors growing in the last {span:.0} s: {}",
                         grown.join(", ")
+                    ),
+                ));
+            }
+            // every sample period is published once (ICD §7) unless its
+            // pulses are missing at the source (gaps) or a CAN span covers it
+            let skipped = (b.seq - f.seq)
+                .saturating_sub(b.published - f.published)
+                .saturating_sub(b.missing.saturating_sub(f.missing));
+            if skipped > 0 && b.spans == f.spans {
+                out.push(Problem::new(
+                    Status::Degraded,
+                    "samples-skipped",
+                    None,
+                    format!(
+                        "rlg/rate skipped {skipped} sample periods in the last {span:.0} s \
+                         (seq advanced by {}, {} published, no source gap)",
+                        b.seq - f.seq,
+                        b.published - f.published
                     ),
                 ));
             }

@@ -479,8 +479,8 @@ fn pipeline(f: &mut Frame, area: Rect, s: &Snapshot) {
     f.render_widget(Paragraph::new(lines).block(block), area);
 }
 
-/// `values` scaled to 1..=100 between their min and max (NaN: absent), with
-/// that min and max.
+/// `values` scaled to 8..=100 between their min and max (the minimum still
+/// shows as a low bar; NaN: absent), with that min and max.
 fn scaled(values: &[f64]) -> (Vec<Option<u64>>, Option<(f64, f64)>) {
     let (lo, hi) = values
         .iter()
@@ -497,7 +497,7 @@ fn scaled(values: &[f64]) -> (Vec<Option<u64>>, Option<(f64, f64)>) {
         .map(|&v| {
             v.is_finite().then(|| {
                 if span > 0.0 {
-                    1 + ((v - lo) / span * 99.0).round() as u64
+                    8 + ((v - lo) / span * 92.0).round() as u64
                 } else {
                     50
                 }
@@ -535,7 +535,7 @@ fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], a: usi
     let now = s.axes.as_deref().and_then(|ax| ax.get(a));
     let facts = match now {
         Some(v) => format!(
-            "{} ({}) │ dither cycles {} │ last seq {} │ strip - trap {} p, worst {} │ stand-in samples {}",
+            "{} ({}) │ cycles {} │ seq {} │ strip - trap {} p (worst {}) │ stood in {} samples",
             v.state,
             v.reason,
             v.dither_cycles,

@@ -296,6 +296,40 @@ mod verdict {
     }
 
     #[test]
+    fn samples_skipped_on_rlg_rate_degrade_unless_the_source_had_a_gap() {
+        // after a stall, 1930 sample periods never published
+        let skip = |t: f64, h: &mut HealthMsg| {
+            if t > 3.0 {
+                h.seq += 1930;
+            }
+        };
+        let (mon, now) = feed(5.0, skip);
+        let s = mon.snapshot(now);
+        assert_eq!(s.status, Status::Degraded);
+        let p = s.problems.iter().find(|p| p.code == "samples-skipped");
+        assert!(
+            p.expect("samples-skipped")
+                .text
+                .starts_with("rlg/rate skipped 1930 sample periods"),
+            "{p:?}"
+        );
+        // a recording's seq jump: the periods are missing at the source
+        let (mon, now) = feed(5.0, |t, h| {
+            skip(t, h);
+            if t > 3.0 {
+                h.source.stats.missing = 1930;
+                h.source.stats.gaps = 1;
+            }
+        });
+        let s = mon.snapshot(now);
+        assert!(
+            s.problems.iter().all(|p| p.code != "samples-skipped"),
+            "{:?}",
+            s.problems
+        );
+    }
+
+    #[test]
     fn a_collapsing_or_stopped_dither_warns_of_lock_in() {
         let (mon, now) = feed(40.0, |t, h| {
             if t > 39.0 {
