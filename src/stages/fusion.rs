@@ -70,6 +70,7 @@ pub struct Fusion {
     stand_in_samples: [u64; 3],
     raw_dropped: u64,
     floor: Option<u64>,
+    last_seq: Option<u64>,
 }
 
 impl Fusion {
@@ -95,6 +96,7 @@ impl Fusion {
             stand_in_samples: [0; 3],
             raw_dropped: 0,
             floor: None,
+            last_seq: None,
         }
     }
 
@@ -215,6 +217,16 @@ impl Fusion {
         if r.missing > 0 || r.flags & (sample_flags::GAP | sample_flags::RESYNC) != 0 {
             out.flags |= rate_flags::GAP;
         }
+        // raw samples that never reached fusion (its own input overflowed
+        // during a stall): their periods are covered by no message
+        if let Some(last) = self.last_seq {
+            let expected = last + u64::from(r.span.max(1)) + u64::from(r.missing);
+            if r.seq > expected {
+                self.raw_dropped += r.seq - expected;
+                out.flags |= rate_flags::GAP;
+            }
+        }
+        self.last_seq = Some(r.seq);
         if let Some(f) = self.floor.take() {
             if r.seq != f + 1 {
                 tracing::warn!(
@@ -607,6 +619,22 @@ mod tests {
         let r = sut.pop(1000).expect("no wait");
         assert_eq!((r.seq, r.valid), (7, 0b011));
         assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+    }
+
+    #[test]
+    fn raw_samples_fusion_never_saw_are_flagged_and_counted() {
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        for seq in [1, 2, 6] {
+            sut.push_raw(raw(seq), 1000);
+            for a in 0..3 {
+                sut.push(m(a, seq));
+            }
+        }
+        assert_eq!(sut.pop(1000).expect("1").flags, 0);
+        assert_eq!(sut.pop(1000).expect("2").flags, 0);
+        let r = sut.pop(1000).expect("6");
+        assert_ne!(r.flags & rate_flags::GAP, 0, "3, 4, 5 never arrived");
+        assert_eq!(sut.raw_dropped(), 3);
     }
 
     #[test]
