@@ -36,6 +36,14 @@ struct RawConfig {
     realtime: Option<Spanned<RawRealtimeAll>>,
     #[serde(default)]
     fusion: Option<Spanned<RawFusion>>,
+    #[serde(default)]
+    log: Option<Spanned<RawLog>>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLog {
+    level: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -146,6 +154,9 @@ pub struct Config {
     /// (`None`: min(100 ms, 200 sample periods), so that the backlog
     /// released then fits a 256-sample subscriber buffer).
     pub fusion_late_ms: Option<f64>,
+    /// `[log] level`: a `tracing` filter (`RUST_LOG` overrides it); `None`:
+    /// [`crate::logging::DEFAULT_LEVEL`].
+    pub log_level: Option<String>,
 }
 
 /// Real-time settings of one stage (`[realtime.<stage>]`); all optional and
@@ -490,6 +501,14 @@ impl Config {
             }
             None => None,
         };
+        let log_level = match raw.log.as_ref().and_then(|l| l.get_ref().level.as_ref()) {
+            Some(v) => {
+                crate::logging::check_level(v.get_ref())
+                    .map_err(|m| err(v.span(), "log.level", m))?;
+                Some(v.get_ref().trim().to_string())
+            }
+            None => None,
+        };
         let axes: [AxisConfig; 3] = axes.try_into().expect("three axes");
         let estimators: [EstimatorConfig; 3] = estimators.try_into().expect("three axes");
         Ok(Config {
@@ -500,6 +519,7 @@ impl Config {
             can: CanConfig { dbc, max_rate_dps },
             realtime,
             fusion_late_ms,
+            log_level,
         })
     }
 
@@ -590,6 +610,12 @@ impl Config {
                 (100.0f64).min(200.0 * 1000.0 / self.rate_hz)
             ),
         };
+        s += &format!(
+            "\n[log]\n# RUST_LOG, when set, overrides this\nlevel = \"{}\"\n",
+            self.log_level
+                .as_deref()
+                .unwrap_or(crate::logging::DEFAULT_LEVEL)
+        );
         s += &format!(
             "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
             self.can

@@ -8,12 +8,15 @@
 //! * [`sim`]: `rlgd sim`, recordings, truth and config from the simulator;
 //! * [`report`]: `rlgd report`, the paper's validation figures and every
 //!   method compared on one recording or simulation;
-//! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor.
+//! * [`stages`]: the daemon: driver, estimator workers, fusion, supervisor
+//!   (and its systemd notifications, [`stages::notify`]);
+//! * [`logging`]: `tracing` to journald under systemd, else to stderr.
 
 // Textbook index loops over the three axes read closer to the equations.
 #![allow(clippy::needless_range_loop)]
 
 pub mod config;
+pub mod logging;
 pub mod report;
 pub mod sim;
 pub mod stages;

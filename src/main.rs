@@ -521,15 +521,30 @@ fn command_line() -> String {
     v.join(" ")
 }
 
+impl Cmd {
+    /// The config file the command reads, for its `[log] level`.
+    fn config_file(&self) -> Option<&std::path::Path> {
+        match self {
+            Cmd::Strip { config, .. } => Some(config),
+            Cmd::Report { config, .. } => config.as_deref(),
+            Cmd::Run { common, .. }
+            | Cmd::Driver { common, .. }
+            | Cmd::Estimator { common, .. }
+            | Cmd::Fusion { common, .. } => common.config.as_deref(),
+            Cmd::Sim { .. } | Cmd::CheckConfig { .. } => None,
+        }
+    }
+}
+
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
     let cli = Cli::parse();
+    // the level from [log] (a bad config is reported by the command itself)
+    let level = cli
+        .cmd
+        .config_file()
+        .and_then(|p| Config::load(p).ok())
+        .and_then(|c| c.log_level);
+    rlgd::logging::init(level.as_deref());
     match run(cli).context("rlgd") {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -196,14 +196,28 @@ impl Fusion {
                 }
                 None => (st.strip(i), false),
             };
-            if st.active() {
+            let source = if st.active() {
                 out.dtheta_rad[a] = counts * self.pulse_rad[a];
                 out.flags |= rate_flags::STAND_IN;
                 self.stand_in_samples[a] += 1;
-                self.last_source[a] = AxisSource::StandIn;
+                AxisSource::StandIn
             } else {
-                self.last_source[a] = AxisSource::Worker;
+                AxisSource::Worker
+            };
+            if source != self.last_source[a] {
+                // transitions only: nothing is logged per sample
+                tracing::info!(
+                    stage = "fusion",
+                    axis = crate::config::AXES[a],
+                    seq = r.seq,
+                    "{}",
+                    match source {
+                        AxisSource::StandIn => "stand-in starts (worker late or dead)",
+                        AxisSource::Worker => "stand-in ends: the worker's output is used again",
+                    }
+                );
             }
+            self.last_source[a] = source;
             if valid {
                 out.valid |= 1 << a;
             }

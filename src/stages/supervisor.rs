@@ -58,11 +58,13 @@ impl Stage {
 
     fn start(&mut self) -> Result<()> {
         let exe = std::env::current_exe().context("own executable")?;
-        let child = Command::new(exe)
-            .args(&self.args)
-            .args(std::mem::take(&mut self.resume))
-            .spawn()
-            .with_context(|| format!("starting {}", self.name))?;
+        let child = super::notify::scrub_child_env(
+            Command::new(exe)
+                .args(&self.args)
+                .args(std::mem::take(&mut self.resume)),
+        )
+        .spawn()
+        .with_context(|| format!("starting {}", self.name))?;
         tracing::info!(stage = self.name, pid = child.id(), "started");
         self.child = Some(child);
         self.cpu = CpuMeter::new();
@@ -266,6 +268,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut driver_done: Option<Instant> = None;
     let mut last_msg = Instant::now();
     let t0 = Instant::now();
+    let mut systemd = super::notify::Notifier::from_env();
     while !stop.load(Ordering::Relaxed) {
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
         rate.wait(Duration::from_millis(10));
@@ -298,7 +301,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     driver_done.get_or_insert_with(Instant::now);
                     tracing::info!("driver: source ended");
                 } else {
-                    tracing::error!(stage = s.name, status = %st, "exited; restarting in {:?}", s.backoff);
+                    tracing::error!(stage = s.name, status = %st, seq = last_seq, "exited; restarting in {:?}", s.backoff);
                     s.next_start = Some(Instant::now() + s.backoff);
                     s.backoff = (s.backoff * 2).min(Duration::from_secs(5));
                 }
@@ -330,7 +333,8 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     _ => {}
                 }
                 if !s.resume.is_empty() {
-                    tracing::info!(stage = s.name, resume = ?s.resume, "the successor resumes");
+                    let seq = s.resume.get(1).and_then(|v| v.parse::<u64>().ok());
+                    tracing::info!(stage = s.name, seq, resume = ?s.resume, "the successor resumes");
                 }
             }
             if let Some(t) = s.next_start {
@@ -342,6 +346,13 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                 }
             }
         }
+        systemd.tick(&super::notify::Progress {
+            samples: count,
+            seq: last_seq,
+            valid,
+            stages_up: stages.iter().all(|s| s.child.is_some() || s.finished),
+            restarts: stages.iter().map(|s| s.restarts).sum(),
+        });
         if let Some(t) = driver_done {
             // the source ended: stop once fusion has drained (1 s quiet)
             if last_msg.elapsed() > Duration::from_secs(1)
@@ -402,6 +413,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             lat_us.clear();
         }
     }
+    systemd.stopping();
     // ordered shutdown: the source first, the consumers last
     for name in [
         "driver",

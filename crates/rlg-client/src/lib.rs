@@ -8,7 +8,9 @@
 //! consumer lost (gaps in `seq`: its buffer overflowed) and sums `dtheta_rad`
 //! into the integrated case angle; [`all_valid`], [`axis_valid`] and
 //! [`rate_flags`] read the validity mask and the flags. The client honours
-//! `RLGD_IOX2_PREFIX` exactly as the daemon does (see [`rlg_ipc::iox2_config`]).
+//! `RLGD_IOX2_PREFIX` and `RLGD_IOX2_CONFIG` exactly as the daemon does (see
+//! [`rlg_ipc::iox2_config`]); it must run as the daemon's user
+//! ([`ClientError::PermissionDenied`] otherwise, see `deploy/README.md`).
 //! This crate does not depend on the daemon itself.
 //!
 //! ```no_run
@@ -109,6 +111,14 @@ pub enum ClientError {
         /// Largest admitted.
         max: usize,
     },
+    /// This process may not read the running daemon's shared memory:
+    /// iceoryx2 0.10 files are owner-only, so a subscriber must run as the
+    /// daemon's service account (`deploy/README.md`, "Access model").
+    #[error(transparent)]
+    PermissionDenied(#[from] rlg_ipc::AccessDenied),
+    /// The iceoryx2 config file (`RLGD_IOX2_CONFIG`, `/etc/rlgd/iceoryx2.toml`) could not be read.
+    #[error("{0}")]
+    Config(String),
     /// The node could not be created (bad name, permissions, ...).
     #[error("iceoryx2 node `{name}`: {reason}")]
     Node {
@@ -256,7 +266,9 @@ impl RateClientBuilder {
         } else {
             SignalHandlingMode::Disabled
         };
-        let config = rlg_ipc::iox2_config().map_err(|e| node_err(&e))?;
+        let config = rlg_ipc::iox2_config().map_err(|e| ClientError::Config(e.to_string()))?;
+        // owner-only iceoryx2 files: say so instead of iceoryx2's InternalError
+        rlg_ipc::check_access(&config)?;
         let node = NodeBuilder::new()
             .name(&node_name)
             .config(&config)

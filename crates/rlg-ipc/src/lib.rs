@@ -380,6 +380,17 @@ pub enum IpcError {
         /// iceoryx2's error.
         reason: String,
     },
+    /// The iceoryx2 config file could not be read.
+    #[error("iceoryx2 config {file}: {reason}")]
+    Config {
+        /// The file.
+        file: String,
+        /// Why.
+        reason: String,
+    },
+    /// This process may not use the iceoryx2 files of the running rlgd.
+    #[error(transparent)]
+    AccessDenied(#[from] AccessDenied),
     /// Opening or creating a service or port failed.
     #[error("iceoryx2 service `{service}`: {reason}")]
     Service {
@@ -397,33 +408,140 @@ fn svc_err(service: &str, e: impl Debug) -> IpcError {
     }
 }
 
-/// The iceoryx2 config: default, with `global.prefix` from `RLGD_IOX2_PREFIX`
-/// if set (isolates parallel test runs).
+/// The iceoryx2 config file of an installed rlgd (`deploy/install.sh`):
+/// its own root path (`/run/rlgd/iceoryx2/`) and prefix, so that rlgd
+/// neither shares `/tmp/iceoryx2/` with other users' iceoryx2 programs nor
+/// changes their configuration.
+pub const INSTALLED_CONFIG: &str = "/etc/rlgd/iceoryx2.toml";
+
+/// Environment variable naming the iceoryx2 config file (overrides
+/// [`INSTALLED_CONFIG`]).
+pub const CONFIG_ENV: &str = "RLGD_IOX2_CONFIG";
+
+/// Environment variable setting iceoryx2's `global.prefix` (isolated
+/// instances, tests).
+pub const PREFIX_ENV: &str = "RLGD_IOX2_PREFIX";
+
+/// The iceoryx2 config every rlgd process and `rlg-client` uses: the file
+/// named by `RLGD_IOX2_CONFIG`, else [`INSTALLED_CONFIG`] if it exists, else
+/// iceoryx2's own lookup (`./config/iceoryx2.toml`,
+/// `~/.config/iceoryx2/iceoryx2.toml`, `/etc/iceoryx2/iceoryx2.toml`) or its
+/// defaults; then `global.prefix` from `RLGD_IOX2_PREFIX` if set.
 pub fn iox2_config() -> Result<iceoryx2::config::Config, IpcError> {
-    // iceoryx2 looks for ./config/iceoryx2.toml, ~/.config/iceoryx2/iceoryx2.toml
-    // and /etc/iceoryx2/iceoryx2.toml and warns in every process when none
-    // exists; the defaults are what rlgd wants then, without the warning
-    let home = std::env::var("HOME").unwrap_or_default();
-    let installed = [
-        "config/iceoryx2.toml".to_string(),
-        format!("{home}/.config/iceoryx2/iceoryx2.toml"),
-        "/etc/iceoryx2/iceoryx2.toml".to_string(),
-    ]
-    .iter()
-    .any(|p| std::path::Path::new(p).exists());
-    let mut c = if installed {
-        iceoryx2::config::Config::global_config().clone()
-    } else {
-        iceoryx2::config::Config::default()
+    let file = match std::env::var_os(CONFIG_ENV) {
+        Some(f) => Some(std::path::PathBuf::from(f)),
+        None => Some(std::path::PathBuf::from(INSTALLED_CONFIG)).filter(|p| p.exists()),
     };
-    if let Ok(p) = std::env::var("RLGD_IOX2_PREFIX") {
+    let mut c = match file {
+        Some(f) => {
+            let cfg_err = |reason: String| IpcError::Config {
+                file: f.display().to_string(),
+                reason,
+            };
+            let path = iceoryx2::prelude::FilePath::new(f.as_os_str().as_encoded_bytes())
+                .map_err(|e| cfg_err(format!("not a valid path: {e:?}")))?;
+            iceoryx2::config::Config::from_file(&path).map_err(|e| cfg_err(format!("{e:?}")))?
+        }
+        None => {
+            // iceoryx2 warns in every process when none of its files exists;
+            // the defaults are what rlgd wants then, without the warning
+            let home = std::env::var("HOME").unwrap_or_default();
+            let installed = [
+                "config/iceoryx2.toml".to_string(),
+                format!("{home}/.config/iceoryx2/iceoryx2.toml"),
+                "/etc/iceoryx2/iceoryx2.toml".to_string(),
+            ]
+            .iter()
+            .any(|p| std::path::Path::new(p).exists());
+            if installed {
+                iceoryx2::config::Config::global_config().clone()
+            } else {
+                iceoryx2::config::Config::default()
+            }
+        }
+    };
+    if let Ok(p) = std::env::var(PREFIX_ENV) {
         c.global.prefix =
             iceoryx2::prelude::FileName::new(p.as_bytes()).map_err(|e| IpcError::Node {
                 name: "-".into(),
-                reason: format!("RLGD_IOX2_PREFIX `{p}` is not a valid iceoryx2 prefix: {e:?}"),
+                reason: format!("{PREFIX_ENV} `{p}` is not a valid iceoryx2 prefix: {e:?}"),
             })?;
     }
     Ok(c)
+}
+
+/// Why this process may not use rlgd's iceoryx2 files (see [`check_access`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "permission denied on rlgd's iceoryx2 files in {root}: they belong to {owner} and iceoryx2 0.10 \
+     creates them owner-only, but this process runs as {user}; run it as {owner} (systemd: \
+     User={owner_name}; members of the subscriber group: runuser -u {owner_name} -- COMMAND), \
+     see deploy/README.md"
+)]
+pub struct AccessDenied {
+    /// The iceoryx2 root path.
+    pub root: String,
+    /// Its owner, `name (uid N)`.
+    pub owner: String,
+    /// Its owner's name (or uid).
+    pub owner_name: String,
+    /// This process's effective user, `name (uid N)`.
+    pub user: String,
+}
+
+/// The name of user `uid` from `/etc/passwd` (the uid when not found).
+pub fn user_name(uid: u32) -> String {
+    std::fs::read_to_string("/etc/passwd")
+        .ok()
+        .and_then(|t| {
+            t.lines().find_map(|l| {
+                let mut f = l.split(':');
+                let name = f.next()?;
+                let id = f.nth(1)?.parse::<u32>().ok()?;
+                (id == uid).then(|| name.to_string())
+            })
+        })
+        .unwrap_or_else(|| uid.to_string())
+}
+
+/// Checks before touching iceoryx2 that this process can use the files
+/// under `config`'s root path: iceoryx2 0.10 creates every file there and
+/// every shared-memory segment owner-only (0600, static configs 0400), so
+/// only their owner (or root) can open a service someone else created.
+/// Ok when the root path does not exist yet (this process will create it)
+/// or belongs to the effective user.
+pub fn check_access(config: &iceoryx2::config::Config) -> Result<(), AccessDenied> {
+    use std::os::unix::fs::MetadataExt;
+    let root = config.global.root_path().to_string();
+    // SAFETY: geteuid has no preconditions and cannot fail.
+    let euid = unsafe { libc::geteuid() };
+    let who = |uid: u32| format!("`{}` (uid {uid})", user_name(uid));
+    match std::fs::metadata(&root) {
+        Ok(m) if m.uid() == euid || euid == 0 => Ok(()),
+        Ok(m) => Err(AccessDenied {
+            root,
+            owner: who(m.uid()),
+            owner_name: user_name(m.uid()),
+            user: who(euid),
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::PermissionDenied => {
+            // not even visible: name the owner of the nearest visible parent
+            let owner = std::path::Path::new(&root)
+                .ancestors()
+                .skip(1)
+                .find_map(|p| std::fs::metadata(p).ok().filter(|m| m.uid() != 0))
+                .map(|m| m.uid());
+            Err(AccessDenied {
+                root,
+                owner: owner
+                    .map(who)
+                    .unwrap_or_else(|| "rlgd's service account".into()),
+                owner_name: owner.map(user_name).unwrap_or_else(|| "rlgd".into()),
+                user: who(euid),
+            })
+        }
+        Err(_) => Ok(()),
+    }
 }
 
 /// A node named `name` with [`iox2_config`]; signals are left to the caller.
@@ -433,9 +551,11 @@ pub fn node(name: &str) -> Result<Node<ipc::Service>, IpcError> {
         reason: format!("{e:?}"),
     };
     let n = NodeName::new(name).map_err(|e| err(&e))?;
+    let config = iox2_config()?;
+    check_access(&config)?;
     NodeBuilder::new()
         .name(&n)
-        .config(&iox2_config()?)
+        .config(&config)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| err(&e))
