@@ -318,6 +318,57 @@ fn check_config_prints_effective_settings() {
 }
 
 #[test]
+fn check_config_fills_in_every_default_of_a_file() {
+    let d = tmp();
+    let f = write(
+        d.path(),
+        "c.toml",
+        &format!("{CONFIG}\n[log]\nlevel = \"info\"\n"),
+    );
+    let o = rlgd(&["check-config", f.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    for line in [
+        "rate_hz = 2000",
+        "dither_hz = 617",
+        "window_s = 0.25",
+        "gain_tau_s = 2",
+        "max_freq_offset_hz = 5",
+        "[realtime.fusion]",
+        "mlockall = false",
+        "# late_ms: default min(100 ms, 200 periods) = 100 ms",
+        "level = \"info\"",
+        "max_rate_dps = 1000",
+    ] {
+        assert!(
+            out.lines().any(|l| l.trim() == line),
+            "`{line}` not in:\n{out}"
+        );
+    }
+    // without [log]: the default level
+    let f = write(d.path(), "d.toml", CONFIG);
+    let o = rlgd(&["check-config", f.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("level = \"warn\""));
+}
+
+#[test]
+fn bad_log_level_names_file_line_and_key() {
+    let d = tmp();
+    let f = write(
+        d.path(),
+        "c.toml",
+        &format!("{CONFIG}\n[log]\nlevel = \"inof\"\n"),
+    );
+    let o = rlgd(&["check-config", f.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(
+        e.contains("c.toml:20: log.level: `inof` is not a level"),
+        "{e}"
+    );
+}
+
+#[test]
 fn help_teaches() {
     let o = rlgd(&["strip", "--help"]);
     assert!(o.status.success());
