@@ -61,7 +61,16 @@ pub fn init(config_level: Option<&str>) -> Sink {
             Ok(l) => Some(
                 // fields as they are named in the code (STAGE, AXIS, SEQ), not F_STAGE
                 l.with_field_prefix(None)
-                    .with_syslog_identifier("rlgd".into()),
+                    .with_syslog_identifier("rlgd".into())
+                    // syslog's meaning: info is 6 (tracing-journald: 5, notice),
+                    // so that `journalctl -p notice` hides the routine
+                    .with_priority_mappings(tracing_journald::PriorityMappings {
+                        error: tracing_journald::Priority::Error,
+                        warn: tracing_journald::Priority::Warning,
+                        info: tracing_journald::Priority::Informational,
+                        debug: tracing_journald::Priority::Debug,
+                        trace: tracing_journald::Priority::Debug,
+                    }),
             ),
             Err(e) => {
                 eprintln!("rlgd: journald not reachable ({e}); logging to stderr");

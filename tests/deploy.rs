@@ -384,7 +384,8 @@ fn helper(user: &str, role: &str, env: &[(&str, &str)]) -> Vec<String> {
     let out = String::from_utf8_lossy(&o.stdout);
     let lines: Vec<String> = out
         .lines()
-        .filter_map(|l| l.strip_prefix("HELPER ").map(str::to_string))
+        // libtest may print `test helper_role ... ` before the first line
+        .filter_map(|l| l.find("HELPER ").map(|i| l[i + 7..].to_string()))
         .collect();
     assert!(
         !lines.is_empty(),
@@ -787,7 +788,9 @@ fn install_is_idempotent_and_uninstalls() {
     assert_eq!(std::fs::read_to_string(&conf).expect("config"), text);
     assert!(second.contains("kept"), "{second}");
     assert!(
-        !second.contains("installed "),
+        !second
+            .lines()
+            .any(|l| l.starts_with("install.sh: installed ")),
         "second run changed files: {second}"
     );
     // uninstall removes what it installed and keeps the changed config
