@@ -134,6 +134,12 @@ if [ "$uninstall" = 1 ]; then
         act rm -rf /run/rlgd
         say "removed /run/rlgd"
     fi
+    # iceoryx2's segments of rlgd (prefix rlgd_ in /etc/rlgd/iceoryx2.toml);
+    # its node counter outlives every process
+    if [ -z "$destdir" ] && [ "$purge" = 1 ] && compgen -G "/dev/shm/rlgd_*" >/dev/null; then
+        act rm -f /dev/shm/rlgd_*
+        say "removed /dev/shm/rlgd_*"
+    fi
     if [ "$purge" = 1 ] && [ "$users" = 1 ]; then
         if getent passwd rlgd >/dev/null; then act userdel rlgd; say "removed user rlgd"; fi
         if getent group rlgd >/dev/null; then act groupdel rlgd; say "removed group rlgd"; fi

@@ -476,7 +476,7 @@ pub fn iox2_config() -> Result<iceoryx2::config::Config, IpcError> {
     "permission denied on rlgd's iceoryx2 files in {root}: they belong to {owner} and iceoryx2 0.10 \
      creates them owner-only, but this process runs as {user}; run it as {owner} (systemd: \
      User={owner_name}; members of the subscriber group: runuser -u {owner_name} -- COMMAND), \
-     see deploy/README.md"
+     or give a separate instance its own root-path (RLGD_IOX2_CONFIG); see deploy/README.md"
 )]
 pub struct AccessDenied {
     /// The iceoryx2 root path.
