@@ -26,40 +26,17 @@ use std::io::Read;
 use std::os::unix::fs::MetadataExt;
 use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::mpsc;
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{child_pids, watchdog, Guard};
+
 static SERIAL: Mutex<()> = Mutex::new(());
 
 const RLGD: &str = env!("CARGO_BIN_EXE_rlgd");
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
-    });
-}
 
 fn prefix(tag: &str) -> String {
     format!("rlgdd{}{tag}_", std::process::id())
@@ -93,33 +70,6 @@ fn skipped(test: &str, reason: &str) {
     eprintln!(
         "SKIPPED {test}: {reason} (needs root and the tools; run it as root to check this point)"
     );
-}
-
-/// The children of `pid` with their command lines.
-fn children(pid: u32) -> Vec<(u32, String)> {
-    let mut out = Vec::new();
-    let Ok(dir) = std::fs::read_dir("/proc") else {
-        return out;
-    };
-    for e in dir.flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, r)| r.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u32>().ok());
-        if ppid == Some(pid) {
-            let cmd = std::fs::read(format!("/proc/{p}/cmdline"))
-                .map(|b| String::from_utf8_lossy(&b).replace('\0', " "))
-                .unwrap_or_default();
-            out.push((p, cmd));
-        }
-    }
-    out
 }
 
 // ---------------------------------------------------------------- notify
@@ -212,17 +162,17 @@ fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
         .wait_for("READY=1", Duration::from_secs(30))
         .expect("READY=1 within 30 s");
     // every stage was running when READY came, and samples had arrived
-    let kids = children(pid);
     for stage in [
-        "fusion",
-        "estimator --axis x",
-        "estimator --axis y",
-        "estimator --axis z",
-        "driver",
+        &["fusion"][..],
+        &["estimator", "--axis", "x"],
+        &["estimator", "--axis", "y"],
+        &["estimator", "--axis", "z"],
+        &["driver"],
     ] {
-        assert!(
-            kids.iter().any(|(_, c)| c.contains(&format!(" {stage}"))),
-            "{stage} not running at READY: {kids:?}"
+        assert_eq!(
+            child_pids(pid, stage).len(),
+            1,
+            "{stage:?} not running at READY"
         );
     }
     let samples: u64 = ready
@@ -244,17 +194,14 @@ fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
     let flowing = sd.count("WATCHDOG=1", t_ready, Instant::now());
     assert!(flowing >= 3, "WATCHDOG=1 while samples flow: {flowing}");
     // stop the driver: no samples, no pings (after the interval that was running)
-    let (driver, _) = children(pid)
-        .into_iter()
-        .find(|(_, c)| c.contains(" driver"))
-        .expect("driver child");
+    let driver = *child_pids(pid, &["driver"]).first().expect("driver child");
     // SAFETY: signalling a child of our child.
-    unsafe { libc::kill(driver as libc::pid_t, libc::SIGSTOP) };
+    unsafe { libc::kill(driver, libc::SIGSTOP) };
     let t_stop = Instant::now();
     sd.collect(Duration::from_millis(3000));
     let t_cont = Instant::now();
     // SAFETY: as above.
-    unsafe { libc::kill(driver as libc::pid_t, libc::SIGCONT) };
+    unsafe { libc::kill(driver, libc::SIGCONT) };
     let stalled = sd.count("WATCHDOG=1", t_stop + Duration::from_millis(1100), t_cont);
     assert_eq!(stalled, 0, "WATCHDOG=1 while the driver was stopped");
     assert!(

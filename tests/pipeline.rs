@@ -19,33 +19,10 @@ use std::time::{Duration, Instant};
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
 
+mod common;
+use common::{child_pids, watchdog, Guard};
+
 static SERIAL: Mutex<()> = Mutex::new(());
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
-    });
-}
 
 fn prefix(tag: &str) -> String {
     format!("rlgdt{}{tag}_", std::process::id())
@@ -257,36 +234,6 @@ fn replayed_recording_matches_rlgd_strip() {
         }
         assert_eq!(u64::from(m.valid), r[5] as u64, "seq {}: valid", m.seq);
     }
-}
-
-/// The children of `pid` whose command line contains all of `words`.
-fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<libc::pid_t>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid ...
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u32>().ok());
-        if ppid != Some(pid) {
-            continue;
-        }
-        let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if words.iter().all(|w| args.iter().any(|a| a == w)) {
-            out.push(p);
-        }
-    }
-    out
 }
 
 /// A fault done to the running pipeline at `at_s` into the run.
