@@ -17,7 +17,7 @@ mod common;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{prefix, spawn_run, watchdog, Guard, SERIAL};
+use common::{child_pids, prefix, spawn_run, watchdog, Guard, SERIAL};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
@@ -207,36 +207,6 @@ fn replayed_recording_matches_rlgd_strip() {
         }
         assert_eq!(u64::from(m.valid), r[5] as u64, "seq {}: valid", m.seq);
     }
-}
-
-/// The children of `pid` whose command line contains all of `words`.
-fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<libc::pid_t>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid ...
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u32>().ok());
-        if ppid != Some(pid) {
-            continue;
-        }
-        let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
-        if words.iter().all(|w| args.iter().any(|a| a == w)) {
-            out.push(p);
-        }
-    }
-    out
 }
 
 /// A fault done to the running pipeline at `at_s` into the run.
