@@ -28,16 +28,26 @@ pub struct AssemblerConfig {
     /// new `seq` arrives the assembler resynchronises. Clamped to
     /// `[reorder_window + 1, 2^(seq_bits - 1)]`.
     pub resync_threshold: u32,
+    /// Also flag a sample whose increment on any counter exceeds
+    /// `span * max_counts_per_period` (a counter jump beyond the physical
+    /// maximum rate: a corrupted or reset counter) with
+    /// [`sample_flags::COUNTER_AMBIGUITY`], counted in `implausible` and
+    /// `ambiguous`. Its increments are passed on unchanged (the latched
+    /// counters say so; the flag tells the consumer not to trust them).
+    /// Off in [`new`](Self::new), for synthetic streams with arbitrary
+    /// increments; rlgd turns it on.
+    pub flag_implausible: bool,
 }
 
 impl AssemblerConfig {
     /// Defaults for a given `max_counts_per_period`: reorder window 4,
-    /// resync threshold 1024 periods.
+    /// resync threshold 1024 periods, implausible increments not flagged.
     pub fn new(max_counts_per_period: u32) -> Self {
         Self {
             max_counts_per_period,
             reorder_window: 4,
             resync_threshold: 1024,
+            flag_implausible: false,
         }
     }
 }
@@ -420,9 +430,19 @@ impl CounterAssembler {
         } else {
             (1u64 << (min_bits - 1)) - 1
         };
-        if span64.saturating_mul(u64::from(self.cfg.max_counts_per_period)) > half_range {
+        let max_inc = span64.saturating_mul(u64::from(self.cfg.max_counts_per_period));
+        if max_inc > half_range {
             flags |= sample_flags::COUNTER_AMBIGUITY;
             self.stats.ambiguous += 1;
+        } else if self.cfg.flag_implausible
+            && rlg_inc
+                .iter()
+                .chain(&vf_inc)
+                .any(|&d| u64::from(d.unsigned_abs()) > max_inc)
+        {
+            flags |= sample_flags::COUNTER_AMBIGUITY;
+            self.stats.ambiguous += 1;
+            self.stats.implausible += 1;
         }
         let mut missing = 0u32;
         if let Some(m) = self.resync_missing.take() {
@@ -495,6 +515,55 @@ fn wrap_diff(now: u32, prev: u32, bits: u8) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sample_pair(a: &mut CounterAssembler, seq: u32, rlg: [u32; 3], vf: [u32; 3]) {
+        let layout = *a.layout();
+        for (kind, c) in [(FrameKind::Rlg, rlg), (FrameKind::Vf, vf)] {
+            let e = layout.encode(kind, seq, c);
+            a.push_can(f64::from(seq) * 1e-3, e.id, e.data());
+        }
+    }
+
+    #[test]
+    fn a_counter_jump_beyond_the_physical_maximum_is_flagged_once() {
+        let mut cfg = AssemblerConfig::new(100);
+        cfg.flag_implausible = true;
+        let mut sut = CounterAssembler::new(FrameLayout::default_layout(), cfg);
+        // 90 counts per period: plausible; then the x RLG counter jumps by
+        // 5000 and stays offset; then a 3-period gap carrying 250 counts
+        let mut c = 1000u32;
+        for seq in 0..6u32 {
+            let jump = if seq >= 3 { 5000 } else { 0 };
+            sample_pair(&mut sut, seq, [c + jump, c, c], [c, c, c]);
+            c += 90;
+        }
+        sample_pair(&mut sut, 8, [c + 5000 + 160, c + 160, c], [c, c, c]);
+        sut.finish();
+        let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
+        let flags: Vec<(u64, u16)> = out.iter().map(|s| (s.seq, s.flags)).collect();
+        assert_eq!(
+            flags,
+            [
+                (1, 0),
+                (2, 0),
+                (3, sample_flags::COUNTER_AMBIGUITY),
+                (4, 0),
+                (5, 0),
+                (8, sample_flags::SPAN)
+            ]
+        );
+        assert_eq!(out[2].rlg[0], 5090, "the increment is passed on");
+        assert_eq!(out[5].rlg[0], 250);
+        let st = sut.stats();
+        assert_eq!((st.implausible, st.ambiguous, st.spans), (1, 1, 1));
+        // off by default
+        let mut sut =
+            CounterAssembler::new(FrameLayout::default_layout(), AssemblerConfig::new(100));
+        sample_pair(&mut sut, 0, [0; 3], [0; 3]);
+        sample_pair(&mut sut, 1, [5000, 0, 0], [0; 3]);
+        assert_eq!(sut.pop().map(|s| s.flags), Some(0));
+        assert_eq!(sut.stats().implausible, 0);
+    }
 
     #[test]
     fn wrap_diff_edges() {

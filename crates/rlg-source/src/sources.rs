@@ -8,34 +8,44 @@ use rlg_wire::{sample_flags, CandumpReader, FrameLayout, RawCsvReader, RawSample
 
 use crate::{AssemblerConfig, CounterAssembler, SampleSource, SourceError, SourceStats};
 
-/// Raw sample CSV (ICD §3). The first error ends the stream.
+/// Raw sample CSV (ICD §3).
+///
+/// A malformed row is an error naming the line (ending the stream) unless
+/// `lenient`, in which case it is counted in `malformed_lines` and skipped:
+/// the next good row then follows a `seq` jump and carries
+/// [`sample_flags::GAP`] (the skipped row's pulses are not in the
+/// recording, ICD §3). Header and read errors always end the stream.
 pub struct CsvSource<R: Read> {
     rdr: RawCsvReader<R>,
     name: String,
+    lenient: bool,
+    failed: bool,
     stats: SourceStats,
 }
 
 impl CsvSource<File> {
     /// Opens a CSV file and reads its header.
-    pub fn open(path: impl AsRef<Path>) -> Result<Self, SourceError> {
+    pub fn open(path: impl AsRef<Path>, lenient: bool) -> Result<Self, SourceError> {
         let path = path.as_ref();
         let name = path.display().to_string();
         let f = File::open(path).map_err(|source| SourceError::Open {
             name: name.clone(),
             source,
         })?;
-        Self::new(f, name)
+        Self::new(f, name, lenient)
     }
 }
 
 impl<R: Read> CsvSource<R> {
     /// Wraps a reader; `name` labels errors (usually the file path).
-    pub fn new(rdr: R, name: impl Into<String>) -> Result<Self, SourceError> {
+    pub fn new(rdr: R, name: impl Into<String>, lenient: bool) -> Result<Self, SourceError> {
         let name = name.into();
         match RawCsvReader::new(rdr) {
             Ok(rdr) => Ok(Self {
                 rdr,
                 name,
+                lenient,
+                failed: false,
                 stats: SourceStats::default(),
             }),
             Err(source) => Err(SourceError::Csv { name, source }),
@@ -45,20 +55,33 @@ impl<R: Read> CsvSource<R> {
 
 impl<R: Read> SampleSource for CsvSource<R> {
     fn next_sample(&mut self) -> Option<Result<RawSample, SourceError>> {
-        match self.rdr.read_sample() {
-            Ok(Some(s)) => {
-                self.stats.samples += 1;
-                if s.flags & sample_flags::GAP != 0 {
-                    self.stats.gaps += 1;
-                    self.stats.missing += u64::from(s.missing);
+        if self.failed {
+            return None;
+        }
+        loop {
+            return match self.rdr.read_sample() {
+                Ok(Some(s)) => {
+                    self.stats.samples += 1;
+                    if s.flags & sample_flags::GAP != 0 {
+                        self.stats.gaps += 1;
+                        self.stats.missing += u64::from(s.missing);
+                    }
+                    Some(Ok(s))
                 }
-                Some(Ok(s))
-            }
-            Ok(None) => None,
-            Err(source) => Some(Err(SourceError::Csv {
-                name: self.name.clone(),
-                source,
-            })),
+                Ok(None) => None,
+                Err(e) if self.lenient && e.is_line_error() => {
+                    self.stats.malformed_lines += 1;
+                    continue;
+                }
+                Err(source) => {
+                    // the stream ends with the error
+                    self.failed = true;
+                    Some(Err(SourceError::Csv {
+                        name: self.name.clone(),
+                        source,
+                    }))
+                }
+            };
         }
     }
 

@@ -256,7 +256,7 @@ fn ambiguity_and_resync() {
 #[test]
 fn csv_source_counts_gaps_and_names_file() {
     let text = "seq,t_s,rlg_x,rlg_y,rlg_z,vf_x,vf_y,vf_z\n0,0,1,2,3,4,5,6\n3,0.1,1,2,3,4,5,6\n4,x,1,2,3,4,5,6\n";
-    let mut src = CsvSource::new(text.as_bytes(), "r.csv").unwrap();
+    let mut src = CsvSource::new(text.as_bytes(), "r.csv", false).unwrap();
     assert_eq!(src.next_sample().unwrap().unwrap().missing, 0);
     assert_eq!(src.next_sample().unwrap().unwrap().missing, 2);
     let e = src.next_sample().unwrap().unwrap_err();
@@ -269,7 +269,30 @@ fn csv_source_counts_gaps_and_names_file() {
         (src.stats().samples, src.stats().gaps, src.stats().missing),
         (2, 1, 2)
     );
-    assert!(CsvSource::new("a,b\n".as_bytes(), "h.csv").is_err());
+    assert!(CsvSource::new("a,b\n".as_bytes(), "h.csv", false).is_err());
+}
+
+#[test]
+fn lenient_csv_source_counts_and_skips_malformed_rows() {
+    let text = "seq,t_s,rlg_x,rlg_y,rlg_z,vf_x,vf_y,vf_z\n0,0,1,2,3,4,5,6\n1,x,1,2,3,4,5,6\n\
+                garbage\n3,0.1,1,2,3,4,5,6\n4,0.2,1,2,3,4,5,6\n";
+    let mut src = CsvSource::new(text.as_bytes(), "r.csv", true).unwrap();
+    let v: Vec<_> = std::iter::from_fn(|| src.next_sample())
+        .collect::<Result<_, _>>()
+        .unwrap();
+    let seqs: Vec<(u64, u32)> = v.iter().map(|s| (s.seq, s.missing)).collect();
+    assert_eq!(seqs, [(0, 0), (3, 2), (4, 0)]);
+    assert_eq!(v[1].flags, rlg_wire::sample_flags::GAP);
+    let st = src.stats();
+    assert_eq!(
+        (st.samples, st.malformed_lines, st.gaps, st.missing),
+        (3, 2, 1, 2)
+    );
+    // strict: the same text ends at the first bad row
+    let mut src = CsvSource::new(text.as_bytes(), "r.csv", false).unwrap();
+    assert!(src.next_sample().unwrap().is_ok());
+    assert!(src.next_sample().unwrap().is_err());
+    assert!(src.next_sample().is_none());
 }
 
 fn arb_frame() -> impl Strategy<Value = (bool, u32, [u32; 3], u8)> {

@@ -97,6 +97,19 @@ impl CsvError {
             | Self::Syntax { line, .. } => *line,
         }
     }
+
+    /// Whether the error concerns one row only (a reader can go on with
+    /// the next line); header and read errors are not.
+    pub fn is_line_error(&self) -> bool {
+        matches!(
+            self,
+            Self::ColumnCount { .. }
+                | Self::Field { .. }
+                | Self::SeqNotIncreasing { .. }
+                | Self::SeqJump { .. }
+                | Self::Syntax { .. }
+        )
+    }
 }
 
 /// Error writing a raw or stripped CSV file.

@@ -25,7 +25,10 @@ pub const RAW_COLUMNS: [&str; 8] = [
 ///   [`sample_flags::GAP`] (the pulses of the missing rows are not there).
 /// * `seq` not increasing, a wrong number of fields, a bad integer, an
 ///   integer outside `i32`, a NaN/infinite `t_s` are [`CsvError`]s naming the
-///   line and column. After the first error the reader returns `None`.
+///   line and column. After such a line error the next call goes on with
+///   the next line (the bad row is not taken: `seq` counts on from the last
+///   good row, so the next row after it shows the gap); after a read error
+///   the reader returns `None`. Strict callers stop at the first error.
 pub struct RawCsvReader<R: Read> {
     rdr: csv::Reader<LineFilter<R>>,
     rec: ByteRecord,
@@ -78,8 +81,10 @@ impl<R: Read> RawCsvReader<R> {
             return Ok(None);
         }
         let r = self.read_inner();
-        if !matches!(r, Ok(Some(_))) {
-            self.done = true;
+        match &r {
+            Ok(Some(_)) => {}
+            Err(e) if e.is_line_error() => {}
+            _ => self.done = true,
         }
         r
     }
@@ -329,11 +334,22 @@ mod tests {
     }
 
     #[test]
-    fn stops_after_first_error() {
-        let text = format!("{H}0,0,1,2,3,4,5,6\n1,0,x,2,3,4,5,6\n2,0,1,2,3,4,5,6\n");
+    fn goes_on_after_a_line_error_and_the_next_row_shows_the_gap() {
+        let text = format!(
+            "{H}0,0,1,2,3,4,5,6\n1,0,x,2,3,4,5,6\n2,0,1,2\n\u{1}\u{ff}garbage\n3,0,1,2,3,4,5,6\n"
+        );
         let v: Vec<_> = RawCsvReader::new(text.as_bytes()).unwrap().collect();
-        assert_eq!(v.len(), 2);
-        assert!(v[1].is_err());
+        assert_eq!(v.len(), 5, "{v:?}");
+        for (k, line) in [(1, 3), (2, 4), (3, 5)] {
+            let e = v[k].as_ref().unwrap_err();
+            assert!(e.is_line_error(), "{e}");
+            assert_eq!(e.line(), line, "{e}");
+        }
+        let last = v[4].as_ref().unwrap();
+        assert_eq!(
+            (last.seq, last.missing, last.flags),
+            (3, 2, sample_flags::GAP)
+        );
     }
 
     #[test]

@@ -36,7 +36,8 @@ pub struct SourceStats {
     pub duplicates: u64,
     /// Frames that arrived after a frame of a newer sample (still paired).
     pub reordered: u64,
-    /// Samples flagged [`crate::sample_flags::COUNTER_AMBIGUITY`].
+    /// Samples flagged [`crate::sample_flags::COUNTER_AMBIGUITY`] (a gap
+    /// too long to unwrap the counters, or an implausible increment).
     pub ambiguous: u64,
     /// Resynchronisations (sender restarted, `seq` went back).
     pub resyncs: u64,
@@ -44,4 +45,74 @@ pub struct SourceStats {
     pub malformed_lines: u64,
     /// Frames dropped because the consumer fell behind (live sources).
     pub dropped_frames: u64,
+    /// Samples with a counter increment beyond what the physical maximum
+    /// rate allows over their span (a counter jump: also counted in
+    /// `ambiguous`).
+    pub implausible: u64,
+}
+
+impl SourceStats {
+    /// Every counter with its field name, in declaration order (for
+    /// summaries and reports).
+    pub fn counters(&self) -> [(&'static str, u64); 17] {
+        [
+            ("samples", self.samples),
+            ("gaps", self.gaps),
+            ("missing", self.missing),
+            ("spans", self.spans),
+            ("frames", self.frames),
+            ("lost_frames", self.lost_frames),
+            ("late_frames", self.late_frames),
+            ("unknown_ids", self.unknown_ids),
+            ("bad_dlc", self.bad_dlc),
+            ("other_frames", self.other_frames),
+            ("duplicates", self.duplicates),
+            ("reordered", self.reordered),
+            ("ambiguous", self.ambiguous),
+            ("resyncs", self.resyncs),
+            ("malformed_lines", self.malformed_lines),
+            ("dropped_frames", self.dropped_frames),
+            ("implausible", self.implausible),
+        ]
+    }
+}
+
+/// `name value` for every non-zero counter, comma-separated (`samples 0`
+/// when all are zero).
+impl std::fmt::Display for SourceStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let mut first = true;
+        for (name, v) in self.counters() {
+            if v != 0 {
+                if !first {
+                    f.write_str(", ")?;
+                }
+                write!(f, "{name} {v}")?;
+                first = false;
+            }
+        }
+        if first {
+            f.write_str("samples 0")?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn display_lists_the_nonzero_counters_by_name() {
+        assert_eq!(SourceStats::default().to_string(), "samples 0");
+        let s = SourceStats {
+            samples: 7,
+            bad_dlc: 1,
+            implausible: 2,
+            ..Default::default()
+        };
+        assert_eq!(s.to_string(), "samples 7, bad_dlc 1, implausible 2");
+        // every field is listed: the array covers the struct's size
+        assert_eq!(s.counters().len() * 8, std::mem::size_of::<SourceStats>());
+    }
 }
