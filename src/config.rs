@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
+use rlg_wire::FrameLayout;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -70,9 +71,9 @@ struct RawSampling {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawAxes {
-    x: Spanned<RawAxis>,
-    y: Spanned<RawAxis>,
-    z: Spanned<RawAxis>,
+    x: Option<Spanned<RawAxis>>,
+    y: Option<Spanned<RawAxis>>,
+    z: Option<Spanned<RawAxis>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -111,6 +112,8 @@ struct RawCan {
 pub struct CanConfig {
     /// DBC file describing the frame layout; `None`: the embedded `config/rlg.dbc`.
     pub dbc: Option<PathBuf>,
+    /// The frame layout read from it (checked when the config is loaded).
+    pub layout: FrameLayout,
     /// Largest physical rate of the block (case + dither), deg/s: sets when a
     /// gap's increment is flagged as a counter ambiguity.
     pub max_rate_dps: f64,
@@ -298,9 +301,25 @@ impl Config {
             ));
         }
         let ax = raw.axis.get_ref();
-        let raw_axes = [ax.x.get_ref(), ax.y.get_ref(), ax.z.get_ref()];
+        // a missing axis is named here: serde would report it at the first
+        // `[axis.*]` header as if a key of that axis were missing
+        let mut raw_axes = Vec::with_capacity(3);
+        for (name, a) in AXES.iter().zip([&ax.x, &ax.y, &ax.z]) {
+            match a {
+                Some(a) => raw_axes.push(a.get_ref()),
+                None => {
+                    return Err(err(
+                        raw.axis.span(),
+                        &format!("axis.{name}"),
+                        format!(
+                            "missing table [axis.{name}] (every config has [axis.x], [axis.y] and [axis.z])"
+                        ),
+                    ))
+                }
+            }
+        }
         let mut axes = Vec::with_capacity(3);
-        for (name, a) in AXES.iter().zip(raw_axes) {
+        for (name, a) in AXES.iter().zip(raw_axes.iter().copied()) {
             axes.push(AxisConfig {
                 dither_hz: finite_pos(&a.dither_hz, &format!("axis.{name}.dither_hz"))?,
                 rlg_pulse_arcsec: finite_pos(
@@ -418,7 +437,7 @@ impl Config {
         };
         let dbc = c.and_then(|c| c.dbc.as_ref()).map(|d| {
             let p = PathBuf::from(d.get_ref());
-            if p.is_relative() {
+            let p = if p.is_relative() {
                 // relative to the config file's folder
                 Path::new(file)
                     .parent()
@@ -426,8 +445,20 @@ impl Config {
                     .unwrap_or(p)
             } else {
                 p
-            }
+            };
+            (p, d.span())
         });
+        // the DBC is read now: a missing or bad one refuses the config
+        let layout = match &dbc {
+            None => FrameLayout::default_layout(),
+            Some((p, span)) => std::fs::read_to_string(p)
+                .map_err(|e| format!("cannot read `{}`: {e}", p.display()))
+                .and_then(|text| {
+                    FrameLayout::from_dbc_str(&text).map_err(|e| format!("`{}`: {e}", p.display()))
+                })
+                .map_err(|m| err(span.clone(), "can.dbc", m))?,
+        };
+        let dbc = dbc.map(|(p, _)| p);
         let mut realtime: [Realtime; 3] = Default::default();
         if let Some(rt) = raw.realtime.as_ref().map(|r| r.get_ref()) {
             for (i, (name, r)) in [
@@ -497,7 +528,11 @@ impl Config {
             rate_hz,
             axes,
             estimators,
-            can: CanConfig { dbc, max_rate_dps },
+            can: CanConfig {
+                dbc,
+                layout,
+                max_rate_dps,
+            },
             realtime,
             fusion_late_ms,
         })

@@ -55,7 +55,9 @@ enum Cmd {
         /// 1 converged, 2 degraded).
         #[arg(long)]
         diagnostics: bool,
-        /// Count and skip malformed candump lines instead of stopping.
+        /// Count and skip malformed candump lines and CSV rows instead of
+        /// stopping (the summary line counts them as malformed_lines; a
+        /// skipped CSV row is a gap).
         #[arg(long)]
         lenient: bool,
         /// No progress display.
@@ -248,6 +250,10 @@ struct SourceArgs {
     /// Replay as fast as the pipeline takes it (never dropping) instead of at the recorded pace.
     #[arg(long)]
     fast: bool,
+    /// Count (in `rlg/health`'s source counters) and skip malformed lines of
+    /// the recording instead of stopping at the first one.
+    #[arg(long, requires = "input")]
+    lenient: bool,
     /// Seed of the simulated gyro.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -274,6 +280,7 @@ impl SourceArgs {
                 input: p.clone(),
                 format: self.format,
                 fast: self.fast,
+                lenient: self.lenient,
             },
             None => rlgd::stages::driver::Source::Sim {
                 seed: self.seed,
@@ -302,6 +309,9 @@ impl SourceArgs {
         }
         if self.fast {
             a.push("--fast".into());
+        }
+        if self.lenient {
+            a.push("--lenient".into());
         }
         if let Some(d) = self.duration {
             a.push("--duration".into());
@@ -337,23 +347,19 @@ fn run(cli: Cli) -> Result<()> {
             tracing::info!(
                 rows = s.rows,
                 seconds = s.seconds,
-                gaps = s.stats.gaps,
-                spans = s.stats.spans,
-                lost_frames = s.stats.lost_frames,
+                source = %s.stats,
                 "stripped"
             );
             if !quiet {
                 eprintln!(
-                    "{} rows in {:.2} s ({:.2} M samples/s); valid x/y/z {}/{}/{}; gaps {}, spans {}, lost frames {}",
+                    "{} rows in {:.2} s ({:.2} M samples/s); valid x/y/z {}/{}/{}; source: {}",
                     s.rows,
                     s.seconds,
                     s.rows as f64 / s.seconds.max(1e-9) / 1e6,
                     s.valid[0],
                     s.valid[1],
                     s.valid[2],
-                    s.stats.gaps,
-                    s.stats.spans,
-                    s.stats.lost_frames
+                    s.stats
                 );
             }
         }
@@ -454,7 +460,18 @@ fn run(cli: Cli) -> Result<()> {
             quiet,
         } => {
             let cfg = common.load()?;
-            source.source()?; // validate before starting anything
+            // validate before starting anything: a bad config (DBC
+            // included) or recording refuses to start instead of running
+            // degraded
+            if let rlgd::stages::driver::Source::Replay {
+                input,
+                format,
+                lenient,
+                ..
+            } = source.source()?
+            {
+                rlgd::strip::open_input(&cfg, &input, format, lenient)?;
+            }
             let o = rlgd::stages::supervisor::RunOptions {
                 config: common.config.clone(),
                 rate_hz: common.rate_hz,
@@ -517,7 +534,13 @@ fn main() -> ExitCode {
             // one line: the innermost causes carry file and line
             let chain: Vec<String> = e.chain().skip(1).map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": "));
-            ExitCode::FAILURE
+            if e.chain()
+                .any(|c| c.is::<rlgd::stages::driver::InputError>())
+            {
+                ExitCode::from(rlgd::stages::driver::EXIT_INPUT)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -10,7 +10,7 @@ use anyhow::{bail, Context, Result};
 use rlg_estimator::baselines::{AxisStripper, Differentiation, PaperLse, StdRatio, Trapping};
 use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput};
 use rlg_source::{AssemblerConfig, CandumpSource, CsvSource, SampleSource, SourceStats};
-use rlg_wire::{sample_flags, FrameLayout, RawSample, StrippedCsvWriter, StrippedRow};
+use rlg_wire::{sample_flags, RawSample, StrippedCsvWriter, StrippedRow};
 
 use crate::config::Config;
 
@@ -159,22 +159,21 @@ pub struct StripOptions {
     pub method: Method,
     /// Add the estimator's per-axis K, bias, frequency, phase and state columns.
     pub diagnostics: bool,
-    /// Accept (count and skip) malformed candump lines instead of failing.
+    /// Accept (count and skip) malformed candump lines and CSV rows instead
+    /// of failing.
     pub lenient: bool,
     /// Show progress on stderr (only if it is a terminal).
     pub progress: bool,
 }
 
-/// The CAN frame layout: the config's DBC or the embedded `config/rlg.dbc`.
-pub fn frame_layout(cfg: &Config) -> Result<FrameLayout> {
-    Ok(match &cfg.can.dbc {
-        None => FrameLayout::default_layout(),
-        Some(p) => {
-            let text = std::fs::read_to_string(p)
-                .with_context(|| format!("{}: cannot read DBC", p.display()))?;
-            FrameLayout::from_dbc_str(&text).with_context(|| format!("{}", p.display()))?
-        }
-    })
+/// The frame assembler's settings for `cfg`: the physical maximum rate
+/// (`[can] max_rate_dps`) bounds every counter increment, so a gap too long
+/// to unwrap and a counter jump beyond that rate are both flagged as a
+/// counter ambiguity.
+pub fn assembler_config(cfg: &Config) -> AssemblerConfig {
+    let mut ac = AssemblerConfig::new(cfg.max_counts_per_period());
+    ac.flag_implausible = true;
+    ac
 }
 
 /// Opens the recording of `o` (format from the extension or `o.format`).
@@ -183,7 +182,7 @@ pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSourc
 }
 
 /// Opens the recording `input` (format from the extension or `format`;
-/// `lenient`: skip malformed candump lines).
+/// `lenient`: count and skip malformed candump lines and CSV rows).
 pub fn open_input(
     cfg: &Config,
     input: &Path,
@@ -198,12 +197,13 @@ pub fn open_input(
         ),
     };
     Ok(match format {
-        InputFormat::Csv => Box::new(CsvSource::open(input)?),
-        InputFormat::Candump => {
-            let layout = frame_layout(cfg)?;
-            let ac = AssemblerConfig::new(cfg.max_counts_per_period());
-            Box::new(CandumpSource::open(input, layout, ac, lenient)?)
-        }
+        InputFormat::Csv => Box::new(CsvSource::open(input, lenient)?),
+        InputFormat::Candump => Box::new(CandumpSource::open(
+            input,
+            cfg.can.layout,
+            assembler_config(cfg),
+            lenient,
+        )?),
     })
 }
 

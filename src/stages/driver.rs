@@ -52,8 +52,22 @@ pub enum Source {
         format: Option<InputFormat>,
         /// As fast as the pipeline takes it instead of at the recorded pace.
         fast: bool,
+        /// Count and skip malformed lines (candump) and rows (CSV) instead
+        /// of stopping.
+        lenient: bool,
     },
 }
+
+/// Exit status of `rlgd driver` when its recording cannot be read on (a
+/// malformed line without `--lenient`, a missing file): replaying it again
+/// would fail the same way, so the supervisor stops the pipeline instead of
+/// restarting the driver.
+pub const EXIT_INPUT: u8 = 3;
+
+/// The recording could not be read on (see [`EXIT_INPUT`]).
+#[derive(Debug, thiserror::Error)]
+#[error("{0:#}")]
+pub struct InputError(pub anyhow::Error);
 
 fn sim_samples(cfg: &Config, seed: u64, duration_s: Option<f64>) -> Result<Simulator> {
     let mut s = Scenario::Demo.config(seed);
@@ -139,9 +153,8 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
             stats.finish(&sim_stats)?;
         }
         Source::Can { iface } => {
-            let layout = crate::strip::frame_layout(cfg)?;
-            let ac = rlg_source::AssemblerConfig::new(cfg.max_counts_per_period());
-            let mut src = rlg_source::SocketCanSource::open(iface, layout, ac)?;
+            let ac = crate::strip::assembler_config(cfg);
+            let mut src = rlg_source::SocketCanSource::open(iface, cfg.can.layout, ac)?;
             tracing::info!(stage = "driver", source = %iface, kernel_timestamps = src.kernel_timestamps(), "running");
             while let Some(s) = rlg_source::SampleSource::next_sample(&mut src) {
                 if stop.load(Ordering::Relaxed) {
@@ -160,17 +173,10 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
             input,
             format,
             fast,
+            lenient,
         } => {
-            let o = crate::strip::StripOptions {
-                input: input.clone(),
-                output: PathBuf::new(),
-                format: *format,
-                method: crate::strip::Method::Estimator,
-                diagnostics: false,
-                lenient: false,
-                progress: false,
-            };
-            let mut src = crate::strip::open_source(cfg, &o)?;
+            let mut src =
+                crate::strip::open_input(cfg, input, *format, *lenient).map_err(InputError)?;
             let rate = if *fast {
                 Some(Inbox::<StrippedRate>::open(
                     &node,
@@ -189,7 +195,15 @@ pub fn run(cfg: &Config, source: &Source) -> Result<()> {
                 if stop.load(Ordering::Relaxed) {
                     break;
                 }
-                let s: RawSample = s?;
+                let s: RawSample = match s {
+                    Ok(s) => s,
+                    Err(e) => {
+                        // what was read is out; the counters say how far
+                        out.notify()?;
+                        stats.finish(src.stats())?;
+                        return Err(InputError(e.into()).into());
+                    }
+                };
                 let t_ns = match (&rate, first) {
                     (Some(r), _) => {
                         // credit-based flow control: never more than MAX_IN_FLIGHT ahead

@@ -251,6 +251,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut lat_us: Vec<f64> = Vec::with_capacity(8192);
     let mut next_status = Instant::now() + Duration::from_secs(1);
     let mut driver_done: Option<Instant> = None;
+    let mut input_failed = false;
     let mut last_msg = Instant::now();
     let t0 = Instant::now();
     while !stop.load(Ordering::Relaxed) {
@@ -280,6 +281,15 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     s.finished = true;
                     driver_done.get_or_insert_with(Instant::now);
                     tracing::info!("driver: source ended");
+                } else if s.name == "driver"
+                    && st.code() == Some(i32::from(super::driver::EXIT_INPUT))
+                {
+                    // the recording cannot be read on: a restart would
+                    // replay it from the start and fail the same way
+                    s.finished = true;
+                    input_failed = true;
+                    driver_done.get_or_insert_with(Instant::now);
+                    tracing::error!("driver: the recording cannot be read on; stopping");
                 } else {
                     tracing::error!(stage = s.name, status = %st, "exited; restarting in {:?}", s.backoff);
                     s.next_start = Some(Instant::now() + s.backoff);
@@ -369,5 +379,8 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     }
     let _ = node.try_cleanup_dead_nodes();
     tracing::info!(samples = count, "pipeline stopped");
+    if input_failed {
+        bail!("the driver stopped on its recording's error above, after {count} samples");
+    }
     Ok(())
 }
