@@ -3,12 +3,19 @@
 //! * `sim_then_strip_*`: a simulated recording stripped from CSV and from
 //!   candump, the integrated angle checked against the simulator's truth;
 //! * `bad_*`: malformed input and configs give one line naming file, line
-//!   and key, and a non-zero exit.
+//!   and key, and a non-zero exit;
+//! * `run_refuses_*`: `rlgd run` (and `check-config`) refuse every invalid
+//!   config the same way, and no stage ever starts (watched on iceoryx2).
 
 #![allow(clippy::needless_range_loop)]
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use rlg_ipc::{Inbox, Qos, StrippedRate, RATE_SERVICE};
 
 fn rlgd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rlgd"))
@@ -271,7 +278,7 @@ fn bad_config_wrong_type_and_missing_axis() {
     assert_fails_naming(&o, &["c.toml:5", "axis.x.dither_hz"]);
     let cut = CONFIG.split("[axis.z]").next().unwrap();
     let (_d, o) = strip_with(cut, RAW);
-    assert_fails_naming(&o, &["c.toml", "z"]);
+    assert_fails_naming(&o, &["c.toml:4", "axis.z"]);
 }
 
 #[test]
@@ -323,4 +330,167 @@ fn help_teaches() {
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(out.contains("--method") && out.contains("Example"), "{out}");
+}
+
+/// Runs `rlgd args` on iceoryx2 prefix `p`, lists every `rlgd-` node alive
+/// at any poll while it runs (polled every few ms until it exits) and counts
+/// what arrives on `rate` meanwhile (samples of a stopped publisher are gone).
+fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, Vec<String>, usize) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args(args)
+        .env("RLGD_IOX2_PREFIX", p)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rlgd runs");
+    let mut pipe = child.stderr.take().expect("stderr");
+    let reader = std::thread::spawn(move || {
+        let mut err = Vec::new();
+        let _ = std::io::Read::read_to_end(&mut pipe, &mut err);
+        err
+    });
+    let cfg = rlg_ipc::iox2_config().expect("iceoryx2 config");
+    let mut seen: Vec<String> = Vec::new();
+    let mut published = 0;
+    let t = std::time::Instant::now();
+    let status = loop {
+        while rate.receive().expect("receive").is_some() {
+            published += 1;
+        }
+        let _ = Node::<ipc::Service>::list(&cfg, |s| {
+            if let NodeState::Alive(v) = s {
+                if let Some(name) = v.details().as_ref().map(|d| d.name().as_str().to_owned()) {
+                    if name.starts_with("rlgd-") && !seen.contains(&name) {
+                        seen.push(name);
+                    }
+                }
+            }
+            CallbackProgression::Continue
+        });
+        if let Some(st) = child.try_wait().expect("wait") {
+            break st;
+        }
+        if t.elapsed() > Duration::from_secs(60) {
+            let _ = child.kill();
+            panic!("rlgd {args:?} did not exit within 60 s");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    };
+    let stderr = reader.join().expect("stderr reader");
+    (
+        Output {
+            status,
+            stdout: Vec::new(),
+            stderr,
+        },
+        seen,
+        published,
+    )
+}
+
+#[test]
+fn run_refuses_every_invalid_config_without_starting_a_stage() {
+    let p = format!("rlgdc{}_", std::process::id());
+    // this test alone in this binary uses iceoryx2
+    std::env::set_var("RLGD_IOX2_PREFIX", &p);
+    let node = rlg_ipc::node("test-cli-watch").expect("node");
+    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let cut = CONFIG.split("[axis.z]").next().unwrap();
+    let cases: [(&str, String, &[&str]); 8] = [
+        (
+            "unknown key",
+            CONFIG.replace("rate_hz = 2000.0", "rate_hz = 2000.0\nrate_hx = 1"),
+            &["c.toml:3", "rate_hx"],
+        ),
+        (
+            "wrong type",
+            CONFIG.replace("dither_hz = 412.0", "dither_hz = \"412\""),
+            &["c.toml:5", "axis.x.dither_hz"],
+        ),
+        (
+            "out of range",
+            CONFIG.replace("rate_hz = 2000.0", "rate_hz = 50.0"),
+            &["c.toml:2", "sampling.rate_hz", "100..=100000"],
+        ),
+        (
+            "out of range (optional section)",
+            format!("{CONFIG}\n[fusion]\nlate_ms = 5\n"),
+            &["c.toml:20", "fusion.late_ms"],
+        ),
+        (
+            "missing axis",
+            cut.to_string(),
+            &["c.toml:4", "axis.z", "missing"],
+        ),
+        (
+            "NaN",
+            CONFIG.replace("vf_pulse_arcsec = 1.0", "vf_pulse_arcsec = nan"),
+            &["c.toml:17", "axis.z.vf_pulse_arcsec"],
+        ),
+        (
+            "NaN (optional section)",
+            format!("{CONFIG}\n[can]\nmax_rate_dps = nan\n"),
+            &["c.toml:20", "can.max_rate_dps"],
+        ),
+        (
+            "missing DBC",
+            format!("{CONFIG}\n[can]\ndbc = \"missing.dbc\"\n"),
+            &["c.toml:20", "can.dbc", "missing.dbc"],
+        ),
+    ];
+    for (what, text, parts) in cases {
+        let d = tmp();
+        let cfg = write(d.path(), "c.toml", &text);
+        let cfg = cfg.to_str().unwrap();
+        let o = rlgd(&["check-config", cfg]);
+        assert_fails_naming(&o, parts);
+        let (o, seen, published) = run_watched(
+            &p,
+            &["run", "--config", cfg, "--duration", "3", "--quiet"],
+            &rate,
+        );
+        assert_fails_naming(&o, parts);
+        assert!(seen.is_empty(), "{what}: stages started: {seen:?}");
+        assert_eq!(published, 0, "{what}: nothing published");
+    }
+    // a recording that cannot be opened: refused before any stage as well
+    let d = tmp();
+    let cfg = write(d.path(), "c.toml", CONFIG);
+    let missing = d.path().join("missing.csv");
+    let (o, seen, published) = run_watched(
+        &p,
+        &[
+            "run",
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--input",
+            missing.to_str().unwrap(),
+        ],
+        &rate,
+    );
+    assert_fails_naming(&o, &["missing.csv", "cannot open"]);
+    assert!(seen.is_empty(), "missing input: stages started: {seen:?}");
+    assert_eq!(published, 0, "missing input: nothing published");
+    // the watch does see a pipeline that starts (so the checks above can fail)
+    let (o, seen, published) = run_watched(
+        &p,
+        &[
+            "run",
+            "--quiet",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--duration",
+            "1",
+        ],
+        &rate,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    for stage in ["rlgd-supervisor", "rlgd-fusion", "rlgd-driver"] {
+        assert!(
+            seen.iter().any(|s| s == stage),
+            "{stage} not seen: {seen:?}"
+        );
+    }
+    assert!(published > 0, "the good run published");
 }

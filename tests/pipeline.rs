@@ -12,44 +12,17 @@
 
 #![allow(clippy::needless_range_loop)]
 
-use std::process::{Child, Command, Stdio};
+mod support;
+
+use std::process::{Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
+use support::{collect, prefix, watchdog, Guard};
 
 static SERIAL: Mutex<()> = Mutex::new(());
-
-struct Guard(Child);
-
-impl Drop for Guard {
-    fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
-        let t = Instant::now();
-        while t.elapsed() < Duration::from_secs(5) {
-            if let Ok(Some(_)) = self.0.try_wait() {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn watchdog(limit: Duration) {
-    std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
-    });
-}
-
-fn prefix(tag: &str) -> String {
-    format!("rlgdt{}{tag}_", std::process::id())
-}
 
 /// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.
 fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
@@ -70,31 +43,6 @@ fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
         .spawn()
         .expect("rlgd run");
     (Guard(child), d)
-}
-
-/// Collects `rlg/rate` until `n` messages arrived or the child exited.
-fn collect(
-    inbox: &Inbox<StrippedRate>,
-    child: &mut Child,
-    n: usize,
-    limit: Duration,
-) -> Vec<StrippedRate> {
-    let mut out = Vec::with_capacity(n);
-    let t = Instant::now();
-    while out.len() < n && t.elapsed() < limit {
-        inbox.wait(Duration::from_millis(20));
-        while let Some(m) = inbox.receive().expect("receive") {
-            out.push(m);
-        }
-        if let Ok(Some(_)) = child.try_wait() {
-            // drain what fusion published before stopping
-            while let Some(m) = inbox.receive().expect("receive") {
-                out.push(m);
-            }
-            break;
-        }
-    }
-    out
 }
 
 #[test]
