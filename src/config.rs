@@ -211,6 +211,8 @@ fn key_at(text: &str, offset: usize) -> String {
             .to_string();
     }
     match line.split_once('=') {
+        Some((k, _)) if k.trim().is_empty() && table.is_empty() => "-".into(),
+        Some((k, _)) if k.trim().is_empty() => table,
         Some((k, _)) if table.is_empty() => k.trim().to_string(),
         Some((k, _)) => format!("{table}.{}", k.trim()),
         None if table.is_empty() => "-".into(),
@@ -635,5 +637,25 @@ impl Config {
             self.can.max_rate_dps
         );
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line
+    /// that starts with `=` named an empty key.
+    #[test]
+    fn a_syntax_error_on_a_keyless_line_still_names_a_key() {
+        for (text, key) in [
+            ("=]\u{1a}r\0/e_hz .x]\ndi", "-"),
+            ("[sampling]\n= 5\n", "sampling"),
+        ] {
+            let e = Config::parse(text, "f.toml").expect_err("a syntax error");
+            assert_eq!(e.key, key, "{e}");
+            let msg = e.to_string();
+            assert!(msg.starts_with("f.toml:") && !msg.contains('\n'), "{msg}");
+        }
     }
 }

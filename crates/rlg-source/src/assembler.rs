@@ -358,7 +358,12 @@ impl CounterAssembler {
         self.resolve_until(head.saturating_add(1));
         let new_seq = head.saturating_add(1);
         self.stats.resyncs += 1;
-        self.resync_missing = self.baseline.map(|b| new_seq - b.seq.min(new_seq));
+        // periods since the last emitted sample: a resync before any sample
+        // came out of the previous one carries that one's missing periods
+        let carried = self.resync_missing.take().unwrap_or(0);
+        self.resync_missing = self
+            .baseline
+            .map(|b| carried.saturating_add(new_seq - b.seq.min(new_seq)));
         c.slot.seq = new_seq;
         c.slot.done = true;
         if let (Some(rlg), Some(vf)) = (c.slot.rlg, c.slot.vf) {
@@ -563,6 +568,44 @@ mod tests {
         sample_pair(&mut sut, 1, [5000, 0, 0], [0; 3]);
         assert_eq!(sut.pop().map(|s| s.flags), Some(0));
         assert_eq!(sut.stats().implausible, 0);
+    }
+
+    /// Found by `fuzz/run.sh` (target `frames`): a second resync before
+    /// any sample of the first came out dropped the first one's missing
+    /// periods, breaking `seq == prev.seq + missing + span`.
+    #[test]
+    fn two_resyncs_without_a_sample_between_carry_every_missing_period() {
+        let mut sut =
+            CounterAssembler::new(FrameLayout::default_layout(), AssemblerConfig::new(1000));
+        let c = [1000, 2000, 3000];
+        sample_pair(&mut sut, 0, c, c);
+        sample_pair(&mut sut, 1, c, c);
+        let layout = *sut.layout();
+        // a lone frame far ahead, then the sender restarts at seq 7 ...
+        let e = layout.encode(FrameKind::Rlg, 3090, c);
+        sut.push_can(0.1, e.id, e.data());
+        sample_pair(&mut sut, 7, c, c);
+        // ... runs ahead again and restarts again at seq 1, before any sample
+        let e = layout.encode(FrameKind::Rlg, 2170, c);
+        sut.push_can(0.2, e.id, e.data());
+        sample_pair(&mut sut, 1, c, c);
+        sample_pair(&mut sut, 2, c, c);
+        sut.finish();
+        let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
+        assert_eq!(out.len(), 2, "{out:?}");
+        let (a, b) = (out[0], out[1]);
+        assert_eq!(a.seq, 1);
+        assert_eq!(
+            b.seq,
+            a.seq + u64::from(b.missing) + u64::from(b.span),
+            "{b:?}"
+        );
+        assert_eq!(b.flags, sample_flags::RESYNC | sample_flags::GAP);
+        let st = sut.stats();
+        assert_eq!(
+            (st.resyncs, st.gaps, st.missing),
+            (2, 1, u64::from(b.missing))
+        );
     }
 
     #[test]
