@@ -205,10 +205,8 @@ fn key_at(text: &str, offset: usize) -> String {
         }
     }
     if line.starts_with('[') {
-        return line
-            .trim_matches(|c| c == '[' || c == ']')
-            .trim()
-            .to_string();
+        let header = line.trim_matches(|c| c == '[' || c == ']').trim();
+        return if header.is_empty() { "-" } else { header }.to_string();
     }
     match line.split_once('=') {
         Some((k, _)) if k.trim().is_empty() && table.is_empty() => "-".into(),
@@ -645,12 +643,17 @@ mod tests {
     use super::*;
 
     /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line
-    /// that starts with `=` named an empty key.
+    /// that starts with `=`, or at an empty table header, named an empty key.
     #[test]
     fn a_syntax_error_on_a_keyless_line_still_names_a_key() {
         for (text, key) in [
             ("=]\u{1a}r\0/e_hz .x]\ndi", "-"),
             ("[sampling]\n= 5\n", "sampling"),
+            // the second run: an empty table header
+            (
+                "[sampling]\nratercsec = 1.2\nvf_pulse_arcsec = 1# r.0\n[",
+                "-",
+            ),
         ] {
             let e = Config::parse(text, "f.toml").expect_err("a syntax error");
             assert_eq!(e.key, key, "{e}");

@@ -281,6 +281,29 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
     }
 }
 
+/// One test's start: the daemon lock, a watchdog, a folder with a fresh
+/// simulated recording (`rec`) and its config.
+struct Start {
+    _serial: std::sync::MutexGuard<'static, ()>,
+    dir: tempfile::TempDir,
+    rec: PathBuf,
+    cfg: PathBuf,
+}
+
+fn start() -> Start {
+    let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    watchdog(Duration::from_secs(150));
+    let dir = tempfile::tempdir().expect("tmp");
+    let rec = simulate(dir.path());
+    let cfg = rec.join("config.toml");
+    Start {
+        _serial: serial,
+        dir,
+        rec,
+        cfg,
+    }
+}
+
 /// `rlgd strip` of `input` (`--lenient` if asked) into `out`.
 fn strip(cfg: &Path, input: &Path, out: &Path, lenient: bool) -> Output {
     let mut c = Command::new(BIN);
@@ -397,14 +420,11 @@ fn assert_daemon_is_strip(msgs: &[StrippedRate], rows: &[(u64, [u64; 3], u16)]) 
 
 #[test]
 fn corrupted_candump_log_is_counted_exactly_by_strip_and_the_daemon() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(150));
-    let d = tempfile::tempdir().expect("tmp");
-    let rec = simulate(d.path());
-    let bad = corrupt_candump(&rec);
-    let cfg = rec.join("config.toml");
+    let st = start();
+    let (d, cfg) = (&st.dir, &st.cfg);
+    let bad = corrupt_candump(&st.rec);
     let out = d.path().join("s.csv");
-    let o = strip(&cfg, &bad.path, &out, true);
+    let o = strip(cfg, &bad.path, &out, true);
     assert!(o.status.success(), "{}", stderr(&o));
     let summary = stderr(&o);
     assert!(
@@ -425,7 +445,7 @@ fn corrupted_candump_log_is_counted_exactly_by_strip_and_the_daemon() {
         assert_eq!(r.2, 0, "seq {}: ambiguous, not valid", r.0);
     }
 
-    let run = run_daemon("c", &cfg, &bad.path, true, rows.len());
+    let run = run_daemon("c", cfg, &bad.path, true, rows.len());
     assert!(run.out.status.success(), "{}", stderr(&run.out));
     let msgs = &run.msgs;
     assert_daemon_is_strip(msgs, &rows);
@@ -461,20 +481,17 @@ fn corrupted_candump_log_is_counted_exactly_by_strip_and_the_daemon() {
 
 #[test]
 fn truncated_candump_line_without_lenient_stops_strip_and_run_naming_file_and_line() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(150));
-    let d = tempfile::tempdir().expect("tmp");
-    let rec = simulate(d.path());
-    let bad = corrupt_candump(&rec);
-    let cfg = rec.join("config.toml");
+    let st = start();
+    let (d, cfg) = (&st.dir, &st.cfg);
+    let bad = corrupt_candump(&st.rec);
     let line = format!("line {}", bad.truncated_line);
-    let o = strip(&cfg, &bad.path, &d.path().join("s.csv"), false);
+    let o = strip(cfg, &bad.path, &d.path().join("s.csv"), false);
     assert!(!o.status.success(), "strip must fail");
     let e = stderr(&o);
     assert_eq!(e.lines().count(), 1, "one line: {e}");
     assert!(e.contains("bad.log") && e.contains(&line), "{e}");
 
-    let run = run_daemon("t", &cfg, &bad.path, false, 2 * B as usize);
+    let run = run_daemon("t", cfg, &bad.path, false, 2 * B as usize);
     assert!(!run.out.status.success(), "run must fail");
     let e = stderr(&run.out);
     assert!(e.contains("bad.log") && e.contains(&line), "{e}");
@@ -491,18 +508,16 @@ fn truncated_candump_line_without_lenient_stops_strip_and_run_naming_file_and_li
     }
     assert!(msgs.last().expect("msgs").seq < u64::from(B + 900));
     let stripped = d.path().join("lenient.csv");
-    assert!(strip(&cfg, &bad.path, &stripped, true).status.success());
+    assert!(strip(cfg, &bad.path, &stripped, true).status.success());
     let rows = read_rows(&stripped);
     assert_daemon_is_strip(msgs, &rows[..msgs.len()]);
 }
 
 #[test]
 fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(150));
-    let d = tempfile::tempdir().expect("tmp");
-    let rec = simulate(d.path());
-    let text = std::fs::read_to_string(rec.join("raw.csv")).expect("raw.csv");
+    let st = start();
+    let (d, cfg) = (&st.dir, &st.cfg);
+    let text = std::fs::read_to_string(st.rec.join("raw.csv")).expect("raw.csv");
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
     let n = lines.len() as u64 - 1;
     let b = B as usize;
@@ -512,11 +527,10 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     lines[b + 2] = "\u{7f}garbage; not a row at all".into();
     lines.drain(b + 502..b + 512);
     lines.insert(b + 300, "12,0.5,1,2,x,4,5,6".into());
-    let bad = rec.join("bad.csv");
+    let bad = st.rec.join("bad.csv");
     std::fs::write(&bad, lines.join("\n") + "\n").expect("bad.csv");
-    let cfg = rec.join("config.toml");
 
-    let o = strip(&cfg, &bad, &d.path().join("strict.csv"), false);
+    let o = strip(cfg, &bad, &d.path().join("strict.csv"), false);
     assert!(!o.status.success(), "strict strip must fail");
     let e = stderr(&o);
     assert_eq!(e.lines().count(), 1, "one line: {e}");
@@ -526,7 +540,7 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     );
 
     let out = d.path().join("s.csv");
-    let o = strip(&cfg, &bad, &out, true);
+    let o = strip(cfg, &bad, &out, true);
     assert!(o.status.success(), "{}", stderr(&o));
     let want = SourceStats {
         samples: n - 1 - 10,
@@ -543,7 +557,7 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     let rows = read_rows(&out);
     assert_eq!(rows.len() as u64, want.samples);
 
-    let run = run_daemon("v", &cfg, &bad, true, rows.len());
+    let run = run_daemon("v", cfg, &bad, true, rows.len());
     assert!(run.out.status.success(), "{}", stderr(&run.out));
     assert_daemon_is_strip(&run.msgs, &rows);
     let gaps: Vec<u64> = run

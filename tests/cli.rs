@@ -456,35 +456,18 @@ fn run_refuses_every_invalid_config_without_starting_a_stage() {
     // a recording that cannot be opened: refused before any stage as well
     let d = tmp();
     let cfg = write(d.path(), "c.toml", CONFIG);
+    let run_good_config = |extra: &[&str]| {
+        let mut args = vec!["run", "--quiet", "--config", cfg.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        run_watched(&p, &args, &rate)
+    };
     let missing = d.path().join("missing.csv");
-    let (o, seen, published) = run_watched(
-        &p,
-        &[
-            "run",
-            "--quiet",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--input",
-            missing.to_str().unwrap(),
-        ],
-        &rate,
-    );
+    let (o, seen, published) = run_good_config(&["--input", missing.to_str().unwrap()]);
     assert_fails_naming(&o, &["missing.csv", "cannot open"]);
     assert!(seen.is_empty(), "missing input: stages started: {seen:?}");
     assert_eq!(published, 0, "missing input: nothing published");
     // the watch does see a pipeline that starts (so the checks above can fail)
-    let (o, seen, published) = run_watched(
-        &p,
-        &[
-            "run",
-            "--quiet",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--duration",
-            "1",
-        ],
-        &rate,
-    );
+    let (o, seen, published) = run_good_config(&["--duration", "1"]);
     assert!(o.status.success(), "{}", stderr(&o));
     for stage in ["rlgd-supervisor", "rlgd-fusion", "rlgd-driver"] {
         assert!(
