@@ -164,10 +164,10 @@ impl Truth {
             self.next_seq += 1;
         }
         let Some(t) = t else { return };
-        for a in 0..3 {
+        for (a, w) in PULSE_RAD.iter().enumerate() {
             self.sum[a] += m.dtheta_rad[a];
             if t.t_s > WARMUP_S {
-                let e = ((self.sum[a] - t.case_angle_rad[a]) / PULSE_RAD[a]).abs();
+                let e = ((self.sum[a] - t.case_angle_rad[a]) / w).abs();
                 self.worst[a] = self.worst[a].max(e);
             }
         }

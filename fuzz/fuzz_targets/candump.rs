@@ -7,9 +7,9 @@ use libfuzzer_sys::fuzz_target;
 use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, RecordFrame};
 
 fuzz_target!(|data: &[u8]| {
-    let mut rdr = CandumpReader::new(data);
+    let rdr = CandumpReader::new(data);
     let mut last_line = 0;
-    while let Some(r) = rdr.next() {
+    for r in rdr {
         let rec = match r {
             Ok(rec) => rec,
             Err(e) => {

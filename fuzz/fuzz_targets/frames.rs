@@ -47,9 +47,8 @@ fuzz_target!(|data: &[u8]| {
             e.len = usize::from(ctl >> 3) % 9; // wrong lengths
         }
         // decode on its own: Ok(Some) only for a layout id of the right length
-        match layout.decode(e.id, e.data()) {
-            Ok(Some(d)) => assert!(d.seq < 1 << d.seq_bits),
-            Ok(None) | Err(_) => {}
+        if let Ok(Some(d)) = layout.decode(e.id, e.data()) {
+            assert!(d.seq < 1 << d.seq_bits);
         }
         t_s += f64::from(ctl >> 6) * 1e-4;
         sut.push_can(t_s, e.id, e.data());
