@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
+use rlg_wire::FrameLayout;
 use serde::Deserialize;
 use toml::Spanned;
 
@@ -78,9 +79,9 @@ struct RawSampling {
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct RawAxes {
-    x: Spanned<RawAxis>,
-    y: Spanned<RawAxis>,
-    z: Spanned<RawAxis>,
+    x: Option<Spanned<RawAxis>>,
+    y: Option<Spanned<RawAxis>>,
+    z: Option<Spanned<RawAxis>>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -119,6 +120,8 @@ struct RawCan {
 pub struct CanConfig {
     /// DBC file describing the frame layout; `None`: the embedded `config/rlg.dbc`.
     pub dbc: Option<PathBuf>,
+    /// The frame layout read from it (checked when the config is loaded).
+    pub layout: FrameLayout,
     /// Largest physical rate of the block (case + dither), deg/s: sets when a
     /// gap's increment is flagged as a counter ambiguity.
     pub max_rate_dps: f64,
@@ -213,12 +216,12 @@ fn key_at(text: &str, offset: usize) -> String {
         }
     }
     if line.starts_with('[') {
-        return line
-            .trim_matches(|c| c == '[' || c == ']')
-            .trim()
-            .to_string();
+        let header = line.trim_matches(|c| c == '[' || c == ']').trim();
+        return if header.is_empty() { "-" } else { header }.to_string();
     }
     match line.split_once('=') {
+        Some((k, _)) if k.trim().is_empty() && table.is_empty() => "-".into(),
+        Some((k, _)) if k.trim().is_empty() => table,
         Some((k, _)) if table.is_empty() => k.trim().to_string(),
         Some((k, _)) => format!("{table}.{}", k.trim()),
         None if table.is_empty() => "-".into(),
@@ -309,9 +312,25 @@ impl Config {
             ));
         }
         let ax = raw.axis.get_ref();
-        let raw_axes = [ax.x.get_ref(), ax.y.get_ref(), ax.z.get_ref()];
+        // a missing axis is named here: serde would report it at the first
+        // `[axis.*]` header as if a key of that axis were missing
+        let mut raw_axes = Vec::with_capacity(3);
+        for (name, a) in AXES.iter().zip([&ax.x, &ax.y, &ax.z]) {
+            match a {
+                Some(a) => raw_axes.push(a.get_ref()),
+                None => {
+                    return Err(err(
+                        raw.axis.span(),
+                        &format!("axis.{name}"),
+                        format!(
+                            "missing table [axis.{name}] (every config has [axis.x], [axis.y] and [axis.z])"
+                        ),
+                    ))
+                }
+            }
+        }
         let mut axes = Vec::with_capacity(3);
-        for (name, a) in AXES.iter().zip(raw_axes) {
+        for (name, a) in AXES.iter().zip(raw_axes.iter().copied()) {
             axes.push(AxisConfig {
                 dither_hz: finite_pos(&a.dither_hz, &format!("axis.{name}.dither_hz"))?,
                 rlg_pulse_arcsec: finite_pos(
@@ -429,7 +448,7 @@ impl Config {
         };
         let dbc = c.and_then(|c| c.dbc.as_ref()).map(|d| {
             let p = PathBuf::from(d.get_ref());
-            if p.is_relative() {
+            let p = if p.is_relative() {
                 // relative to the config file's folder
                 Path::new(file)
                     .parent()
@@ -437,8 +456,20 @@ impl Config {
                     .unwrap_or(p)
             } else {
                 p
-            }
+            };
+            (p, d.span())
         });
+        // the DBC is read now: a missing or bad one refuses the config
+        let layout = match &dbc {
+            None => FrameLayout::default_layout(),
+            Some((p, span)) => std::fs::read_to_string(p)
+                .map_err(|e| format!("cannot read `{}`: {e}", p.display()))
+                .and_then(|text| {
+                    FrameLayout::from_dbc_str(&text).map_err(|e| format!("`{}`: {e}", p.display()))
+                })
+                .map_err(|m| err(span.clone(), "can.dbc", m))?,
+        };
+        let dbc = dbc.map(|(p, _)| p);
         let mut realtime: [Realtime; 3] = Default::default();
         if let Some(rt) = raw.realtime.as_ref().map(|r| r.get_ref()) {
             for (i, (name, r)) in [
@@ -516,7 +547,11 @@ impl Config {
             rate_hz,
             axes,
             estimators,
-            can: CanConfig { dbc, max_rate_dps },
+            can: CanConfig {
+                dbc,
+                layout,
+                max_rate_dps,
+            },
             realtime,
             fusion_late_ms,
             log_level,
@@ -626,5 +661,30 @@ impl Config {
             self.can.max_rate_dps
         );
         s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line
+    /// that starts with `=`, or at an empty table header, named an empty key.
+    #[test]
+    fn a_syntax_error_on_a_keyless_line_still_names_a_key() {
+        for (text, key) in [
+            ("=]\u{1a}r\0/e_hz .x]\ndi", "-"),
+            ("[sampling]\n= 5\n", "sampling"),
+            // the second run: an empty table header
+            (
+                "[sampling]\nratercsec = 1.2\nvf_pulse_arcsec = 1# r.0\n[",
+                "-",
+            ),
+        ] {
+            let e = Config::parse(text, "f.toml").expect_err("a syntax error");
+            assert_eq!(e.key, key, "{e}");
+            let msg = e.to_string();
+            assert!(msg.starts_with("f.toml:") && !msg.contains('\n'), "{msg}");
+        }
     }
 }

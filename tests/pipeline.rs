@@ -14,38 +14,13 @@
 
 mod common;
 
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{child_pids, prefix, spawn_run, watchdog, Guard, SERIAL};
+use common::{child_pids, collect, prefix, spawn_run, watchdog, Guard, SERIAL};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
-
-/// Collects `rlg/rate` until `n` messages arrived or the child exited.
-fn collect(
-    inbox: &Inbox<StrippedRate>,
-    child: &mut Child,
-    n: usize,
-    limit: Duration,
-) -> Vec<StrippedRate> {
-    let mut out = Vec::with_capacity(n);
-    let t = Instant::now();
-    while out.len() < n && t.elapsed() < limit {
-        inbox.wait(Duration::from_millis(20));
-        while let Some(m) = inbox.receive().expect("receive") {
-            out.push(m);
-        }
-        if let Ok(Some(_)) = child.try_wait() {
-            // drain what fusion published before stopping
-            while let Some(m) = inbox.receive().expect("receive") {
-                out.push(m);
-            }
-            break;
-        }
-    }
-    out
-}
 
 #[test]
 fn run_on_the_simulator_matches_truth() {

@@ -1,11 +1,14 @@
 //! Helpers of the tests that start real `rlgd` processes: a guard that
 //! stops a child (SIGTERM, then SIGKILL), a watchdog for anything that can
-//! hang, per-test iceoryx2 prefixes and `rlgd run` on the simulator.
+//! hang, per-test iceoryx2 prefixes, `rlgd run` on the simulator, the
+//! children of a process and collecting `rlg/rate`.
 #![allow(dead_code)] // each test binary uses its own subset
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+use rlg_ipc::{Inbox, StrippedRate};
 
 /// Serialises the process tests of one test binary (2 cores, shared).
 pub static SERIAL: Mutex<()> = Mutex::new(());
@@ -91,5 +94,45 @@ pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
             out.push(p);
         }
     }
+    out
+}
+
+/// Collects `rlg/rate` until `n` messages arrived or the child exited.
+pub fn collect(
+    inbox: &Inbox<StrippedRate>,
+    child: &mut Child,
+    n: usize,
+    limit: Duration,
+) -> Vec<StrippedRate> {
+    collect_with(inbox, child, n, limit, || {})
+}
+
+/// [`collect`], calling `tick` at every wake-up and once more at the end
+/// (to drain other subscriptions while the publishers live: what a stopped
+/// publisher had sent is gone with it).
+pub fn collect_with(
+    inbox: &Inbox<StrippedRate>,
+    child: &mut Child,
+    n: usize,
+    limit: Duration,
+    mut tick: impl FnMut(),
+) -> Vec<StrippedRate> {
+    let mut out = Vec::with_capacity(n);
+    let t = Instant::now();
+    while out.len() < n && t.elapsed() < limit {
+        inbox.wait(Duration::from_millis(20));
+        while let Some(m) = inbox.receive().expect("receive") {
+            out.push(m);
+        }
+        tick();
+        if let Ok(Some(_)) = child.try_wait() {
+            // drain what fusion published before stopping
+            while let Some(m) = inbox.receive().expect("receive") {
+                out.push(m);
+            }
+            break;
+        }
+    }
+    tick();
     out
 }
