@@ -286,10 +286,12 @@ pub struct AxisEstimator {
     amp: (f64, f64),
 }
 
-/// A sample covering up to this many windows of periods (latched counters
-/// after lost frames or a driver restart) is split into one-period samples
-/// (see `update_split`); a longer one is stripped whole, left out of the fit.
-pub const MAX_SPLIT_WINDOWS: usize = 16;
+/// A sample covering up to this many periods (latched counters after lost
+/// frames or a driver restart) is split into one-period samples (see
+/// `update_split`: about 0.1 us a period, so 2^21 periods, 17 min at 2 kHz,
+/// cost 0.2 s once); a longer one is stripped whole with the bias held,
+/// left out of the fit.
+pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 
 /// Samples between refreshes of `K` and the phase taps.
 const GAIN_EVERY: u32 = 4;
@@ -454,7 +456,7 @@ impl AxisEstimator {
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
         let n = self.cfg.n_window;
         let span = input.span.max(1);
-        if span > 1 && self.state != State::Warming && (span as usize) <= MAX_SPLIT_WINDOWS * n {
+        if span > 1 && self.state != State::Warming && span <= MAX_SPLIT_PERIODS {
             return self.update_split(input);
         }
         self.update_one(In {
@@ -468,33 +470,43 @@ impl AxisEstimator {
 
     /// A sample covering `m > 1` periods (latched counters after a lost
     /// frame) is processed as `m` one-period samples whose increments are the
-    /// fitted model's prediction plus an equal share of the remainder, so that
-    /// their sums equal the observed totals exactly. The fit then keeps
-    /// its time-invariant window (a hole or a merged row would make the bias
+    /// fitted model's prediction `x1 cos + x2 sin + x3` (the bias held at its
+    /// last value: the ramp column is too noisy to extrapolate over
+    /// windows) plus an equal share of the remainder, so that their sums
+    /// equal the observed totals exactly. The fit then keeps its
+    /// time-invariant window (a hole or a merged row would make the bias
     /// filter time-varying for a window, and its leakage would no longer
     /// telescope in the integrated angle); no pulse is lost because the
     /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
+    ///
+    /// What the split cannot know is how the dither moved inside the span
+    /// (its non-sinusoidal part, ~10 counts a period here). With the bias
+    /// filter `b_k = sum_i h_i z_{k-i}` (`sum h_i = 1`) and `c_j` the
+    /// running sum of (real - synthetic) increments (`c = 0` at both ends of
+    /// the span), the integrated error at the span's end moves by
+    /// `~ K sum_i h_i c_{end-i}`, the filter's mean of `c` over the last
+    /// window, and returns as the window slides over real rows again:
+    /// after two windows the error is that of a run without the span
+    /// (`tests/longspan.rs`).
     fn update_split(&mut self, input: AxisInput) -> AxisOutput {
         let m = input.span as usize;
         let f = self.last;
-        let inv_n = 1.0 / self.cfg.n_window as f64;
-        // the model's increment of period j (1-based) after the gap
-        let predict = |osc: &mut Osc, j: usize| -> [f64; 2] {
+        // the model's increment of the next period after the gap
+        let predict = |osc: &mut Osc| -> [f64; 2] {
             osc.step();
-            let tau = j as f64 * inv_n;
             std::array::from_fn(|c| {
                 let x = f.x[c];
-                x[0] * osc.re + x[1] * osc.im + x[2] + x[3] * tau
+                x[0] * osc.re + x[1] * osc.im + x[2]
             })
         };
         // pass 1: the predictions' sums; pass 2 recomputes them one by one
-        // (no buffer: any span up to MAX_SPLIT_WINDOWS windows)
+        // (no buffer: any span up to MAX_SPLIT_PERIODS)
         let mut osc0 = self.osc;
         osc0.skip(input.missing as u64);
         let mut osc = osc0;
         let mut sums = [0.0f64; 2];
         for j in 1..=m {
-            let p = predict(&mut osc, j);
+            let p = predict(&mut osc);
             sums[0] += p[0];
             sums[1] += p[1];
         }
@@ -508,7 +520,7 @@ impl AxisEstimator {
         let mut total = 0.0;
         let mut restarted = false;
         for j in 1..=m {
-            let p = predict(&mut osc, j);
+            let p = predict(&mut osc);
             let o = self.update_one(In {
                 seq: base + j as u64,
                 span: 1,
@@ -560,8 +572,11 @@ impl AxisEstimator {
         self.period = end;
         let row = Self::build_row(&mut self.osc, n, end, &entry, input.rlg);
         let m = row.h[2];
-        let tau_rel = row.h[3];
         let in_fit = (span as usize) <= (n / 4).max(1);
+        // a row in the fit sums the ramp back from its own end (the solution
+        // below includes it); a row left out holds the bias: extrapolating
+        // the ramp over a long span multiplies its noise by the span
+        let tau_rel = if in_fit { row.h[3] } else { 0.0 };
         if in_fit {
             self.fit.push(row);
         }

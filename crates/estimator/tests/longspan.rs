@@ -1,0 +1,144 @@
+//! One long latched span, as a restarted driver or a long bus dropout
+//! delivers it (ICD §3: `span` periods in one sample): no pulse may be lost,
+//! and the error must return to that of the same run without the span.
+//!
+//! Why there is a transient at all (derived in `AxisEstimator::update_split`):
+//! the span's totals are exact, but how the dither moved inside it is not
+//! observable; the estimator's bias filter sees model rows there, and the
+//! integrated error moves by about the filter's mean of the running
+//! real-minus-model difference over the span's last window. The reconstruction
+//! depends on the last window of rows only, so after two windows of real rows
+//! the error is the fault-free run's again, for any span length.
+mod common;
+
+use common::est_config;
+use gyro_sim::{Scenario, Simulator};
+
+/// Errors of one run, pulses, per axis.
+#[derive(Debug, Clone, Copy, Default)]
+struct SpanRun {
+    /// Max |error| after the warm-up, whole run.
+    max: [f64; 3],
+    /// Max |error| from the span's end to two windows after it.
+    transient: [f64; 3],
+    /// Max |error| later than two windows after the span's end.
+    healed: [f64; 3],
+    /// Error at the end of the run.
+    last: [f64; 3],
+}
+
+const WARMUP_S: f64 = 5.0;
+
+/// The daemon's simulated gyro (`Scenario::Demo`) at 2 kHz for `duration_s`;
+/// the periods `k0+1 ..= k0+m` arrive as one latched sample (`m = 0`: none).
+fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
+    let mut cfg = Scenario::Demo.config(seed);
+    cfg.rate_hz = 2000.0;
+    cfg.duration_s = duration_s;
+    let c: [_; 3] = std::array::from_fn(|a| est_config(&cfg, a));
+    let n = c[0].n_window as u64;
+    let mut est = c.map(rlg_estimator::AxisEstimator::new);
+    let w: [f64; 3] =
+        std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
+    let mut pending: Option<rlg_wire::RawSample> = None;
+    let mut sum = [0.0f64; 3];
+    let mut r = SpanRun::default();
+    for (s, t) in Simulator::new(&cfg).expect("sim config") {
+        let s = if m > 0 && s.seq > k0 && s.seq <= k0 + m {
+            match pending.as_mut() {
+                Some(p) => {
+                    p.seq = s.seq;
+                    p.t_s = s.t_s;
+                    p.span += s.span;
+                    for a in 0..3 {
+                        p.rlg[a] += s.rlg[a];
+                        p.vf[a] += s.vf[a];
+                    }
+                }
+                None => pending = Some(s),
+            }
+            if s.seq < k0 + m {
+                continue;
+            }
+            pending.take().expect("span in progress")
+        } else {
+            s
+        };
+        for a in 0..3 {
+            let o = est[a].update(common::input(&s, a));
+            sum[a] += o.dtheta_counts;
+            let e = sum[a] - t.case_angle_rad[a] / w[a];
+            if t.t_s < WARMUP_S {
+                continue;
+            }
+            r.max[a] = r.max[a].max(e.abs());
+            if s.seq >= k0 + m && s.seq <= k0 + m + 2 * n {
+                r.transient[a] = r.transient[a].max(e.abs());
+            } else if s.seq > k0 + m + 2 * n {
+                r.healed[a] = r.healed[a].max(e.abs());
+            }
+            r.last[a] = e;
+        }
+    }
+    (r, n)
+}
+
+#[test]
+fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
+    let k0 = 16_000; // 8 s: converged
+                     // 25 ms, 0.2 s (a restarted driver: 0.08-0.2 s), 1 s, 6 s (beyond
+                     // the supervisor's longest restart backoff, 5 s)
+    let spans = [50u64, 400, 2000, 12_000];
+    let mut worst_transient = 0.0f64;
+    let mut worst_short = 0.0f64;
+    for seed in [1u64, 2, 3] {
+        let duration = 22.0;
+        let (clean, n) = run(seed, duration, k0, 0);
+        for &m in &spans {
+            let (r, _) = run(seed, duration, k0, m);
+            eprintln!(
+                "seed {seed} span {m:6} ({:5.3} s): transient {:6.2} {:6.2} {:6.2}  healed {:.2} {:.2} {:.2} (clean max {:.2} {:.2} {:.2})  last {:+.3} {:+.3} {:+.3} (clean {:+.3} {:+.3} {:+.3}) pulses",
+                m as f64 / 2000.0,
+                r.transient[0], r.transient[1], r.transient[2],
+                r.healed[0], r.healed[1], r.healed[2],
+                clean.max[0], clean.max[1], clean.max[2],
+                r.last[0], r.last[1], r.last[2],
+                clean.last[0], clean.last[1], clean.last[2],
+            );
+            for a in 0..3 {
+                // no pulse lost: the run ends where the run without the span ends
+                assert!(
+                    (r.last[a] - clean.last[a]).abs() < 0.05,
+                    "seed {seed} span {m} axis {a}: ends at {:+.3}, without the span {:+.3} pulses",
+                    r.last[a],
+                    clean.last[a]
+                );
+                // healed: two windows after the span, the fault-free bound again
+                assert!(
+                    r.healed[a] <= clean.max[a] + 0.1,
+                    "seed {seed} span {m} axis {a}: {:.2} pulses later than {} periods after the span, fault-free max {:.2}",
+                    r.healed[a],
+                    2 * n,
+                    clean.max[a]
+                );
+                worst_transient = worst_transient.max(r.transient[a]);
+                if m <= 2000 {
+                    worst_short = worst_short.max(r.transient[a]);
+                }
+            }
+        }
+    }
+    // the transient is the unobservable dither motion inside the span (the
+    // simulator's non-sinusoidal dither wanders ~30 V/F counts over 0.2 s,
+    // and the frequency drifts away from the model's over seconds); spans
+    // of a restarted driver (<= 1 s) stay within 15 pulses, 6 s within 40
+    eprintln!("worst transient {worst_transient:.2} pulses (spans <= 1 s: {worst_short:.2})");
+    assert!(
+        worst_short < 15.0,
+        "transient {worst_short:.2} pulses after a span <= 1 s"
+    );
+    assert!(
+        worst_transient < 40.0,
+        "transient {worst_transient:.2} pulses"
+    );
+}
