@@ -386,8 +386,20 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     sc.drift_horizon_s = Some(sc.duration_s);
     sc.duration_s = secs;
     let w = [1.5, 1.5, 1.2].map(|a: f64| a * std::f64::consts::PI / 648_000.0);
+    // a dead driver's gap reaches the estimator as one sample of latched
+    // counters covering 0.08-0.2 s; it is split into per-period rows from
+    // the model, pulses kept. How the dither moved inside the gap is not
+    // observable, so for two windows (2 x 0.25 s) after it the error moves
+    // by up to ~12 pulses and returns (crates/estimator `update_split`,
+    // tests/longspan.rs); outside that stretch the usual bound holds, and
+    // the run ends where a run without the gap would
+    let window = rlgd::config::Config::embedded_default().estimators[0].n_window as u64;
+    let transient = merged.first().map(|&(seq, _)| seq..=seq + 2 * window);
+    let in_transient = |seq: u64| transient.as_ref().is_some_and(|r| r.contains(&seq));
     let mut sum = [0.0f64; 3];
     let mut worst = [0.0f64; 3];
+    let mut worst_transient = [0.0f64; 3];
+    let mut last = [0.0f64; 3];
     let mut it = msgs.iter().peekable();
     for (_, t) in Simulator::new(&sc).expect("sim") {
         // the truth at the end of each message's periods
@@ -396,26 +408,29 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         };
         for a in 0..3 {
             sum[a] += m.dtheta_rad[a];
+            let e = (sum[a] - t.case_angle_rad[a]) / w[a];
+            last[a] = e;
             if t.t_s > 5.0 {
-                worst[a] = worst[a].max(((sum[a] - t.case_angle_rad[a]) / w[a]).abs());
+                if in_transient(m.seq) {
+                    worst_transient[a] = worst_transient[a].max(e.abs());
+                } else {
+                    worst[a] = worst[a].max(e.abs());
+                }
             }
         }
     }
     assert!(it.next().is_none(), "every message matched the truth's seq");
-    eprintln!("integrated angle vs truth, max pulses: {worst:?}");
-    // a dead driver's gap reaches the estimator as one sample of latched
-    // counters covering 0.08-0.2 s; it is split into per-period rows from
-    // the model (pulses kept), which costs 3.6-10.9 pulses of reconstructed
-    // dither angle in the runs so far (the synthetic rows' share of the
-    // model's error enters the bias fit; crates/estimator `update_split`):
-    // a known limit of the estimator (issue 6 open), not a lost pulse
-    let bound = if fault == Fault::KillDriver {
-        20.0
-    } else {
-        3.0
-    };
+    eprintln!(
+        "integrated angle vs truth, max pulses: {worst:?}; within two windows of a latched gap: {worst_transient:?}; at the end: {last:?}"
+    );
     for a in 0..3 {
-        assert!(worst[a] < bound, "axis {a}: {} pulses", worst[a]);
+        assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
+        assert!(last[a].abs() < 3.0, "axis {a}: ends {} pulses off", last[a]);
+        assert!(
+            worst_transient[a] < 15.0,
+            "axis {a}: {} pulses after the latched gap",
+            worst_transient[a]
+        );
     }
     while let Some(h) = health.receive().expect("health") {
         newest_health = Some(h);

@@ -454,7 +454,6 @@ impl AxisEstimator {
     ///
     /// Never fails; an input with `span == 0` is treated as `span == 1`.
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
-        let n = self.cfg.n_window;
         let span = input.span.max(1);
         if span > 1 && self.state != State::Warming && span <= MAX_SPLIT_PERIODS {
             return self.update_split(input);
@@ -505,7 +504,7 @@ impl AxisEstimator {
         osc0.skip(input.missing as u64);
         let mut osc = osc0;
         let mut sums = [0.0f64; 2];
-        for j in 1..=m {
+        for _ in 0..m {
             let p = predict(&mut osc);
             sums[0] += p[0];
             sums[1] += p[1];
