@@ -17,7 +17,9 @@ mod common;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{child_pids, collect, prefix, spawn_run, watchdog, Guard, SERIAL};
+use common::{
+    child_pids, collect, iox2_leftovers, prefix, spawn_run, wait_exit, watchdog, Guard, SERIAL,
+};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
@@ -270,6 +272,8 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
                 Fault::StallWorkerZ(_) => libc::SIGSTOP,
                 _ => libc::SIGKILL,
             };
+            // the shutdown check below sees the running pipeline's files
+            assert!(iox2_leftovers(&p).len() > 20, "{:?}", iox2_leftovers(&p));
             let pids = child_pids(sup, fault.victim());
             assert_eq!(pids.len(), 1, "one process {:?}: {pids:?}", fault.victim());
             eprintln!("{fault:?} at {t_run:.2} s of samples: pid {}", pids[0]);
@@ -477,6 +481,16 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         );
         assert!(s.pid > 0 && s.rss_kib > 1000, "{:?}", s);
     }
+    // shutdown: the supervisor ends the run (--duration) and stops every
+    // stage; once this subscriber is gone too, nothing of the pipeline may
+    // be left in shared memory or iceoryx2's root, the killed stage's
+    // resources included (the supervisor removes a dead node's at restart)
+    let status =
+        wait_exit(&mut g.0, Duration::from_secs(15)).expect("rlgd run exits at its duration");
+    assert!(status.success(), "rlgd run: {status}");
+    drop((inbox, health, stages, node));
+    let left = iox2_leftovers(&p);
+    assert!(left.is_empty(), "left behind after shutdown: {left:#?}");
 }
 
 #[test]

@@ -136,3 +136,44 @@ pub fn collect_with(
     tick();
     out
 }
+
+/// iceoryx2's files of prefix `p` still on disk: shared memory in
+/// `/dev/shm`, node, service and port-tag files under the default root
+/// `/tmp/iceoryx2`. Not counted: iceoryx2's 16-byte node counter
+/// (`<p>…global_mgmt`), which it keeps per prefix by design and which holds
+/// no pipeline data.
+pub fn iox2_leftovers(p: &str) -> Vec<String> {
+    fn walk(dir: &std::path::Path, p: &str, out: &mut Vec<String>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in rd.flatten() {
+            let path = e.path();
+            if path.is_dir() {
+                walk(&path, p, out);
+                continue;
+            }
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with(p) && !name.ends_with(".global_mgmt") {
+                out.push(path.display().to_string());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(std::path::Path::new("/dev/shm"), p, &mut out);
+    walk(std::path::Path::new("/tmp/iceoryx2"), p, &mut out);
+    out.sort();
+    out
+}
+
+/// Waits up to `limit` for `child` to exit by itself; its exit status.
+pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::ExitStatus> {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if let Ok(Some(s)) = child.try_wait() {
+            return Some(s);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
+}
