@@ -46,15 +46,7 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
     for (s, t) in Simulator::new(&cfg).expect("sim config") {
         let s = if m > 0 && s.seq > k0 && s.seq <= k0 + m {
             match pending.as_mut() {
-                Some(p) => {
-                    p.seq = s.seq;
-                    p.t_s = s.t_s;
-                    p.span += s.span;
-                    for a in 0..3 {
-                        p.rlg[a] += s.rlg[a];
-                        p.vf[a] += s.vf[a];
-                    }
-                }
+                Some(p) => common::latch(p, &s),
                 None => pending = Some(s),
             }
             if s.seq < k0 + m {
