@@ -7,7 +7,7 @@
 //!
 //! ```sh
 //! CARGO_TARGET_DIR=/work/target-pipe cargo bench --bench pipeline -- \
-//!     [--rate-hz 2000] [--seconds 20] [--busy-seconds 10] [--max-rate-search]
+//!     [--rate-hz 2000] [--seconds 20] [--busy-seconds 10] [--max-rate-search] [--consumers N]
 //! ```
 //!
 //! * latency = CLOCK_MONOTONIC at receipt - `StrippedRate::t_ns` (the source's
@@ -15,7 +15,11 @@
 //! * drops = sequence gaps (bare chain: also messages missing at the end);
 //! * CPU = utime + stime from `/proc/<pid>/stat` of every process over the
 //!   measurement window (from the first message received), % of one core;
-//! * a busy-polling single hop (source -> subscriber spinning on `receive`).
+//! * a busy-polling single hop (source -> subscriber spinning on `receive`);
+//! * with `--consumers N`, rlgd once more with N consumer processes on
+//!   `rlg/rate` besides this subscriber (two stuck, never reading, one
+//!   reader killed with SIGKILL halfway): its latency and drops against the
+//!   run alone.
 //!
 //! `--max-rate-search` replaces the normal run: 5, 10, 20, 40 kHz for 10 s
 //! each on the bare chain (and rlgd), reporting the highest rate without drops.
@@ -117,9 +121,51 @@ fn run_role(args: &[String]) -> i32 {
         }
         "relay" => role_relay(arg(1).parse().unwrap_or_else(|e| die("relay axis", e))),
         "merge" => role_merge(),
+        "consumer" => role_consumer(arg(1) == "stuck"),
         other => die("unknown role", other),
     }
     0
+}
+
+/// A navigation process on `rlg/rate`: opens it (waiting for the daemon),
+/// says READY, then reads every message as it comes (WaitSet), or, `stuck`,
+/// never reads (its buffer overflows; safe overflow drops its oldest).
+fn role_consumer(stuck: bool) {
+    let node = node("bench-consumer").unwrap_or_else(|e| die("node", e));
+    let t0 = mono_ns();
+    let input = loop {
+        match open_rlgd_rate(&node) {
+            Ok(i) => break i,
+            Err(e) if mono_ns() - t0 > 20 * S => die("rlg/rate", e),
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    };
+    ready();
+    if stuck {
+        while !stopped() {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        return;
+    }
+    let ws = waitset();
+    let guard = ws
+        .attach_notification(input.listener())
+        .unwrap_or_else(|e| die("attach", e));
+    let mut n = 0u64;
+    while !stopped() {
+        let _ = ws.wait_and_process_once_with_timeout(
+            |_| {
+                input.consume();
+                while input.recv().is_some() {
+                    n += 1;
+                }
+                CallbackProgression::Stop
+            },
+            Duration::from_millis(100),
+        );
+    }
+    drop(guard);
+    let _ = n;
 }
 
 fn ready() {
@@ -1047,17 +1093,20 @@ fn tail(path: &Path, n: usize) -> String {
 
 /// `rlgd run --rate-hz R --duration D` as a child; this process subscribes to `rlg/rate`.
 fn run_rlgd(bin: &Path, prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
-    run_rlgd_with(bin, prefix, rate, secs, false)
+    run_rlgd_with(bin, prefix, rate, secs, false, 0)
 }
 
 /// With `spin`: every stage busy-polls (`[realtime.*] spin = true`) and so
-/// does this subscriber.
+/// does this subscriber. With `consumers > 0`, that many more consumer
+/// processes on `rlg/rate` (two of them stuck, never reading, if there are
+/// at least four; one reader killed with SIGKILL halfway through the run).
 fn run_rlgd_with(
     bin: &Path,
     prefix: &str,
     rate: f64,
     secs: f64,
     spin: bool,
+    consumers: usize,
 ) -> Result<Outcome, String> {
     use std::os::unix::process::CommandExt;
     let log = std::env::temp_dir().join(format!("{prefix}rlgd.log"));
@@ -1112,13 +1161,33 @@ fn run_rlgd_with(
             }
         }
     };
+    let mut extra = Vec::with_capacity(consumers);
+    for k in 0..consumers {
+        let stuck = consumers >= 4 && k >= consumers - 2;
+        let role = if stuck { "stuck" } else { "read" };
+        extra.push(kids.spawn_role(
+            prefix,
+            &format!("consumer {k} ({role})"),
+            &["consumer".into(), role.into()],
+        )?);
+    }
+    kids.await_ready(&extra, Duration::from_secs(20))?;
+    let victim = extra.first().map(|&i| kids.pid(i));
     let mut cpu = CpuTracker::new(vec![(kids.pid(daemon), "rlgd".into()), self_root()], true);
     let opened = mono_ns();
     let mut exited_at: Option<u64> = None;
     let mut first_rx_seen = None;
+    let mut killed = false;
     let rec = measure(&input, &mut cpu, spin, |r, now| {
         if exited_at.is_none() && kids.exited(daemon) {
             exited_at = Some(now);
+        }
+        if let (Some(pid), Some(t), false) = (victim, first_rx_seen, killed) {
+            if now > t + (secs * 0.5e9) as u64 {
+                killed = true;
+                // SAFETY: signalling our own child (a consumer) by its pid.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+            }
         }
         if r.first_seq.is_some() && first_rx_seen.is_none() {
             first_rx_seen = Some(r.first_rx);
@@ -1139,8 +1208,16 @@ fn run_rlgd_with(
     let window_s = (rec.last_rx.saturating_sub(rec.first_rx)) as f64 / 1e9;
     let out = Outcome {
         label: format!(
-            "rlgd{}, {rate} Hz x {secs} s",
-            if spin { " busy-polling" } else { "" }
+            "rlgd{}{}, {rate} Hz x {secs} s",
+            if spin { " busy-polling" } else { "" },
+            if consumers > 0 {
+                format!(
+                    " + {consumers} consumers ({} stuck, 1 killed halfway)",
+                    if consumers >= 4 { 2 } else { 0 }
+                )
+            } else {
+                String::new()
+            }
         ),
         expected: (rate * secs).round() as u64,
         drops: rec.gaps,
@@ -1264,6 +1341,7 @@ struct Opts {
     seconds: f64,
     busy_seconds: Option<f64>,
     max_rate_search: bool,
+    consumers: usize,
 }
 
 fn parse_opts(args: &[String]) -> Result<Opts, String> {
@@ -1272,6 +1350,7 @@ fn parse_opts(args: &[String]) -> Result<Opts, String> {
         seconds: 20.0,
         busy_seconds: None,
         max_rate_search: false,
+        consumers: 0,
     };
     let mut it = args.iter();
     while let Some(a) = it.next() {
@@ -1287,6 +1366,7 @@ fn parse_opts(args: &[String]) -> Result<Opts, String> {
             "--seconds" => o.seconds = num("--seconds")?,
             "--busy-seconds" => o.busy_seconds = Some(num("--busy-seconds")?),
             "--max-rate-search" => o.max_rate_search = true,
+            "--consumers" => o.consumers = num("--consumers")? as usize,
             "--bench" => {}
             other => eprintln!("pipeline bench: ignoring argument {other:?}"),
         }
@@ -1294,7 +1374,7 @@ fn parse_opts(args: &[String]) -> Result<Opts, String> {
     Ok(o)
 }
 
-const USAGE: &str = "cargo bench --bench pipeline -- [--rate-hz 2000] [--seconds 20] [--busy-seconds N] [--max-rate-search]";
+const USAGE: &str = "cargo bench --bench pipeline -- [--rate-hz 2000] [--seconds 20] [--busy-seconds N] [--max-rate-search] [--consumers N]";
 
 fn main() {
     // Silences "No config file was loaded" in every process; IOX2_LOG_LEVEL still wins.
@@ -1356,15 +1436,42 @@ fn run(opts: &Opts, prefix: &str) -> i32 {
         println!("== interrupted: the remaining runs were skipped");
         return 130;
     }
+    let mut alone = None;
     match &rlgd {
         Ok(bin) => match run_rlgd(bin, prefix, rate, secs) {
             Ok(o) => {
                 print_outcome(&o);
                 print_ratios(&o, &bare);
+                alone = Some(o);
             }
             Err(e) => println!("== rlgd: FAILED: {e}"),
         },
         Err(why) => println!("== rlgd: skipped: {why}"),
+    }
+    if let (Ok(bin), Some(alone), true) = (&rlgd, &alone, opts.consumers > 0) {
+        if stopped() {
+            return 130;
+        }
+        // the same run with more consumers: this subscriber's latency and
+        // rate must not change (nothing blocks on a slow or dead reader)
+        match run_rlgd_with(bin, prefix, rate, secs, false, opts.consumers) {
+            Ok(o) => {
+                print_outcome(&o);
+                println!(
+                    "== with {} consumers vs alone: p50 {} vs {} = {}, p99 {} vs {} = {}, drops {} vs {}",
+                    opts.consumers,
+                    us(o.p(0.5)),
+                    us(alone.p(0.5)),
+                    ratio(o.p(0.5) as f64, alone.p(0.5) as f64),
+                    us(o.p(0.99)),
+                    us(alone.p(0.99)),
+                    ratio(o.p(0.99) as f64, alone.p(0.99) as f64),
+                    o.drops,
+                    alone.drops
+                );
+            }
+            Err(e) => println!("== rlgd with consumers: FAILED: {e}"),
+        }
     }
     if stopped() {
         println!("== interrupted: the remaining runs were skipped");
@@ -1389,7 +1496,7 @@ fn run(opts: &Opts, prefix: &str) -> i32 {
         return 130;
     }
     if let Ok(bin) = &rlgd {
-        match run_rlgd_with(bin, prefix, rate, busy_secs, true) {
+        match run_rlgd_with(bin, prefix, rate, busy_secs, true, 0) {
             Ok(o) => {
                 print_outcome(&o);
                 if let Some(h) = &hop {
