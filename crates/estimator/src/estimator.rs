@@ -293,6 +293,10 @@ pub struct AxisEstimator {
 /// left out of the fit.
 pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 
+/// K, phase and frequency are updated only while the V/F dither amplitude
+/// is at least this fraction of its 10 s reference.
+const GAIN_GATE: f64 = 0.9;
+
 /// Samples between refreshes of `K` and the phase taps.
 const GAIN_EVERY: u32 = 4;
 
@@ -685,7 +689,13 @@ impl AxisEstimator {
                 (cv.0 * cv.0 + cv.1 * cv.1).sqrt(),
                 (cr.0 * cr.0 + cr.1 * cr.1).sqrt(),
             );
-            if !self.frozen() {
+            // a V/F amplitude falling away from its reference (a V/F or
+            // pickoff failing) turns the window's phasor ratio into
+            // nonsense before the health check calls it lost: K, phase and
+            // frequency keep what they had until it is back (measured: K
+            // +3.5 % by the detection without this gate)
+            let vf_sound = self.amp_ref.0 == 0.0 || self.amp.0 >= GAIN_GATE * self.amp_ref.0;
+            if !self.frozen() && vf_sound {
                 let lam = if periods == 1.0 {
                     self.lam_k
                 } else {

@@ -112,18 +112,34 @@ fn stopped_vf_degrades_the_axis_and_says_why() {
     sim.axes[0].vf_stop_s = Some(8.0);
     let mut e = AxisEstimator::new(est_config(&sim, 0));
     let mut seen = None;
+    let (mut k_before, mut k_frozen) = (0.0, 0.0);
+    let mut detected_s = None;
     for (s, t) in Simulator::new(&sim).unwrap() {
         let o = e.update(input(&s, 0));
         if t.t_s > 5.0 && t.t_s < 8.0 {
             assert!(o.valid);
+            k_before = o.k_gain;
+        }
+        if t.t_s > 8.0 && detected_s.is_none() && o.state == State::Degraded {
+            detected_s = Some(t.t_s);
         }
         if t.t_s > 9.0 {
             assert!(!o.valid);
             assert_eq!(o.state, State::Degraded);
             seen = Some(o.reason);
+            k_frozen = o.k_gain;
         }
     }
     assert_eq!(seen, Some(Reason::VfLost));
+    // the gain is frozen at what it was before the V/F stopped, not at what
+    // the dying V/F amplitude made of it on the way to the detection
+    let drift = (k_frozen / k_before - 1.0).abs();
+    eprintln!("V/F stopped at 8 s, detected at {detected_s:?} s; K {k_before:.6} -> frozen {k_frozen:.6} ({:.3} %)", drift * 100.0);
+    assert!(
+        drift < 2e-3,
+        "K drifted {:.3} % before the freeze",
+        drift * 100.0
+    );
 }
 
 #[test]
