@@ -101,7 +101,11 @@ pub enum Reason {
     IllConditioned,
     /// Samples were missing (CSV gap) less than a window ago: the window has
     /// a hole, its bias filter is not time-invariant and the integrated
-    /// angle may pick up some of the dither's leakage (see ARCHITECTURE.md).
+    /// angle may pick up some of the dither's leakage (see ARCHITECTURE.md);
+    /// or a latched sample covered more than [`SPAN_VALID_MAX`] periods
+    /// less than two windows ago: the window holds model rows for them and
+    /// the integrated angle carries a transient of a few pulses until they
+    /// have left it (no pulse is lost).
     Gap,
 }
 
@@ -292,6 +296,13 @@ pub struct AxisEstimator {
 /// cost 0.2 s once); a longer one is stripped whole with the bias held,
 /// left out of the fit.
 pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
+
+/// A latched sample covering more periods than this leaves the axis not
+/// valid (reason [`Reason::Gap`]) for two windows: the transient after a
+/// span grows with its length (measured on the simulated gyro: +0.6 pulse
+/// above the fault-free maximum at 16 periods, +2.2 at 32, +4 at 64,
+/// +6-8 at 125, up to 12 at 400-2000; `tests/longspan.rs`).
+pub const SPAN_VALID_MAX: u32 = 16;
 
 /// K, phase and frequency are updated only while the V/F dither amplitude
 /// is at least this fraction of its 10 s reference.
@@ -547,6 +558,13 @@ impl AxisEstimator {
         o.dtheta_counts = total;
         o.dtheta_rad = total * self.cfg.rlg_pulse_rad;
         o.restarted = restarted;
+        if input.span > SPAN_VALID_MAX {
+            self.gap_hold = self.gap_hold.max(2 * self.cfg.n_window);
+            o.valid = false;
+            if o.state == State::Converged {
+                o.reason = Reason::Gap;
+            }
+        }
         o
     }
 

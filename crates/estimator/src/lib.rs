@@ -13,5 +13,8 @@ pub mod osc;
 pub mod standin;
 
 pub use config::{EstimatorConfig, EstimatorSettings, SettingError, WindowKind};
-pub use estimator::{phase_taps, AxisEstimator, AxisInput, AxisOutput, Reason, State, WarmStart};
+pub use estimator::{
+    phase_taps, AxisEstimator, AxisInput, AxisOutput, Reason, State, WarmStart, MAX_SPLIT_PERIODS,
+    SPAN_VALID_MAX,
+};
 pub use standin::{FrozenStrip, Integrity};

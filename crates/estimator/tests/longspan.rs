@@ -25,6 +25,10 @@ struct SpanRun {
     healed: [f64; 3],
     /// Error at the end of the run.
     last: [f64; 3],
+    /// Outputs flagged valid from the span to two windows after it.
+    valid_in_transient: u64,
+    /// Outputs not flagged valid later than that (after the warm-up).
+    invalid_after: u64,
 }
 
 const WARMUP_S: f64 = 5.0;
@@ -66,8 +70,10 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
             r.max[a] = r.max[a].max(e.abs());
             if s.seq >= k0 + m && s.seq <= k0 + m + 2 * n {
                 r.transient[a] = r.transient[a].max(e.abs());
+                r.valid_in_transient += u64::from(o.valid);
             } else if s.seq > k0 + m + 2 * n {
                 r.healed[a] = r.healed[a].max(e.abs());
+                r.invalid_after += u64::from(!o.valid);
             }
             r.last[a] = e;
         }
@@ -80,7 +86,7 @@ fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
     let k0 = 16_000; // 8 s: converged
                      // 25 ms, 0.2 s (a restarted driver: 0.08-0.2 s), 1 s, 6 s (beyond
                      // the supervisor's longest restart backoff, 5 s)
-    let spans = [50u64, 400, 2000, 12_000];
+    let spans = [8u64, 50, 400, 2000, 12_000];
     let mut worst_transient = 0.0f64;
     let mut worst_short = 0.0f64;
     for seed in [1u64, 2, 3] {
@@ -97,6 +103,18 @@ fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
                 r.last[0], r.last[1], r.last[2],
                 clean.last[0], clean.last[1], clean.last[2],
             );
+            // flagged: a span longer than SPAN_VALID_MAX leaves the axes not
+            // valid (reason gap) for exactly two windows, then valid again
+            assert_eq!(
+                r.invalid_after, 0,
+                "seed {seed} span {m}: not valid after two windows"
+            );
+            if m > u64::from(rlg_estimator::SPAN_VALID_MAX) {
+                assert_eq!(
+                    r.valid_in_transient, 0,
+                    "seed {seed} span {m}: valid within two windows"
+                );
+            }
             for a in 0..3 {
                 // no pulse lost: the run ends where the run without the span ends
                 assert!(
