@@ -283,6 +283,9 @@ pub struct AxisEstimator {
     restarted: bool,
     warm: Option<WarmStart>,
     amp_ref: (f64, f64),
+    /// Consecutive samples with the V/F amplitude below `GAIN_GATE` of
+    /// `amp_ref` (K, phase and frequency held).
+    gated: usize,
     healthy_run: usize,
     gap_hold: usize,
     last: Fitted,
@@ -369,6 +372,7 @@ impl AxisEstimator {
             restarted: true,
             warm: None,
             amp_ref: (0.0, 0.0),
+            gated: 0,
             healthy_run: 0,
             gap_hold: 0,
             last: Fitted::default(),
@@ -711,8 +715,20 @@ impl AxisEstimator {
             // pickoff failing) turns the window's phasor ratio into
             // nonsense before the health check calls it lost: K, phase and
             // frequency keep what they had until it is back (measured: K
-            // +3.5 % by the detection without this gate)
-            let vf_sound = self.amp_ref.0 == 0.0 || self.amp.0 >= GAIN_GATE * self.amp_ref.0;
+            // +3.5 % by the detection without this gate). An amplitude that
+            // stays lower for two windows with the axis healthy is the V/F's
+            // new gain, not a failure: it becomes the reference.
+            let mut vf_sound = self.amp_ref.0 == 0.0 || self.amp.0 >= GAIN_GATE * self.amp_ref.0;
+            if vf_sound {
+                self.gated = 0;
+            } else {
+                self.gated += 1;
+                if self.gated > 2 * n && self.state == State::Converged {
+                    self.amp_ref = self.amp;
+                    self.gated = 0;
+                    vf_sound = true;
+                }
+            }
             if !self.frozen() && vf_sound {
                 let lam = if periods == 1.0 {
                     self.lam_k

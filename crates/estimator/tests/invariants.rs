@@ -157,3 +157,54 @@ fn stopped_dither_is_reported_as_dither_lost() {
     }
     assert_eq!(last, Some(Reason::DitherLost));
 }
+
+#[test]
+fn a_vf_gain_step_is_followed_not_held() {
+    // the V/F's gain drops 12 % at 8 s (its counts scaled, the dither the
+    // same): the amplitude gate holds K for two windows, then takes the
+    // lower amplitude as the new reference and K follows to K / 0.88
+    let sim = static_sim(20.0);
+    let mut e = AxisEstimator::new(est_config(&sim, 0));
+    let w = sim.axes[0].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0;
+    let (mut k_before, mut k_end) = (0.0, 0.0);
+    let (mut sum, mut scaled, mut err_end) = (0.0f64, 0.0f64, 0.0f64);
+    let mut valid_end = false;
+    let mut within_1pct_s = None;
+    for (s, t) in Simulator::new(&sim).unwrap() {
+        let mut i = input(&s, 0);
+        if t.t_s >= 8.0 {
+            // integer counts of the scaled V/F counter (nothing lost to rounding)
+            let before = scaled.round();
+            scaled += 0.88 * i.vf as f64;
+            i.vf = (scaled.round() - before) as i32;
+        }
+        let o = e.update(i);
+        sum += o.dtheta_counts;
+        if t.t_s < 8.0 {
+            k_before = o.k_gain;
+        }
+        k_end = o.k_gain;
+        valid_end = o.valid;
+        let within = t.t_s > 8.0 && (o.k_gain * 0.88 / k_before - 1.0).abs() < 0.01;
+        match (within, within_1pct_s) {
+            (true, None) => within_1pct_s = Some(t.t_s),
+            (false, Some(_)) => within_1pct_s = None,
+            _ => {}
+        }
+        err_end = sum - t.case_angle_rad[0] / w;
+    }
+    let want = k_before / 0.88;
+    eprintln!(
+        "K {k_before:.6} -> {k_end:.6} (want {want:.6}), within 1 % for good from {within_1pct_s:?} s, valid {valid_end}, error at the end {err_end:+.3} pulses"
+    );
+    // held while the amplitude dips below the gate (at most two windows),
+    // then K's zero-lag 2 s filter: 12 % settle within 1 % in 7.3 s here
+    let settled = within_1pct_s.expect("K settles");
+    assert!(settled < 8.0 + 8.0, "K within 1 % only from {settled} s");
+    assert!(
+        (k_end / want - 1.0).abs() < 2e-3,
+        "K {k_end} instead of {want}"
+    );
+    assert!(valid_end, "valid again");
+    assert!(err_end.abs() < 2.0, "error {err_end} pulses");
+}
