@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Soak of the daemon: benches/soak.sh [MINUTES] [RATE_HZ] [EVERY_S]
 #   benches/soak.sh 60           # 1 hour at 2 kHz, a row a minute
-#   benches/soak.sh 10 20000 30  # 10 minutes at the highest sustained rate
+#   benches/soak.sh 10 10000 60  # 10 minutes at the highest sustained rate here (benches/README.md)
 # Runs `rlgd run` on its simulated gyro and prints, per interval, drops,
 # latency percentiles, every stage's RSS, stand-ins and the integrated-angle
 # error against the simulator's truth; then RSS start/end and a verdict
