@@ -313,8 +313,24 @@ fn as_user(user: &str, program: &str) -> Command {
 }
 
 /// Runs this test binary's helper `name` as `user`; its `HELPER ` lines.
-fn helper(user: &str, role: &str, env: &[(&str, &str)]) -> Vec<String> {
-    let exe = std::env::current_exe().expect("test binary");
+/// A copy of `program` in `dir` (0755) that other users can execute: the
+/// build directory may be private to its owner (a CI clone under
+/// `mktemp -d` is 0700), and a process run as another user re-executes its
+/// own path (the supervisor starts the stages from `current_exe()`).
+fn public_copy(program: &Path, dir: &Path) -> PathBuf {
+    use std::os::unix::fs::PermissionsExt;
+    let bin = dir.join("bin");
+    std::fs::create_dir_all(&bin).expect("bin dir");
+    std::fs::set_permissions(&bin, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let to = bin.join(program.file_name().expect("a file name"));
+    std::fs::copy(program, &to).expect("copy the binary");
+    std::fs::set_permissions(&to, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    to
+}
+
+/// The test binary's `helper_role` as `user`, from `exe` (a public copy of
+/// this test binary).
+fn helper(exe: &Path, user: &str, role: &str, env: &[(&str, &str)]) -> Vec<String> {
     let mut c = as_user(user, exe.to_str().expect("utf-8"));
     c.args([
         "--exact",
@@ -442,8 +458,10 @@ fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
     .expect("iceoryx2.toml");
     let iox_s = iox.to_str().expect("utf-8").to_string();
     let env = [("RLGD_IOX2_CONFIG", iox_s.as_str())];
+    let rlgd = public_copy(Path::new(RLGD), d.path());
+    let me = public_copy(&std::env::current_exe().expect("test binary"), d.path());
     // the daemon as the service account
-    let mut c = as_user(SVC, RLGD);
+    let mut c = as_user(SVC, rlgd.to_str().expect("utf-8"));
     c.args(["run", "--duration", "60", "--quiet"])
         .env("RLGD_IOX2_CONFIG", &iox)
         .env_remove("RLGD_IOX2_PREFIX")
@@ -454,7 +472,7 @@ fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
     let t = Instant::now();
     let mut got = Vec::new();
     while t.elapsed() < Duration::from_secs(30) {
-        got = helper(SVC, "subscribe", &env);
+        got = helper(&me, SVC, "subscribe", &env);
         if got.iter().any(|l| l.starts_with("received")) {
             break;
         }
@@ -473,7 +491,7 @@ fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
     assert_eq!(received, 200, "{got:?}");
     // a member of the subscriber group and an outsider: refused, clearly
     for user in [MEMBER, OUTSIDER] {
-        let r = helper(user, "subscribe", &env);
+        let r = helper(&me, user, "subscribe", &env);
         let e = r
             .iter()
             .find_map(|l| l.strip_prefix("error "))
@@ -526,6 +544,7 @@ fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
     let root_s = root.to_str().expect("utf-8");
     for user in [OUTSIDER, MEMBER] {
         let r = helper(
+            &me,
             user,
             "open-files",
             &[("RLGD_DEPLOY_FILES", &list), ("RLGD_DEPLOY_ROOT", root_s)],
