@@ -197,6 +197,14 @@ pub const EMBEDDED_DEFAULT: &str = include_str!("../config/default.toml");
 /// Axis names in order.
 pub const AXES: [&str; 3] = ["x", "y", "z"];
 
+/// A valid mask (bit i: axis i) as the status lines show it: `xyz`, `x-z`, `---`.
+pub fn valid_axes(mask: u16) -> String {
+    AXES.iter()
+        .enumerate()
+        .map(|(a, n)| if mask >> a & 1 == 1 { *n } else { "-" })
+        .collect()
+}
+
 /// The dotted key at byte `offset`: the nearest `[table]` header above it
 /// and, if the line is `key = value`, that key.
 fn key_at(text: &str, offset: usize) -> String {

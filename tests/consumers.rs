@@ -11,7 +11,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{watchdog, Guard};
+use common::{spawn_run, watchdog};
 use rlg_client::{RateClient, SeqTracker};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
 
@@ -104,34 +104,17 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     watchdog(Duration::from_secs(120));
     let prefix = format!("rlgdc{}_", std::process::id());
     std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
-    let d = tempfile::tempdir().expect("tmp");
-    let cfg = d.path().join("c.toml");
-    // a generous deadline: a VM freeze of a worker must not stand in here
-    std::fs::write(
-        &cfg,
-        format!(
-            "{}\n[fusion]\nlate_ms = 2000\n",
-            rlgd::config::EMBEDDED_DEFAULT
-        ),
-    )
-    .expect("config");
     let secs = 10.0;
     let n = (secs * 2000.0) as u64;
     let started = Instant::now();
-    let daemon = Guard(
-        Command::new(env!("CARGO_BIN_EXE_rlgd"))
-            .args([
-                "run",
-                "--quiet",
-                "--duration",
-                &secs.to_string(),
-                "--config",
-            ])
-            .arg(&cfg)
-            .env("RLGD_IOX2_PREFIX", &prefix)
-            .stdout(Stdio::null())
-            .spawn()
-            .expect("rlgd run"),
+    // a generous deadline: a VM freeze of a worker must not stand in here
+    let (daemon, _d) = spawn_run(
+        &prefix,
+        secs,
+        &format!(
+            "{}\n[fusion]\nlate_ms = 2000\n",
+            rlgd::config::EMBEDDED_DEFAULT
+        ),
     );
     // this test's own subscriber, and rlg/health
     let node = rlg_ipc::node("consumers-test").expect("node");

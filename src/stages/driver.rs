@@ -119,20 +119,6 @@ pub struct Resume {
     pub t0_ns: u64,
 }
 
-/// Sums consecutive samples into one covering all their periods (latched
-/// counters: no pulse lost).
-fn merge(into: &mut RawSample, s: &RawSample) {
-    into.seq = s.seq;
-    into.t_s = s.t_s;
-    into.span += s.span;
-    into.missing += s.missing;
-    into.flags |= s.flags;
-    for a in 0..3 {
-        into.rlg[a] = into.rlg[a].saturating_add(s.rlg[a]);
-        into.vf[a] = into.vf[a].saturating_add(s.vf[a]);
-    }
-}
-
 /// Runs the driver until the source ends or a signal arrives.
 ///
 /// With `resume`, the simulated gyro continues on its predecessor's time
@@ -166,7 +152,7 @@ pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> 
                         continue;
                     }
                     match merged.as_mut() {
-                        Some(m) => merge(m, &s),
+                        Some(m) => m.latch(&s),
                         None => merged = Some(s),
                     }
                     if t0 + (s.seq + 2) * period_ns > monotonic_ns() {

@@ -110,11 +110,7 @@ impl Plan {
         }
         if self.next_status.is_none_or(|t| now >= t) {
             self.next_status = Some(now + Duration::from_secs(1));
-            let valid: String = ["x", "y", "z"]
-                .iter()
-                .enumerate()
-                .map(|(a, n)| if p.valid >> a & 1 == 1 { *n } else { "-" })
-                .collect();
+            let valid = crate::config::valid_axes(p.valid);
             m.status = Some(format!(
                 "{}samples {} (seq {}), valid {valid}, restarts {}",
                 if self.starved { "NO SAMPLES; " } else { "" },

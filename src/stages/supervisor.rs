@@ -404,11 +404,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                         .copied()
                         .unwrap_or(f64::NAN)
                 };
-                let v: String = ["x", "y", "z"]
-                    .iter()
-                    .enumerate()
-                    .map(|(a, n)| if valid >> a & 1 == 1 { *n } else { "-" })
-                    .collect();
+                let v = crate::config::valid_axes(valid);
                 let mut line = format!(
                     "t {:6.0} s  samples {:>9} (seq {}, {} Hz)  valid {v}  latency p50 {:.0} us max {:.0} us",
                     t0.elapsed().as_secs_f64(),

@@ -50,7 +50,7 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
     for (s, t) in Simulator::new(&cfg).expect("sim config") {
         let s = if m > 0 && s.seq > k0 && s.seq <= k0 + m {
             match pending.as_mut() {
-                Some(p) => common::latch(p, &s),
+                Some(p) => p.latch(&s),
                 None => pending = Some(s),
             }
             if s.seq < k0 + m {

@@ -521,19 +521,23 @@ pub struct AccessDenied {
     pub user: String,
 }
 
-/// The name of user `uid` from `/etc/passwd` (the uid when not found).
+/// The name of user `uid` from the system's user database (`getpwuid_r`:
+/// `/etc/passwd` and whatever NSS adds), the uid when not found.
 pub fn user_name(uid: u32) -> String {
-    std::fs::read_to_string("/etc/passwd")
-        .ok()
-        .and_then(|t| {
-            t.lines().find_map(|l| {
-                let mut f = l.split(':');
-                let name = f.next()?;
-                let id = f.nth(1)?.parse::<u32>().ok()?;
-                (id == uid).then(|| name.to_string())
-            })
-        })
-        .unwrap_or_else(|| uid.to_string())
+    let mut buf = [0 as libc::c_char; 1024];
+    // SAFETY: all-zero is a valid `passwd` (null pointers, zero ids);
+    // getpwuid_r fills it and points its strings into `buf`.
+    let mut pw: libc::passwd = unsafe { std::mem::zeroed() };
+    let mut found: *mut libc::passwd = std::ptr::null_mut();
+    // SAFETY: every pointer is to a live local of the given size.
+    let rc = unsafe { libc::getpwuid_r(uid, &mut pw, buf.as_mut_ptr(), buf.len(), &mut found) };
+    if rc != 0 || found.is_null() || pw.pw_name.is_null() {
+        return uid.to_string();
+    }
+    // SAFETY: on success pw_name is a NUL-terminated string inside `buf`.
+    unsafe { std::ffi::CStr::from_ptr(pw.pw_name) }
+        .to_string_lossy()
+        .into_owned()
 }
 
 /// Checks before touching iceoryx2 that this process can use the files
@@ -868,6 +872,12 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn user_names_come_from_the_user_database() {
+        assert_eq!(user_name(0), "root");
+        assert_eq!(user_name(4_000_000_000), "4000000000", "unknown: the uid");
+    }
     use std::mem::{align_of, offset_of, size_of};
 
     #[test]

@@ -47,6 +47,27 @@ pub struct RawSample {
     pub flags: u16,
 }
 
+impl RawSample {
+    /// Latches `later`, the next sample, onto this one: one sample covering
+    /// both intervals, as latched counters deliver it after lost frames
+    /// (ICD §6). Increments and `span` add up, `missing` too, `seq` and
+    /// `t_s` are `later`'s, flags are or-ed and [`sample_flags::SPAN`] set.
+    /// Keeps the invariant: if `later.seq == self.seq + later.missing +
+    /// later.span`, the result follows this sample's predecessor as both did.
+    /// An increment beyond `i32` saturates (it never wraps).
+    pub fn latch(&mut self, later: &RawSample) {
+        self.seq = later.seq;
+        self.t_s = later.t_s;
+        self.span += later.span;
+        self.missing += later.missing;
+        self.flags |= later.flags | sample_flags::SPAN;
+        for a in 0..3 {
+            self.rlg[a] = self.rlg[a].saturating_add(later.rlg[a]);
+            self.vf[a] = self.vf[a].saturating_add(later.vf[a]);
+        }
+    }
+}
+
 /// One stripped output row (ICD §4), the offline twin of the `rlg/rate`
 /// message.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -92,18 +92,6 @@ pub fn run(cfg: &SimConfig, m: Method<'_>, warmup_s: f64) -> [AxisErr; 3] {
     run_merged(cfg, m, warmup_s, 0.0, 0)
 }
 
-/// Latches `s` onto `p`: one sample covering both (counters summed,
-/// `span` added, `seq` and time of the later), as a lost frame makes it.
-pub fn latch(p: &mut rlg_wire::RawSample, s: &rlg_wire::RawSample) {
-    p.seq = s.seq;
-    p.t_s = s.t_s;
-    p.span += s.span;
-    for a in 0..3 {
-        p.rlg[a] += s.rlg[a];
-        p.vf[a] += s.vf[a];
-    }
-}
-
 /// Like [`run`], but with probability `merge_p` a sample is merged with the
 /// next one (latched counters after a lost CAN frame: one sample covering
 /// `span = 2` periods with all their pulses).
@@ -122,7 +110,7 @@ pub fn run_merged(
         .filter_map(move |(s, t)| {
             let s = match pending.take() {
                 Some(mut p) if s.missing == 0 => {
-                    latch(&mut p, &s);
+                    p.latch(&s);
                     p
                 }
                 _ => s,
