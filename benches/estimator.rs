@@ -54,13 +54,7 @@ fn data() -> Data {
     let warm = (WARM_S * sim.rate_hz).round() as usize;
     let inputs = Simulator::new(&sim)
         .expect("valid simulator config")
-        .map(|(s, _)| AxisInput {
-            seq: s.seq,
-            span: s.span,
-            missing: s.missing,
-            rlg: s.rlg[AXIS],
-            vf: s.vf[AXIS],
-        })
+        .map(|(s, _)| AxisInput::from_sample(&s, AXIS))
         .collect();
     Data {
         settings,

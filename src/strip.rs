@@ -197,7 +197,9 @@ pub fn open_input(
         ),
     };
     Ok(match format {
-        InputFormat::Csv => Box::new(CsvSource::open(input, lenient)?),
+        InputFormat::Csv => Box::new(
+            CsvSource::open(input, lenient)?.with_plausibility(cfg.max_counts_per_period()),
+        ),
         InputFormat::Candump => Box::new(CandumpSource::open(
             input,
             cfg.can.layout,

@@ -166,7 +166,9 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
         assert_eq!((r.kind, v.kind), (FrameKind::Rlg, FrameKind::Vf));
         let s = k as u32;
         // a counter jump beyond the physical maximum: RLG x jumps by 20000
-        // counts at B + 700 and stays offset (one implausible increment)
+        // counts at B + 700 and stays offset: the assembler holds B + 700
+        // for a returning counter, latches it onto B + 701 and, still
+        // implausible, flags that one (span 2, axis x implausible)
         let r = if s >= B + 700 {
             let mut r = r;
             r.counters[0] = (r.counters[0] + 20_000) & 0xFFFF;
@@ -251,12 +253,14 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
         (b + 101, 2),
         (b + 505, 6),
         (b + 640, 41),
+        (b + 701, 2),
         (b + 801, 2),
         (b + 901, 2),
     ]);
-    // complete samples: all but the 1 + 5 + 40 + 1 + 1 that lost frames,
-    // the first one only setting the counter baseline
-    let lost_samples = 1 + 5 + 40 + 1 + 1;
+    // complete samples: all but the 1 + 5 + 40 + 1 + 1 that lost frames
+    // and the one held and latched onto its successor, the first one only
+    // setting the counter baseline
+    let lost_samples = 1 + 5 + 40 + 1 + 1 + 1;
     let want = SourceStats {
         samples: pairs - 1 - lost_samples,
         spans: spans.len() as u64,
@@ -276,7 +280,7 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
         path,
         want,
         spans,
-        ambiguous: vec![b + 640, b + 700],
+        ambiguous: vec![b + 640, b + 701],
         truncated_line,
     }
 }

@@ -332,6 +332,10 @@ pub struct OracleStrip {
     first: [f64; 2],
     n: u64,
     r_prev: f64,
+    /// Segment constants of the phase taps across CSV gaps (as
+    /// `AxisEstimator`'s: the virtual increments around each gap).
+    corr_gap: f64,
+    refine: Option<(f64, f64)>,
 }
 
 impl OracleStrip {
@@ -347,23 +351,46 @@ impl OracleStrip {
             first: [0.0; 2],
             n: 0,
             r_prev: 0.0,
+            corr_gap: 0.0,
+            refine: None,
         }
     }
 
-    /// Strips one sample with its true parameters.
+    /// Strips one sample with its true parameters. Across a CSV gap
+    /// (`missing > 0`) the phase taps' increments are bridged as
+    /// `AxisEstimator` bridges them: forward prediction over the gap, then
+    /// the backward recursion from the two increments after it.
     pub fn strip_with(&mut self, s: AxisInput, p: TrueParams) -> Stripped {
         let w = std::f64::consts::TAU * p.freq_hz / self.rate_hz;
         let (cw, sw) = (w.cos(), w.sin());
-        let delta = s.vf as f64 - p.bias_counts;
+        let delta = s.vf as f64 - p.bias_counts * s.span.max(1) as f64;
+        let g = (p.k_gain * p.phase_rad.cos(), p.k_gain * p.phase_rad.sin());
+        let k = p.k_gain;
+        let (u, v) = phase_taps(g, k, (cw, sw));
+        if self.n >= 2 {
+            if let Some((p1, p2)) = self.refine.take() {
+                if s.span <= 1 && s.missing == 0 {
+                    let da = self.d[1];
+                    let dm1 = 2.0 * cw * da - delta;
+                    let dm2 = 2.0 * cw * dm1 - da;
+                    self.corr_gap += u * (p1 - dm1) + v * (p2 - dm2);
+                }
+            }
+            if s.missing > 0 {
+                self.corr_gap += u * self.d[1] + v * self.d[0];
+                let (p1, p2) =
+                    crate::estimator::predict(self.d[0], self.d[1], s.missing as u64, cw);
+                self.corr_gap -= u * p1 + v * p2;
+                self.d = [p2, p1];
+                self.refine = Some((p1, p2));
+            }
+        }
         self.theta += delta;
         self.d = [self.d[1], delta];
         if self.n < 2 {
             self.first[self.n as usize] = delta;
         }
         self.n += 1;
-        let g = (p.k_gain * p.phase_rad.cos(), p.k_gain * p.phase_rad.sin());
-        let k = p.k_gain;
-        let (u, v) = phase_taps(g, k, (cw, sw));
         // the start constants: a_0 = -mean Theta over the first second,
         // taken with the gain and taps of that time (see AxisEstimator::converge)
         self.theta_sum += self.theta;
@@ -378,7 +405,8 @@ impl OracleStrip {
         }
         let (a0, k0a0) = self.a0.unwrap_or((0.0, 0.0));
         let r = k * (self.theta + a0) - k0a0 + u * self.d[1] + v * self.d[0]
-            - self.corr0.unwrap_or(0.0);
+            - self.corr0.unwrap_or(0.0)
+            + self.corr_gap;
         let out = s.rlg as f64 - (r - self.r_prev);
         self.r_prev = r;
         Stripped {

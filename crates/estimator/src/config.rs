@@ -53,9 +53,17 @@ pub struct EstimatorSettings {
     pub converge_s: f64,
     /// Largest accepted deviation of K from its nominal value, relative (0.25 = +-25 %).
     pub max_gain_error: f64,
-    /// Dither amplitude (V/F, fraction of the amplitude at convergence) below
-    /// which the axis is degraded (dither stopped: lock-in, or V/F failed).
+    /// Fraction of the healthy dither amplitude below which the axis is
+    /// degraded: the RLG's amplitude below this fraction of its highest
+    /// 1 s average since convergence, or of the amplitude the configured
+    /// peak rate gives (`dither_peak_rate_dps`), is `dither-lost` (lock-in
+    /// ahead); the V/F carrying less than this fraction of the dither the
+    /// RLG shows is `vf-lost`.
     pub min_dither_fraction: f64,
+    /// Nominal peak dither rate of the gyro, deg/s (ICD §1: around 100).
+    /// `min_dither_fraction` of it is an absolute floor of the RLG dither
+    /// amplitude that no reference moves; 0 switches the floor off.
+    pub dither_peak_rate_dps: f64,
 }
 
 impl EstimatorSettings {
@@ -82,6 +90,7 @@ impl EstimatorSettings {
             converge_s: 1.0,
             max_gain_error: 0.25,
             min_dither_fraction: 0.3,
+            dither_peak_rate_dps: 100.0,
         }
     }
 }
@@ -157,6 +166,9 @@ impl EstimatorConfig {
         }
         if !(0.0..1.0).contains(&s.min_dither_fraction) {
             return Err(err("min_dither_fraction", "must lie in [0, 1)"));
+        }
+        if !(s.dither_peak_rate_dps.is_finite() && s.dither_peak_rate_dps >= 0.0) {
+            return Err(err("dither_peak_rate_dps", "must be a finite number >= 0"));
         }
         let nyquist = s.rate_hz / 2.0;
         if !(s.dither_hz > 0.0 && s.dither_hz < nyquist) {

@@ -52,6 +52,11 @@ pub struct AxisInput {
     pub rlg: i32,
     /// V/F pulse increment.
     pub vf: i32,
+    /// The counts cannot be trusted (a counter increment beyond the
+    /// physical maximum: corrupted or reset; `RawSample::untrusted`): the
+    /// sample is missing for the fit and for the dither angle, and its
+    /// periods are stripped from the model's prediction instead.
+    pub implausible: bool,
 }
 
 impl AxisInput {
@@ -64,6 +69,7 @@ impl AxisInput {
             missing: s.missing,
             rlg: s.rlg[axis],
             vf: s.vf[axis],
+            implausible: s.untrusted(axis),
         }
     }
 }
@@ -212,6 +218,10 @@ struct In {
     seq: u64,
     span: u32,
     missing: u32,
+    /// A period of a split or predicted sample: the model's increments
+    /// (plus a share of the observed totals), not a measurement of the
+    /// dither, so the gain, phase and frequency do not learn from it.
+    synthetic: bool,
     rlg: f64,
     vf: f64,
 }
@@ -282,10 +292,44 @@ pub struct AxisEstimator {
     start_period: u64,
     restarted: bool,
     warm: Option<WarmStart>,
-    amp_ref: (f64, f64),
-    /// Consecutive samples with the V/F amplitude below `GAIN_GATE` of
-    /// `amp_ref` (K, phase and frequency held).
+    /// 1 s averages of the window amplitudes (V/F, RLG) while converged
+    /// and healthy, counts.
+    amp_avg: (f64, f64),
+    /// The healthy RLG dither amplitude: the highest 1 s average since
+    /// convergence. It never follows the amplitude down, so a ring-down or
+    /// a drive sagging over minutes is seen against the level it fell
+    /// from, counts.
+    rlg_ref: f64,
+    /// Absolute floor of the RLG dither amplitude, `min_dither_fraction`
+    /// of the configured peak rate's (`dither_peak_rate_dps`), counts: no
+    /// reference moves it.
+    rlg_floor: f64,
+    /// Consecutive samples with the gain gate closed (K, phase and
+    /// frequency held): the V/F's amplitude below `GAIN_GATE` of what `K`
+    /// makes of the RLG's.
     gated: usize,
+    /// The window's `|c_rlg| / (K |c_vf|)` one window into a closed gate.
+    gate_ratio: f64,
+    /// Samples still to output not valid (reason settling): the
+    /// convergence sample, which carries the warm-up's correction.
+    settle_hold: usize,
+    /// After a drain of the warm-up buffer: the last two frozen increments
+    /// `(delta_{k-1}, delta_k)`.
+    frozen_tail: Option<(f64, f64)>,
+    /// The last two RLG increments less the fitted case rate (the RLG's
+    /// dither increments), for the split's local prediction.
+    rlg_d: (f64, f64),
+    /// Samples still to strip with the held bias `b_long` (a CSV gap less
+    /// than a window ago: the window has a hole).
+    bias_hold: usize,
+    /// Zero-lag 1 s average of the smoothed bias, the bias held across CSV
+    /// gaps.
+    b_long: LongBias,
+    /// Centre of `Theta - M` (the V/F angle less the model's sinusoid),
+    /// a one-window average, counts.
+    theta_c: f64,
+    /// The taps' start constant, taken before the first drain.
+    start_corr: f64,
     healthy_run: usize,
     gap_hold: usize,
     last: Fitted,
@@ -302,14 +346,23 @@ pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 
 /// A latched sample covering more periods than this leaves the axis not
 /// valid (reason [`Reason::Gap`]) for two windows: the transient after a
-/// span grows with its length (measured on the simulated gyro: +0.6 pulse
-/// above the fault-free maximum at 16 periods, +2.2 at 32, +4 at 64,
-/// +6-8 at 125, up to 12 at 400-2000; `tests/longspan.rs`).
-pub const SPAN_VALID_MAX: u32 = 16;
+/// span grows with its length (the dither's motion inside it is not
+/// observable; measured on the static preset against the same run without
+/// the span, worst axis: 0.4 pulse at 10 periods, 0.7 at 30, 1.8 at 50;
+/// `examples/span_cost.rs`, `tests/longspan.rs`). Up to this many, lost
+/// CAN frames keep the axis valid.
+pub const SPAN_VALID_MAX: u32 = 50;
 
 /// K, phase and frequency are updated only while the V/F dither amplitude
-/// is at least this fraction of its 10 s reference.
+/// is at least this fraction of what `K` makes of the RLG's
+/// (`AxisEstimator::gain_gate`).
 const GAIN_GATE: f64 = 0.9;
+
+/// A window whose amplitude ratio `|c_rlg| / |c_vf|` differs from `K` by
+/// more than this (relative) leaves the axis not valid (reason settling):
+/// `K` error `e` leaves `e` times the dither angle (~100 counts) in the
+/// output, so 3 % is ~3 pulses of residual dither.
+const GAIN_AGREEMENT: f64 = 0.03;
 
 /// Samples between refreshes of `K` and the phase taps.
 const GAIN_EVERY: u32 = 4;
@@ -371,8 +424,24 @@ impl AxisEstimator {
             start_period: 0,
             restarted: true,
             warm: None,
-            amp_ref: (0.0, 0.0),
+            amp_avg: (0.0, 0.0),
+            rlg_ref: 0.0,
+            rlg_floor: {
+                // increments of A sin(p): amplitude 2 sin(Omega/2) A, with
+                // A = peak rate / (2 pi f) the angle amplitude
+                let a_rad =
+                    s.dither_peak_rate_dps.to_radians() / (std::f64::consts::TAU * s.dither_hz);
+                s.min_dither_fraction * 2.0 * (0.5 * cfg.omega0).sin() * a_rad / cfg.rlg_pulse_rad
+            },
             gated: 0,
+            gate_ratio: 0.0,
+            settle_hold: 0,
+            frozen_tail: None,
+            rlg_d: (0.0, 0.0),
+            bias_hold: 0,
+            b_long: LongBias::new(s.rate_hz),
+            theta_c: 0.0,
+            start_corr: 0.0,
             healthy_run: 0,
             gap_hold: 0,
             last: Fitted::default(),
@@ -417,6 +486,8 @@ impl AxisEstimator {
         self.d_prev = 0.0;
         self.corr_off = 0.0;
         self.bsm_init = false;
+        self.b_long.reset();
+        self.bias_hold = 0;
         self.a0 = 0.0;
         self.k0a0 = 0.0;
         self.refine = None;
@@ -431,7 +502,12 @@ impl AxisEstimator {
         self.reason = Reason::WindowFilling;
         self.started = false;
         self.restarted = true;
-        self.amp_ref = (0.0, 0.0);
+        self.amp_avg = (0.0, 0.0);
+        self.rlg_ref = 0.0;
+        self.gated = 0;
+        self.settle_hold = 0;
+        self.frozen_tail = None;
+        self.start_corr = 0.0;
         self.healthy_run = 0;
         self.bias_now = warm
             .map(|w| w.bias_counts)
@@ -471,94 +547,246 @@ impl AxisEstimator {
 
     /// Updates with one sample and returns the stripped increment.
     ///
-    /// Never fails; an input with `span == 0` is treated as `span == 1`.
+    /// Never fails and never panics; an input with `span == 0` is treated
+    /// as `span == 1`. Once the window holds a solved fit (the model):
+    ///
+    /// * an [`implausible`](AxisInput::implausible) sample is replaced by
+    ///   the model's prediction of its periods (fit, `Theta` and output
+    ///   alike): its counts are not data;
+    /// * after missing periods (a CSV gap: their pulses are gone), the
+    ///   dither angle is stripped with the bias held for a window (see
+    ///   `bias_hold`);
+    /// * a latched sample covering `span > 1` periods is split into
+    ///   one-period samples ([`Self::update_split`]).
+    ///
+    /// Before that (the first window of a warm-up), an implausible sample
+    /// is skipped (its periods count as missing for the next one), and
+    /// spans enter the fit as they are.
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
         let span = input.span.max(1);
-        if span > 1 && self.state != State::Warming && span <= MAX_SPLIT_PERIODS {
+        let modelled = self.started && self.fit.is_full() && self.last.rows > 0;
+        if input.implausible && !modelled {
+            return self.output_skipped();
+        }
+        if modelled && (input.implausible || span > 1) && span <= MAX_SPLIT_PERIODS {
             return self.update_split(input);
         }
         self.update_one(In {
             seq: input.seq,
             span,
             missing: input.missing,
+            synthetic: false,
             rlg: input.rlg as f64,
             vf: input.vf as f64,
         })
     }
 
-    /// A sample covering `m > 1` periods (latched counters after a lost
-    /// frame) is processed as `m` one-period samples whose increments are the
-    /// fitted model's prediction `x1 cos + x2 sin + x3` (the bias held at its
-    /// last value: the ramp column is too noisy to extrapolate over
-    /// windows) plus an equal share of the remainder, so that their sums
-    /// equal the observed totals exactly. The fit then keeps its
-    /// time-invariant window (a hole or a merged row would make the bias
-    /// filter time-varying for a window, and its leakage would no longer
-    /// telescope in the integrated angle); no pulse is lost because the
-    /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
-    ///
-    /// What the split cannot know is how the dither moved inside the span
-    /// (its non-sinusoidal part, ~10 counts a period here). With the bias
-    /// filter `b_k = sum_i h_i z_{k-i}` (`sum h_i = 1`) and `c_j` the
-    /// running sum of (real - synthetic) increments (`c = 0` at both ends of
-    /// the span), the integrated error at the span's end moves by
-    /// `~ K sum_i h_i c_{end-i}`, the filter's mean of `c` over the last
-    /// window, and returns as the window slides over real rows again:
-    /// after two windows the error is that of a run without the span
-    /// (`tests/longspan.rs`).
-    fn update_split(&mut self, input: AxisInput) -> AxisOutput {
-        let m = input.span as usize;
-        let f = self.last;
-        // the model's increment of the next period after the gap
-        let predict = |osc: &mut Osc| -> [f64; 2] {
-            osc.step();
-            std::array::from_fn(|c| {
-                let x = f.x[c];
-                x[0] * osc.re + x[1] * osc.im + x[2]
-            })
-        };
-        // pass 1: the predictions' sums; pass 2 recomputes them one by one
-        // (no buffer: any span up to MAX_SPLIT_PERIODS)
-        let mut osc0 = self.osc;
-        osc0.skip(input.missing as u64);
-        let mut osc = osc0;
-        let mut sums = [0.0f64; 2];
-        for _ in 0..m {
-            let p = predict(&mut osc);
-            sums[0] += p[0];
-            sums[1] += p[1];
+    /// The output for a sample that was not processed (an implausible one
+    /// before the first window: nothing to predict it from): no increment,
+    /// not valid, state and parameters as they are. The next sample's `seq`
+    /// shows its periods as missing.
+    fn output_skipped(&mut self) -> AxisOutput {
+        let s = &self.cfg.settings;
+        AxisOutput {
+            dtheta_rad: 0.0,
+            dtheta_counts: 0.0,
+            valid: false,
+            restarted: std::mem::take(&mut self.restarted),
+            state: self.state,
+            reason: self.reason,
+            k_gain: self.k_gain,
+            bias_counts: self.bias_now,
+            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            phase_rad: self.phase(),
+            residual_counts: 0.0,
+            amp_vf_counts: self.amp.0,
+            amp_rlg_counts: self.amp.1,
         }
-        let share = [
-            (input.vf as f64 - sums[0]) / m as f64,
-            (input.rlg as f64 - sums[1]) / m as f64,
-        ];
-        let base = input.seq - m as u64;
-        let mut osc = osc0;
+    }
+
+    /// The fitted model's increments `x1 cos p + x2 sin p + x3` (V/F, RLG)
+    /// of the period whose phasor `osc` holds (the bias held at the newest
+    /// fitted value: the ramp is too noisy to extrapolate).
+    #[inline]
+    fn model_increments(f: &Fitted, osc: &Osc) -> [f64; 2] {
+        std::array::from_fn(|c| {
+            let x = f.x[c];
+            x[0] * osc.re + x[1] * osc.im + x[2]
+        })
+    }
+
+    /// The model's dither angle (V/F counts) at the period whose phasor
+    /// `osc` holds: `M_k = Re(c' e^{j p_k})`, `c' = c / (1 - e^{-j Omega})`
+    /// with `c = x1 - j x2` the increments' phasor, so that `M_k - M_{k-1}
+    /// = x1 cos p_k + x2 sin p_k` (a sinusoid centred on zero).
+    #[inline]
+    fn model_angle(f: &Fitted, osc: &Osc) -> f64 {
+        let (cw, sw) = osc.cs();
+        let (dr, di) = (1.0 - cw, sw);
+        let iden = 1.0 / (dr * dr + di * di);
+        let (cr, ci) = f.phasor(VF);
+        // c / d = c conj(d) / |d|^2
+        let (qr, qi) = ((cr * dr + ci * di) * iden, (ci * dr - cr * di) * iden);
+        qr * osc.re - qi * osc.im
+    }
+
+    /// One step of the zero-lag smoother of the per-period bias (see
+    /// `bsm`): returns the smoothed bias.
+    #[inline]
+    fn smooth_bias(&mut self, x3: f64) -> f64 {
+        if !self.bsm_init {
+            self.bsm = (x3, x3);
+            self.bsm_init = true;
+        }
+        let a = self.bsm_alpha;
+        self.bsm.0 += a * (x3 - self.bsm.0);
+        self.bsm.1 += a * (self.bsm.0 - self.bsm.1);
+        let b = 2.0 * self.bsm.0 - self.bsm.1;
+        self.bias_now = b;
+        b
+    }
+
+    /// Appends to the warm-up buffer; a full buffer (a warm-up longer
+    /// than it holds) first freezes its oldest half: their increments
+    /// `vf - b` (with the biases they were stripped with live) leave the
+    /// replay and are kept as `theta_frozen`, the taps' start constant and
+    /// the last two frozen increments are kept for the replay's start.
+    /// `theta` is the live sum over all of them and is not touched: each
+    /// pulse counts once.
+    fn push_entry(&mut self, e: Entry) {
+        if self.wbuf.len() == self.wbuf.capacity() {
+            let half = self.wbuf.len() / 2;
+            let (cw, _) = self.osc.cs();
+            if self.frozen_tail.is_none() {
+                self.start_corr = self.warmup_start_corr(cw);
+            }
+            let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
+            let mut frozen = 0.0;
+            for x in self.wbuf.drain(..half) {
+                let d = x.vf - x.bias;
+                frozen += d;
+                (d_prev, d_last) = advance_increments(d_prev, d_last, d, x.span, cw);
+            }
+            self.theta_frozen += frozen;
+            self.frozen_tail = Some((d_prev, d_last));
+            self.wfit_idx.clear();
+        }
+        self.wbuf.push(e);
+    }
+
+    /// The taps' constant for the virtual increments before the warm-up's
+    /// first real entry, `-(u delta_{-1} + v delta_{-2})`, continued
+    /// backwards by the sinusoid recursion from its first two increments.
+    fn warmup_start_corr(&self, cw: f64) -> f64 {
+        let mut real = self.wbuf.iter();
+        let (Some(e0), Some(e1)) = (real.next(), real.next()) else {
+            return 0.0;
+        };
+        if e0.span != 1 || e1.span != 1 || e1.missing != 0 {
+            return 0.0;
+        }
+        let (d0, d1) = (e0.vf - e0.bias, e1.vf - e1.bias);
+        let dm1 = 2.0 * cw * d0 - d1;
+        let dm2 = 2.0 * cw * dm1 - d0;
+        -(self.tap_u * dm1 + self.tap_v * dm2)
+    }
+
+    /// A sample covering `m >= 1` periods, processed as `m` one-period
+    /// samples whose increments are the fitted model's prediction
+    /// ([`Self::model_increments`]), plus, if the sample's totals are data
+    /// (`implausible` not set: latched counters after lost frames), the
+    /// remainder `total - sum prediction` in the last period, so that their
+    /// sums equal the observed totals exactly; no pulse is lost because the
+    /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
+    /// An implausible sample's totals are not data: its periods are the
+    /// prediction alone (the pulses of a corrupted CSV value are lost; a
+    /// latched source has already latched a corrupted frame onto the next
+    /// one, see `rlg_source::AssemblerConfig::flag_implausible`).
+    ///
+    /// The fit keeps its time-invariant window (a hole or a merged row
+    /// would make the bias filter time-varying for a window, and its
+    /// leakage would no longer telescope in the integrated angle). What the
+    /// split cannot know is how the dither moved inside the span (its
+    /// amplitude modulation). With the bias filter `b_k = sum_i h_i z_{k-i}`
+    /// (`sum h_i = 1`) and `c_j` the running sum of (synthetic - real)
+    /// increments (`c = 0` at both ends of the span), the integrated error
+    /// moves by `~ K sum_j h_{k-j} c_j` while the span is in the window,
+    /// and returns as it leaves. With the remainder in the last period, `c_j`
+    /// is minus the dither's deviation from the model's sinusoid, which
+    /// averages out over its cycles; spread evenly, `c_j` would carry a ramp
+    /// to the deviation at the span's end, whose mean (half of it) does not
+    /// (measured: 3-4 pulses of transient for 50 periods, `tests/longspan.rs`).
+    fn update_split(&mut self, input: AxisInput) -> AxisOutput {
+        let m = input.span.max(1) as usize;
+        // a short span (lost frames) is predicted from the current cycle
+        // and shaped as a dither's deviation; a long one (a driver
+        // restart: the window's worth and more) from the model alone,
+        // with the remainder spread evenly, K and the frequency loop
+        // running on: measured, this heals a long span's transient
+        // (`tests/longspan.rs`), the other shortens a short one's
+        let short = input.span <= SPAN_VALID_MAX;
+        let mut pred0 = Predictor::new(self);
+        if !short {
+            pred0.dev0 = 0.0;
+        }
+        pred0.osc.skip(input.missing as u64);
+        // pass 1: the prediction's sums, the remainder and the span's last
+        // phasor; pass 2 recomputes them one by one (no buffer: any span up
+        // to MAX_SPLIT_PERIODS)
+        let (rem, end_ph) = if input.implausible {
+            ([0.0; 2], (1.0, 0.0))
+        } else {
+            let mut p = pred0;
+            let mut sums = [0.0f64; 2];
+            for _ in 0..m {
+                let x = p.next();
+                sums[0] += x[0];
+                sums[1] += x[1];
+            }
+            (
+                [input.vf as f64 - sums[0], input.rlg as f64 - sums[1]],
+                (p.osc.re, p.osc.im),
+            )
+        };
+        // the RLG's remainder is its dither's (K times the V/F's) and the
+        // case motion's deviation from the window's mean rate: the former
+        // shaped as the V/F's, the latter spread evenly (it is smooth)
+        let k = self.k_gain;
+        let rlg_case = (rem[1] - k * rem[0]) / m as f64;
+        let base = input.seq.saturating_sub(m as u64);
+        let mut p = pred0;
+        let (mut g_prev, mut total) = (0.0, 0.0);
         let mut out = None::<AxisOutput>;
-        let mut total = 0.0;
         let mut restarted = false;
         for j in 1..=m {
-            let p = predict(&mut osc);
+            let mut x = p.next();
+            // the remainder as the expected deviation of a dither whose
+            // phasor wandered from the model's over the span, given its
+            // value at the end: `g_j = (j/m) cos(p_j - p_m)`, `g_m = 1`
+            if short {
+                let g = j as f64 / m as f64 * (p.osc.re * end_ph.0 + p.osc.im * end_ph.1);
+                x[VF] += rem[0] * (g - g_prev);
+                x[RLG] += k * rem[0] * (g - g_prev) + rlg_case;
+                g_prev = g;
+            } else {
+                x[VF] += rem[0] / m as f64;
+                x[RLG] += rem[1] / m as f64;
+            }
             let o = self.update_one(In {
-                seq: base + j as u64,
+                seq: base.saturating_add(j as u64),
                 span: 1,
                 missing: if j == 1 { input.missing } else { 0 },
-                rlg: p[1] + share[1],
-                vf: p[0] + share[0],
+                synthetic: short,
+                rlg: x[1],
+                vf: x[0],
             });
             total += o.dtheta_counts;
             restarted |= o.restarted;
             out = Some(o);
         }
-        let mut o = out.unwrap_or_else(|| {
-            self.update_one(In {
-                seq: input.seq,
-                span: 1,
-                missing: input.missing,
-                rlg: input.rlg as f64,
-                vf: input.vf as f64,
-            })
-        });
+        let Some(mut o) = out else {
+            return self.output_skipped();
+        };
         o.dtheta_counts = total;
         o.dtheta_rad = total * self.cfg.rlg_pulse_rad;
         o.restarted = restarted;
@@ -581,6 +809,7 @@ impl AxisEstimator {
             self.start_period = self.period;
             self.fit.reset(self.period);
         }
+        // periods since the last sample whose pulses are not in the data
         let mut missing = input.missing as u64;
         let expect = self.period + missing + span as u64;
         if input.seq > expect {
@@ -641,17 +870,13 @@ impl AxisEstimator {
         let b_sum = match (bias_sol, full) {
             (Some(f), true) if self.state != State::Warming => {
                 // zero-lag smoothing of the per-period bias (see `bsm`)
-                let x3 = f.x[VF][2];
-                if !self.bsm_init {
-                    self.bsm = (x3, x3);
-                    self.bsm_init = true;
+                let b = self.smooth_bias(f.x[VF][2]);
+                if self.bias_hold > 0 || missing > 0 {
+                    self.b_long.hold(missing + span as u64) * m
+                } else {
+                    self.b_long.push(b);
+                    b * m + tau_rel * f.x[VF][3]
                 }
-                let a = self.bsm_alpha;
-                self.bsm.0 += a * (x3 - self.bsm.0);
-                self.bsm.1 += a * (self.bsm.0 - self.bsm.1);
-                let b = 2.0 * self.bsm.0 - self.bsm.1;
-                self.bias_now = b;
-                b * m + tau_rel * f.x[VF][3]
             }
             (Some(f), true) => f.bias_sum(VF, m, tau_rel),
             _ => self.bias_now * m,
@@ -671,7 +896,13 @@ impl AxisEstimator {
                 }
             }
             if missing > 0 {
-                self.gap_hold = n;
+                // the window has a hole for the next n samples: strip them
+                // with the bias held (`bias_hold`); a hole longer than the
+                // fit takes rows (n/4) also leaves the axis not valid
+                self.bias_hold = n + (3.0 / self.bsm_alpha) as usize;
+                if missing as usize > (n / 4).max(1) {
+                    self.gap_hold = n;
+                }
                 // close the segment, open a new one with predicted increments
                 self.corr_off += self.tap_u * self.d_last + self.tap_v * self.d_prev;
                 let (p1, p2) = if missing as usize <= n {
@@ -687,19 +918,23 @@ impl AxisEstimator {
         }
         self.theta += delta;
         (self.d_prev, self.d_last) = advance_increments(self.d_prev, self.d_last, delta, span, cw);
+        if self.state != State::Warming && self.last.rows > 0 {
+            // centre of the V/F angle's oscillation around the model (see
+            // `update_split`): a one-window average of `Theta - M`
+            let a = 2.0 / n as f64;
+            let dm = self.theta - Self::model_angle(&self.last, &self.osc);
+            self.theta_c += a * (dm - self.theta_c);
+        }
+        self.rlg_d = advance_increments(
+            self.rlg_d.0,
+            self.rlg_d.1,
+            input.rlg - self.last.x[RLG][2] * span as f64,
+            span,
+            cw,
+        );
         if self.state == State::Warming {
-            if self.wbuf.len() == self.wbuf.capacity() {
-                // buffer full before convergence: freeze the oldest half
-                let half = self.wbuf.len() / 2;
-                let mut frozen = 0.0;
-                for e in self.wbuf.drain(..half) {
-                    frozen += e.vf - self.bias_now * e.span as f64;
-                }
-                self.theta_frozen += frozen;
-                self.wfit_idx.clear();
-            }
             entry.bias = b_sum;
-            self.wbuf.push(entry);
+            self.push_entry(entry);
         }
 
         // --- gain, phase, frequency ---
@@ -711,24 +946,7 @@ impl AxisEstimator {
                 (cv.0 * cv.0 + cv.1 * cv.1).sqrt(),
                 (cr.0 * cr.0 + cr.1 * cr.1).sqrt(),
             );
-            // a V/F amplitude falling away from its reference (a V/F or
-            // pickoff failing) turns the window's phasor ratio into
-            // nonsense before the health check calls it lost: K, phase and
-            // frequency keep what they had until it is back (measured: K
-            // +3.5 % by the detection without this gate). An amplitude that
-            // stays lower for two windows with the axis healthy is the V/F's
-            // new gain, not a failure: it becomes the reference.
-            let mut vf_sound = self.amp_ref.0 == 0.0 || self.amp.0 >= GAIN_GATE * self.amp_ref.0;
-            if vf_sound {
-                self.gated = 0;
-            } else {
-                self.gated += 1;
-                if self.gated > 2 * n && self.state == State::Converged {
-                    self.amp_ref = self.amp;
-                    self.gated = 0;
-                    vf_sound = true;
-                }
-            }
+            let vf_sound = !input.synthetic && self.gain_gate(cv, cr);
             if !self.frozen() && vf_sound {
                 let lam = if periods == 1.0 {
                     self.lam_k
@@ -793,6 +1011,11 @@ impl AxisEstimator {
                     self.g = g;
                     self.set_gain(g);
                 }
+            } else {
+                // the frequency discriminator compares consecutive windows:
+                // after a hold the next phasor starts it anew (the rotation
+                // over the hold is not one sample's)
+                self.prev_c = None;
             }
         }
 
@@ -800,7 +1023,7 @@ impl AxisEstimator {
 
         // --- reconstruction and output ---
         let r = if self.state == State::Warming {
-            self.k_gain * (self.theta + self.theta_frozen)
+            self.k_gain * self.theta
         } else {
             self.k_gain * (self.theta + self.a0) - self.k0a0
                 + self.tap_u * self.d_last
@@ -810,20 +1033,23 @@ impl AxisEstimator {
         let dcounts = input.rlg - (r - self.r_prev);
         self.r_prev = r;
         let restarted = std::mem::take(&mut self.restarted);
+        self.bias_hold = self.bias_hold.saturating_sub(1);
         let gap = self.gap_hold > 0;
         self.gap_hold = self.gap_hold.saturating_sub(1);
+        let settle = self.settle_hold > 0;
+        self.settle_hold = self.settle_hold.saturating_sub(1);
         let s = &self.cfg.settings;
         let rows = self.last.rows.max(1) as f64;
         AxisOutput {
             dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
             dtheta_counts: dcounts,
-            valid: self.state == State::Converged && !gap,
+            valid: self.state == State::Converged && !gap && !settle,
             restarted,
             state: self.state,
-            reason: if gap && self.state == State::Converged {
-                Reason::Gap
-            } else {
-                self.reason
+            reason: match self.state {
+                State::Converged if settle => Reason::Settling,
+                State::Converged if gap => Reason::Gap,
+                _ => self.reason,
             },
             k_gain: self.k_gain,
             bias_counts: self.bias_now,
@@ -878,6 +1104,74 @@ impl AxisEstimator {
             )
     }
 
+    /// The gain gate: `K`, the phase and the frequency are updated only
+    /// while the window's V/F dither amplitude is at least `GAIN_GATE` of
+    /// what `K` makes of its RLG amplitude (`|c_rlg| / (K |c_vf|) <=
+    /// 1/GAIN_GATE`). A V/F or pickoff failing turns the window's phasor
+    /// ratio into nonsense before the health check calls it lost (measured:
+    /// K +3.5 % by the detection without a gate); a dither that rings down
+    /// or sags lowers both channels alike and keeps the gate open. A ratio
+    /// that has held steady (within 2 % over a window, after a window for
+    /// the change to fill it) while the RLG dither is healthy is the V/F's
+    /// new gain, not a failure: the gain average restarts from the window
+    /// ([`Self::reseed_gain`]) and the gate opens.
+    fn gain_gate(&mut self, cv: (f64, f64), cr: (f64, f64)) -> bool {
+        let (av, ar) = self.amp;
+        if self.frozen() {
+            self.gated = 0;
+            return false;
+        }
+        if self.state == State::Warming || av <= 0.0 {
+            self.gated = 0;
+            return true;
+        }
+        let ratio = ar / (av * self.k_gain);
+        if ratio <= 1.0 / GAIN_GATE {
+            self.gated = 0;
+            return true;
+        }
+        let n = self.cfg.n_window;
+        self.gated += 1;
+        if self.gated == n {
+            self.gate_ratio = ratio;
+        } else if self.gated >= 2 * n {
+            if (ratio / self.gate_ratio - 1.0).abs() < 0.02 && ar >= GAIN_GATE * self.rlg_ref {
+                self.reseed_gain(cv, cr);
+                self.gated = 0;
+                return true;
+            }
+            // not steady yet: judge the next window
+            self.gated = n;
+            self.gate_ratio = ratio;
+        }
+        false
+    }
+
+    /// Restarts the gain/phase average `G = P / Q` from one window
+    /// (`P = n c_rlg c_vf*`, `Q = n |c_vf|^2`) and its zero-lag second
+    /// stage from `G`: after a step of the V/F's gain, `K` is the new ratio
+    /// at once instead of after the average's settling (seconds).
+    fn reseed_gain(&mut self, cv: (f64, f64), cr: (f64, f64)) {
+        let w = self.cfg.n_window as f64;
+        let x = cmul_conj(cr, cv);
+        self.p_re = w * x.0;
+        self.p_im = w * x.1;
+        self.q = w * (cv.0 * cv.0 + cv.1 * cv.1);
+        let g1 = (self.p_re / self.q, self.p_im / self.q);
+        self.g2 = g1;
+        self.g = g1;
+        self.set_gain(g1);
+    }
+
+    /// The axis' health (for a converged or degraded axis), in order:
+    /// the window not solvable; the RLG dither amplitude below
+    /// `min_dither_fraction` of its healthy level ([`Self::rlg_ref`]) or
+    /// below the absolute floor from the configured peak rate (dither
+    /// lost: lock-in ahead, whatever the V/F says); the V/F carrying less
+    /// than `min_dither_fraction` of the dither the RLG shows (`K |c_vf| <
+    /// f |c_rlg|`: V/F lost); `K` out of range; the frequency at its limit;
+    /// `K` not describing the window (`| |c_rlg| / (K |c_vf|) - 1 | >
+    /// GAIN_AGREEMENT`: the gain average still settling after a change).
     fn health(&self, solved: bool) -> Reason {
         let s = &self.cfg.settings;
         if !solved {
@@ -885,15 +1179,11 @@ impl AxisEstimator {
         }
         let (av, ar) = self.amp;
         let f = s.min_dither_fraction;
-        if av < f * self.amp_ref.0 {
-            return if ar < f * self.amp_ref.1 {
-                Reason::DitherLost
-            } else {
-                Reason::VfLost
-            };
-        }
-        if ar < f * self.amp_ref.1 {
+        if ar < f * self.rlg_ref || ar < self.rlg_floor {
             return Reason::DitherLost;
+        }
+        if av * self.k_gain < f * ar {
+            return Reason::VfLost;
         }
         let kn = self.cfg.k_nominal;
         if !((1.0 - s.max_gain_error) * kn..=(1.0 + s.max_gain_error) * kn).contains(&self.k_gain) {
@@ -902,6 +1192,9 @@ impl AxisEstimator {
         let w = self.osc.omega();
         if s.track_frequency && (w <= self.omega_lo || w >= self.omega_hi) {
             return Reason::FrequencyAtLimit;
+        }
+        if (ar / (av * self.k_gain) - 1.0).abs() > GAIN_AGREEMENT {
+            return Reason::Settling;
         }
         Reason::Ok
     }
@@ -929,19 +1222,20 @@ impl AxisEstimator {
                     self.reason = Reason::Settling;
                     return;
                 }
-                self.amp_ref = (0.0, 0.0);
                 self.converge();
             }
             State::Converged => {
-                // reference amplitudes: slow averages (10 s), seeded at the
-                // first converged sample, frozen while degraded
-                let a = 1.0 / (10.0 * s.rate_hz);
-                if self.amp_ref.0 == 0.0 {
-                    self.amp_ref = self.amp;
+                // the healthy level: 1 s averages, seeded at the first
+                // converged sample; the RLG's highest average is the
+                // reference (never lowered while the axis lives)
+                let a = 1.0 / s.rate_hz;
+                if self.amp_avg.1 == 0.0 {
+                    self.amp_avg = self.amp;
                 } else {
-                    self.amp_ref.0 += a * (self.amp.0 - self.amp_ref.0);
-                    self.amp_ref.1 += a * (self.amp.1 - self.amp_ref.1);
+                    self.amp_avg.0 += a * (self.amp.0 - self.amp_avg.0);
+                    self.amp_avg.1 += a * (self.amp.1 - self.amp_avg.1);
                 }
+                self.rlg_ref = self.rlg_ref.max(self.amp_avg.1);
                 let h = self.health(solved);
                 if h != Reason::Ok {
                     self.state = State::Degraded;
@@ -1016,6 +1310,24 @@ impl AxisEstimator {
                 self.bsm = st;
                 self.bsm_init = true;
             }
+            // the bias hold after each gap, as live (see `bias_hold`); the
+            // long average leaves out the first window's (left-edge)
+            // estimates and is a plain mean until it spans a second
+            let mut hold = 0usize;
+            self.b_long.reset();
+            for (i, e) in self.wbuf.iter_mut().enumerate() {
+                let m = e.span.max(1) as f64;
+                if e.missing > 0 && self.b_long.seeded() {
+                    hold = n + (3.0 / self.bsm_alpha) as usize;
+                }
+                if hold > 0 {
+                    e.bias = self.b_long.hold(e.missing as u64 + e.span as u64) * m;
+                    hold -= 1;
+                } else if i >= n {
+                    self.b_long.push(e.bias / m);
+                }
+            }
+            self.bias_hold = hold;
         }
         // Theta in order, its mean, the segment constants: the virtual
         // increments before the start and around every gap of the warm-up
@@ -1023,16 +1335,19 @@ impl AxisEstimator {
         // taps of now
         let (u, v) = (self.tap_u, self.tap_v);
         let len = self.wbuf.len();
+        // a drained buffer continues the frozen part's increments and keeps
+        // the start constant taken before the first drain
+        let drained = self.frozen_tail.is_some();
         let mut theta = self.theta_frozen;
-        let mut sum_theta = 0.0;
-        let (mut d_prev, mut d_last) = (0.0, 0.0);
-        let mut corr = 0.0;
+        let (mut sum_theta, mut count) = (0.0, 0usize);
+        let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
+        let mut corr = if drained { self.start_corr } else { 0.0 };
+        let mut first = !drained;
         for i in 0..len {
             let e = self.wbuf[i];
             let d = e.vf - e.bias;
-            let starts = i == 0 || e.missing > 0;
-            if starts && !(i == 0 && self.theta_frozen != 0.0) {
-                if i > 0 {
+            if first || e.missing > 0 {
+                if !first {
                     corr += u * d_last + v * d_prev;
                 }
                 let next = self
@@ -1045,7 +1360,7 @@ impl AxisEstimator {
                         let dm1 = 2.0 * cw * d - d1;
                         (dm1, 2.0 * cw * dm1 - d)
                     }
-                    _ if i > 0 && e.missing as usize <= n => {
+                    _ if !first && e.missing as usize <= n => {
                         predict(d_prev, d_last, e.missing as u64, cw)
                     }
                     _ => (0.0, 0.0),
@@ -1053,9 +1368,11 @@ impl AxisEstimator {
                 corr -= u * v1 + v * v2;
                 d_last = v1;
                 d_prev = v2;
+                first = false;
             }
             theta += d;
             sum_theta += theta;
+            count += 1;
             (d_prev, d_last) = advance_increments(d_prev, d_last, d, e.span, cw);
         }
         if self.warm.is_none() {
@@ -1063,19 +1380,156 @@ impl AxisEstimator {
             self.d_last = d_last;
             self.d_prev = d_prev;
         }
-        self.a0 = if len > 0 {
-            -sum_theta / len as f64
+        self.a0 = if count > 0 {
+            -sum_theta / count as f64
         } else {
             0.0
         };
         self.k0a0 = self.k_gain * self.a0;
         self.corr_off = corr;
         self.theta_frozen = 0.0;
+        self.frozen_tail = None;
+        self.start_corr = 0.0;
         self.refine = None;
         self.wbuf.clear();
         self.wfit_idx.clear();
+        // the model the next span or gap is predicted from: the live fit
+        // now holds the replayed window in the replay's phase reference
+        if let Ok(f) = self.fit.solve() {
+            self.last = f;
+        }
         self.state = State::Converged;
         self.reason = Reason::Ok;
+        // this sample carries the warm-up's correction of the angle (the
+        // replayed Theta): it is not valid, the next one is
+        self.settle_hold = 1;
+    }
+}
+
+/// A zero-lag average of the per-period bias over a second, `b = 2 e1 -
+/// e2` with `e1 = EMA(b)`, `e2 = EMA(e1)` (a plain mean while fewer samples
+/// than the horizon were seen), and its slope `(e1 - e2) / tau`: the value
+/// the bias is held at, extrapolated along the slope, while a CSV gap's
+/// hole is in the window. Holding a long average instead of the window's
+/// estimates keeps the dither out of the bias there: the window's own
+/// estimate would leak the missing rows' unknown dither (up to its
+/// amplitude modulation, ~20 counts per gap) into the angle for good; the
+/// hold costs `n` times the average's error (measured: ~0.1 pulse a gap,
+/// `examples/gaps_trace.rs`).
+#[derive(Debug, Clone, Copy)]
+struct LongBias {
+    e1: f64,
+    e2: f64,
+    seen: f64,
+    tau: f64,
+    /// Periods held since the last `push`.
+    held: u64,
+}
+
+impl LongBias {
+    fn new(rate_hz: f64) -> Self {
+        Self {
+            e1: 0.0,
+            e2: 0.0,
+            seen: 0.0,
+            tau: rate_hz.max(1.0),
+            held: 0,
+        }
+    }
+
+    fn reset(&mut self) {
+        *self = Self::new(self.tau);
+    }
+
+    fn seeded(&self) -> bool {
+        self.seen > 0.0
+    }
+
+    #[inline]
+    fn push(&mut self, b: f64) {
+        self.seen += 1.0;
+        let a = 1.0 / self.seen.min(self.tau);
+        self.e1 += a * (b - self.e1);
+        self.e2 += a * (self.e1 - self.e2);
+        self.held = 0;
+    }
+
+    /// The held bias `periods` further on.
+    #[inline]
+    fn hold(&mut self, periods: u64) -> f64 {
+        self.held += periods;
+        let slope = if self.seen >= self.tau {
+            (self.e1 - self.e2) / self.tau
+        } else {
+            0.0
+        };
+        2.0 * self.e1 - self.e2 + slope * self.held as f64
+    }
+}
+
+/// The model's prediction of the periods after the last sample (a split
+/// span, a CSV gap's model rows, an implausible sample): the fitted
+/// model's increments `x1 cos p + x2 sin p + x3`
+/// ([`AxisEstimator::model_increments`]) from the model's sinusoid, centred
+/// on zero, plus, on the V/F channel, the real angle's deviation from it at
+/// the start, faded out over a quarter dither cycle.
+///
+/// Why: the synthetic periods' V/F increments feed the bias filter, and the
+/// integrated angle's transient is the filter applied to the running
+/// (synthetic - real) angle difference `c_j`. The model alone starts off the
+/// real angle by the current cycle's deviation (its amplitude against the
+/// window's mean: up to 20 % of ~100 counts), which stays in `c` as a mean
+/// for the whole span; continuing the local oscillation instead carries the
+/// current cycle's amplitude into later cycles, which the drive draws anew.
+/// Starting on the real angle and joining the model's centred sinusoid
+/// within the cycle leaves `c` the later cycles' deviations, which average
+/// out (measured on the static preset, a 50-period span: 1.8 / 0.7 / 0.9
+/// pulses against the same run without it, from 3.8 / 2.4 / 2.8 with an
+/// even share of the remainder on the model alone).
+#[derive(Debug, Clone, Copy)]
+struct Predictor {
+    f: Fitted,
+    osc: Osc,
+    /// `(Theta - M) - centre` at the start, V/F counts.
+    dev0: f64,
+    /// `K`: the RLG's dither deviates as the V/F's, times `K`.
+    k: f64,
+    /// Periods over which `dev0` fades to zero.
+    fade: f64,
+    /// Periods predicted so far.
+    j: f64,
+}
+
+impl Predictor {
+    fn new(e: &AxisEstimator) -> Self {
+        let f = e.last;
+        let dev0 = if e.state == State::Warming {
+            0.0
+        } else {
+            (e.theta - AxisEstimator::model_angle(&f, &e.osc)) - e.theta_c
+        };
+        let omega = e.osc.omega().max(1e-9);
+        Self {
+            f,
+            osc: e.osc,
+            dev0,
+            k: e.k_gain,
+            fade: (0.25 * std::f64::consts::TAU / omega).ceil().max(1.0),
+            j: 0.0,
+        }
+    }
+
+    /// The next period's increments `[vf, rlg]`.
+    #[inline]
+    fn next(&mut self) -> [f64; 2] {
+        self.osc.step();
+        let mut x = AxisEstimator::model_increments(&self.f, &self.osc);
+        let fade = |j: f64| (1.0 - j / self.fade).max(0.0);
+        let d = self.dev0 * (fade(self.j + 1.0) - fade(self.j));
+        x[VF] += d;
+        x[RLG] += self.k * d;
+        self.j += 1.0;
+        x
     }
 }
 

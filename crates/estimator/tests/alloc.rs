@@ -114,13 +114,7 @@ fn steps(axis: usize) -> Vec<Step> {
     };
     let raw: Vec<AxisInput> = Simulator::new(&cfg)
         .expect("valid simulator config")
-        .map(|(s, _)| AxisInput {
-            seq: s.seq,
-            span: s.span,
-            missing: s.missing,
-            rlg: s.rlg[axis],
-            vf: s.vf[axis],
-        })
+        .map(|(s, _)| AxisInput::from_sample(&s, axis))
         .collect();
     let at = |t: f64| (t * RATE_HZ) as u64;
     let mut out = Vec::with_capacity(raw.len() + 2);

@@ -38,7 +38,7 @@ proptest! {
                 sut.restart(None);
             }
             seq += u64::from(missing) + u64::from(span);
-            let o = sut.update(AxisInput { seq, span, missing, rlg, vf });
+            let o = sut.update(AxisInput { seq, span, missing, rlg, vf, implausible: false });
             prop_assert!(o.dtheta_counts.is_finite());
             sum_d += o.dtheta_counts;
             sum_rlg += f64::from(rlg);
@@ -168,6 +168,7 @@ fn a_vf_gain_step_is_followed_not_held() {
     let w = sim.axes[0].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0;
     let (mut k_before, mut k_end) = (0.0, 0.0);
     let (mut sum, mut scaled, mut err_end) = (0.0f64, 0.0f64, 0.0f64);
+    let mut k_true_end = 0.0;
     let mut valid_end = false;
     let mut within_1pct_s = None;
     for (s, t) in Simulator::new(&sim).unwrap() {
@@ -185,22 +186,35 @@ fn a_vf_gain_step_is_followed_not_held() {
         }
         k_end = o.k_gain;
         valid_end = o.valid;
-        let within = t.t_s > 8.0 && (o.k_gain * 0.88 / k_before - 1.0).abs() < 0.01;
+        let k_true = if t.t_s >= 8.0 { t.k[0] / 0.88 } else { t.k[0] };
+        let k_err = o.k_gain / k_true - 1.0;
+        let within = t.t_s > 8.0 && k_err.abs() < 0.01;
+        // the valid bit is the product: K far off makes the dither stay;
+        // the window's amplitudes show the change once a quarter of the
+        // window holds it (60 ms)
+        assert!(
+            !o.valid || k_err.abs() < 0.03 || (8.0..8.07).contains(&t.t_s),
+            "valid at {} s with K {:.2} % off the truth",
+            t.t_s,
+            k_err * 100.0
+        );
         match (within, within_1pct_s) {
             (true, None) => within_1pct_s = Some(t.t_s),
             (false, Some(_)) => within_1pct_s = None,
             _ => {}
         }
         err_end = sum - t.case_angle_rad[0] / w;
+        k_true_end = t.k[0] / 0.88;
     }
-    let want = k_before / 0.88;
+    // the truth: the simulated gyro's K (it drifts) over the new V/F gain
+    let want = k_true_end;
     eprintln!(
         "K {k_before:.6} -> {k_end:.6} (want {want:.6}), within 1 % for good from {within_1pct_s:?} s, valid {valid_end}, error at the end {err_end:+.3} pulses"
     );
-    // held while the amplitude dips below the gate (at most two windows),
-    // then K's zero-lag 2 s filter: 12 % settle within 1 % in 7.3 s here
+    // held while the window's ratio is off K by more than the gate (two
+    // windows), then the gain average restarts from the new ratio
     let settled = within_1pct_s.expect("K settles");
-    assert!(settled < 8.0 + 8.0, "K within 1 % only from {settled} s");
+    assert!(settled < 8.0 + 1.5, "K within 1 % only from {settled} s");
     assert!(
         (k_end / want - 1.0).abs() < 2e-3,
         "K {k_end} instead of {want}"

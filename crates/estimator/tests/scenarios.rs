@@ -299,37 +299,34 @@ fn latched_counter_gaps_lose_no_pulses() {
 }
 
 #[test]
-fn dropped_csv_rows_are_flagged_and_the_estimator_goes_on() {
+fn missing_csv_rows_cost_no_more_than_twice_the_oracle_and_keep_the_axes_valid() {
     // CSV semantics (ICD §3): the pulses of missing rows are not in the
-    // recording; the estimator keeps the phase from seq, flags one window
-    // after each gap invalid and goes on converged
-    let mut cfg = Scenario::Static.config(9);
-    cfg.duration_s = 30.0;
-    cfg.faults.drop_fraction = 0.0002;
-    let c = cfgs(&cfg);
-    let n = c[0].n_window as u64;
-    let mut est = c.map(rlg_estimator::AxisEstimator::new);
-    let mut gaps = 0u64;
-    let mut invalid = 0u64;
-    for (s, t) in gyro_sim::Simulator::new(&cfg).unwrap() {
-        if s.missing > 0 && t.t_s > WARMUP_S {
-            gaps += 1;
-        }
+    // recording; model rows stand in for them in the fit, so that the bias
+    // filter stays time-invariant and the dither's leakage telescopes.
+    // 1 % of the rows lost in runs of 1-60, static and with maneuvers.
+    for scen in [Scenario::Static, Scenario::Maneuver] {
+        let mut cfg = scen.config(9);
+        cfg.duration_s = 60.0;
+        cfg.faults.drop_fraction = 0.01;
+        cfg.faults.drop_burst_max = 60;
+        let (e, gaps) = run_gaps(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
+        let (o, _) = run_gaps(&cfg, oracle(cfgs(&cfg)), WARMUP_S);
+        let samples = ((cfg.duration_s - WARMUP_S) * cfg.rate_hz * 0.99) as u64;
+        report(&format!("{scen} gaps {gaps}"), &e);
+        report("oracle", &o);
+        assert!(gaps > 20, "{scen}: the run has gaps: {gaps}");
         for a in 0..3 {
-            let o = est[a].update(input(&s, a));
-            if t.t_s > WARMUP_S && !o.valid {
-                invalid += 1;
-                assert_eq!(
-                    o.reason,
-                    rlg_estimator::Reason::Gap,
-                    "only gaps make it invalid"
-                );
-            }
+            assert!(
+                e[a].max <= 2.0 * o[a].max,
+                "{scen} axis {a}: max {:.2} pulses vs oracle {:.2}",
+                e[a].max,
+                o[a].max
+            );
+            assert!(
+                (e[a].invalid as f64) <= 0.01 * samples as f64,
+                "{scen} axis {a}: {} of {samples} samples not valid",
+                e[a].invalid
+            );
         }
     }
-    assert!(gaps >= 3, "scenario has gaps: {gaps}");
-    assert!(
-        invalid <= 3 * gaps * n && invalid >= 3 * n,
-        "invalid samples {invalid} for {gaps} gaps"
-    );
 }

@@ -47,6 +47,7 @@ fn faulty(
     let mut est = cfgs.clone().map(AxisEstimator::new);
     let mut frozen = cfgs.clone().map(|c| FrozenStrip::new(&c));
     let mut restarted = false;
+    let mut worker_valid = [false; 3];
     Box::new(move |a, i, t| {
         let in_outage = a == axis && t.t_s >= t0 && t.t_s < t0 + d;
         if in_outage {
@@ -66,8 +67,12 @@ fn faulty(
             est[a].restart(Some(frozen[a].params()));
         }
         let o = est[a].update(i);
+        // fusion's rule (src/stages/fusion.rs): hand back from the
+        // worker's second valid output in a row on
+        let steady = o.valid && worker_valid[a];
+        worker_valid[a] = o.valid;
         if frozen[a].active() {
-            if !o.valid {
+            if !steady {
                 stood_in.set(stood_in.get() + 1);
                 return (frozen[a].strip(i), false);
             }
@@ -133,9 +138,10 @@ fn a_dead_worker_loses_no_pulse_through_the_stand_in_and_its_warm_restart() {
                 );
             }
         }
-        // the harness can tell: dropping the outage's increments is far off
+        // the harness can tell: dropping the outage's increments (the case
+        // rotation of that second) is far beyond the bound the stand-in meets
         assert!(
-            dropped[axis].max > 20.0,
+            dropped[axis].max > 2.0 * 3.0,
             "dropped: max {}",
             dropped[axis].max
         );

@@ -28,12 +28,17 @@ pub struct AssemblerConfig {
     /// new `seq` arrives the assembler resynchronises. Clamped to
     /// `[reorder_window + 1, 2^(seq_bits - 1)]`.
     pub resync_threshold: u32,
-    /// Also flag a sample whose increment on any counter exceeds
-    /// `span * max_counts_per_period` (a counter jump beyond the physical
-    /// maximum rate: a corrupted or reset counter) with
-    /// [`sample_flags::COUNTER_AMBIGUITY`], counted in `implausible` and
-    /// `ambiguous`. Its increments are passed on unchanged (the latched
-    /// counters say so; the flag tells the consumer not to trust them).
+    /// Check every sample against the plausibility rule: an increment on
+    /// any counter beyond `span * max_counts_per_period` (a counter jump
+    /// beyond the physical maximum rate) is counted in `implausible`. A
+    /// corrupted frame returns its counter to the truth with the next one,
+    /// so such a sample is held and latched onto the next complete one
+    /// (one sample covering both periods, exactly as if the frame had
+    /// been lost: latched counters keep every pulse). If the latched pair
+    /// is still implausible (a counter that reset or jumped for good), it
+    /// is emitted with [`sample_flags::COUNTER_AMBIGUITY`] and the per-axis
+    /// [`sample_flags::implausible`] bits, counted in `ambiguous` too, and
+    /// the estimator predicts those axes instead of trusting them.
     /// Off in [`new`](Self::new), for synthetic streams with arbitrary
     /// increments; rlgd turns it on.
     pub flag_implausible: bool,
@@ -137,6 +142,9 @@ pub struct CounterAssembler {
     next_emit: u64,
     slots: [Slot; SLOTS],
     baseline: Option<Baseline>,
+    /// An implausible sample was held (its frames are not the baseline):
+    /// the next complete sample latches onto it.
+    held: Option<RawSample>,
     /// `missing` for the next emitted sample after a resync.
     resync_missing: Option<u64>,
     candidate: Option<Candidate>,
@@ -164,6 +172,7 @@ impl CounterAssembler {
             next_emit: 0,
             slots: [Slot::default(); SLOTS],
             baseline: None,
+            held: None,
             resync_missing: None,
             candidate: None,
             out: [RawSample::default(); OUT_CAP],
@@ -364,6 +373,8 @@ impl CounterAssembler {
         self.resync_missing = self
             .baseline
             .map(|b| carried.saturating_add(new_seq - b.seq.min(new_seq)));
+        // a held sample's periods are among the missing ones now
+        self.held = None;
         c.slot.seq = new_seq;
         c.slot.done = true;
         if let (Some(rlg), Some(vf)) = (c.slot.rlg, c.slot.vf) {
@@ -386,6 +397,15 @@ impl CounterAssembler {
         }
         if let Some((head, _)) = self.head {
             self.resolve_until(head.saturating_add(1));
+        }
+        if let Some(h) = self.held.take() {
+            // no later frame came to correct it: pass it on, flagged
+            self.stats.ambiguous += 1;
+            self.stats.samples += 1;
+            if h.span > 1 {
+                self.stats.spans += 1;
+            }
+            self.push_out(h);
         }
     }
 
@@ -436,18 +456,32 @@ impl CounterAssembler {
             (1u64 << (min_bits - 1)) - 1
         };
         let max_inc = span64.saturating_mul(u64::from(self.cfg.max_counts_per_period));
+        let mut probe = RawSample {
+            span,
+            rlg: rlg_inc,
+            vf: vf_inc,
+            ..RawSample::default()
+        };
+        let held = self.held.take().is_some();
         if max_inc > half_range {
             flags |= sample_flags::COUNTER_AMBIGUITY;
             self.stats.ambiguous += 1;
         } else if self.cfg.flag_implausible
-            && rlg_inc
-                .iter()
-                .chain(&vf_inc)
-                .any(|&d| u64::from(d.unsigned_abs()) > max_inc)
+            && probe.flag_implausible(self.cfg.max_counts_per_period)
         {
-            flags |= sample_flags::COUNTER_AMBIGUITY;
+            if !held {
+                // a corrupted frame: wait for the next one, which returns
+                // the counter; keep the old baseline
+                self.stats.implausible += 1;
+                self.baseline = Some(prev);
+                probe.seq = slot.seq;
+                probe.t_s = slot.t_s;
+                probe.flags |= flags;
+                self.held = Some(probe);
+                return;
+            }
+            flags |= probe.flags;
             self.stats.ambiguous += 1;
-            self.stats.implausible += 1;
         }
         let mut missing = 0u32;
         if let Some(m) = self.resync_missing.take() {
@@ -472,6 +506,10 @@ impl CounterAssembler {
             flags,
         };
         self.stats.samples += 1;
+        self.push_out(sample);
+    }
+
+    fn push_out(&mut self, sample: RawSample) {
         if self.out_len == OUT_CAP {
             // Cannot happen with SLOTS-bounded releases; keep the newest.
             self.out_head = (self.out_head + 1) % OUT_CAP;
@@ -546,21 +584,28 @@ mod tests {
         sut.finish();
         let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
         let flags: Vec<(u64, u16)> = out.iter().map(|s| (s.seq, s.flags)).collect();
+        // seq 3 is held for a returning counter; latched onto seq 4 it is
+        // still 5180 counts in two periods: flagged, x only
         assert_eq!(
             flags,
             [
                 (1, 0),
                 (2, 0),
-                (3, sample_flags::COUNTER_AMBIGUITY),
-                (4, 0),
+                (
+                    4,
+                    sample_flags::SPAN
+                        | sample_flags::COUNTER_AMBIGUITY
+                        | sample_flags::IMPLAUSIBLE_X
+                ),
                 (5, 0),
                 (8, sample_flags::SPAN)
             ]
         );
-        assert_eq!(out[2].rlg[0], 5090, "the increment is passed on");
-        assert_eq!(out[5].rlg[0], 250);
+        assert_eq!(out[2].rlg[0], 5180, "the increments are passed on");
+        assert_eq!(out[2].span, 2);
+        assert_eq!(out[4].rlg[0], 250);
         let st = sut.stats();
-        assert_eq!((st.implausible, st.ambiguous, st.spans), (1, 1, 1));
+        assert_eq!((st.implausible, st.ambiguous, st.spans), (1, 1, 2));
         // off by default
         let mut sut =
             CounterAssembler::new(FrameLayout::default_layout(), AssemblerConfig::new(100));
@@ -568,6 +613,56 @@ mod tests {
         sample_pair(&mut sut, 1, [5000, 0, 0], [0; 3]);
         assert_eq!(sut.pop().map(|s| s.flags), Some(0));
         assert_eq!(sut.stats().implausible, 0);
+    }
+
+    #[test]
+    fn a_corrupted_frame_is_latched_onto_the_next_and_loses_nothing() {
+        let mut cfg = AssemblerConfig::new(100);
+        cfg.flag_implausible = true;
+        let mut sut = CounterAssembler::new(FrameLayout::default_layout(), cfg);
+        // bit 12 of the V/F y counter flipped in the frame of seq 3 only
+        let mut c = 1000u32;
+        for seq in 0..7u32 {
+            let flip = if seq == 3 { 1 << 12 } else { 0 };
+            sample_pair(&mut sut, seq, [c; 3], [c, c ^ flip, c]);
+            c += 90;
+        }
+        sut.finish();
+        let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
+        let got: Vec<(u64, u32, u16, i32)> = out
+            .iter()
+            .map(|s| (s.seq, s.span, s.flags, s.vf[1]))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (1, 1, 0, 90),
+                (2, 1, 0, 90),
+                (4, 2, sample_flags::SPAN, 180),
+                (5, 1, 0, 90),
+                (6, 1, 0, 90)
+            ]
+        );
+        let st = sut.stats();
+        assert_eq!((st.implausible, st.ambiguous, st.spans), (1, 0, 1));
+    }
+
+    #[test]
+    fn a_held_sample_at_the_end_of_input_is_passed_on_flagged() {
+        let mut cfg = AssemblerConfig::new(100);
+        cfg.flag_implausible = true;
+        let mut sut = CounterAssembler::new(FrameLayout::default_layout(), cfg);
+        sample_pair(&mut sut, 0, [0; 3], [0; 3]);
+        sample_pair(&mut sut, 1, [10; 3], [10; 3]);
+        sample_pair(&mut sut, 2, [10; 3], [10, 10, 9000]);
+        sut.finish();
+        let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
+        assert_eq!(out.len(), 2);
+        assert_eq!(
+            out[1].flags,
+            sample_flags::COUNTER_AMBIGUITY | sample_flags::IMPLAUSIBLE_Z
+        );
+        assert_eq!(out[1].vf[2], 8990);
     }
 
     /// Found by `fuzz/run.sh` (target `frames`): a second resync before

@@ -20,6 +20,7 @@ pub struct CsvSource<R: Read> {
     name: String,
     lenient: bool,
     failed: bool,
+    max_counts_per_period: Option<u32>,
     stats: SourceStats,
 }
 
@@ -46,10 +47,22 @@ impl<R: Read> CsvSource<R> {
                 name,
                 lenient,
                 failed: false,
+                max_counts_per_period: None,
                 stats: SourceStats::default(),
             }),
             Err(source) => Err(SourceError::Csv { name, source }),
         }
+    }
+
+    /// Applies the plausibility rule ([`RawSample::flag_implausible`]) to
+    /// every row: an axis whose increment exceeds `span *
+    /// max_counts_per_period` is flagged (counted in `implausible` and
+    /// `ambiguous`), and the estimator predicts it instead of trusting it.
+    /// A CSV row carries increments, so a corrupted value does not return
+    /// with the next row as a latched counter would: its pulses are lost.
+    pub fn with_plausibility(mut self, max_counts_per_period: u32) -> Self {
+        self.max_counts_per_period = Some(max_counts_per_period);
+        self
     }
 }
 
@@ -60,8 +73,14 @@ impl<R: Read> SampleSource for CsvSource<R> {
         }
         loop {
             return match self.rdr.read_sample() {
-                Ok(Some(s)) => {
+                Ok(Some(mut s)) => {
                     self.stats.samples += 1;
+                    if let Some(max) = self.max_counts_per_period {
+                        if s.flag_implausible(max) {
+                            self.stats.implausible += 1;
+                            self.stats.ambiguous += 1;
+                        }
+                    }
                     if s.flags & sample_flags::GAP != 0 {
                         self.stats.gaps += 1;
                         self.stats.missing += u64::from(s.missing);

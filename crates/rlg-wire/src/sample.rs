@@ -14,6 +14,29 @@ pub mod sample_flags {
     /// The source re-synchronised (e.g. `seq` went backwards): the
     /// estimator should treat this as a fresh start of the phase model.
     pub const RESYNC: u16 = 1 << 3;
+    /// Axis x's counters in this sample are implausible: an increment beyond
+    /// `span` times the physical maximum per period (a corrupted or reset
+    /// counter; [`RawSample::flag_implausible`]). Always set together with
+    /// [`COUNTER_AMBIGUITY`]. The estimator treats that axis' sample as
+    /// missing and predicts it from its model.
+    pub const IMPLAUSIBLE_X: u16 = 1 << 4;
+    /// Axis y's counters are implausible (see [`IMPLAUSIBLE_X`]).
+    pub const IMPLAUSIBLE_Y: u16 = 1 << 5;
+    /// Axis z's counters are implausible (see [`IMPLAUSIBLE_X`]).
+    pub const IMPLAUSIBLE_Z: u16 = 1 << 6;
+    /// Any of the per-axis implausible bits.
+    pub const IMPLAUSIBLE_ANY: u16 = IMPLAUSIBLE_X | IMPLAUSIBLE_Y | IMPLAUSIBLE_Z;
+
+    /// The implausible bit of axis `axis` (0, 1, 2; others: none).
+    #[inline]
+    pub const fn implausible(axis: usize) -> u16 {
+        match axis {
+            0 => IMPLAUSIBLE_X,
+            1 => IMPLAUSIBLE_Y,
+            2 => IMPLAUSIBLE_Z,
+            _ => 0,
+        }
+    }
 }
 
 /// One raw sample of all three axes, as produced by every source (CSV, candump,
@@ -48,6 +71,37 @@ pub struct RawSample {
 }
 
 impl RawSample {
+    /// True if axis `axis`' counts in this sample cannot be trusted: its
+    /// [`sample_flags::implausible`] bit is set, or the sample is a counter
+    /// ambiguity without per-axis bits (a gap too long to unwrap: every
+    /// axis).
+    #[inline]
+    pub fn untrusted(&self, axis: usize) -> bool {
+        use sample_flags::*;
+        self.flags & implausible(axis) != 0
+            || (self.flags & COUNTER_AMBIGUITY != 0 && self.flags & IMPLAUSIBLE_ANY == 0)
+    }
+
+    /// The plausibility rule (ICD §6, `[can] max_rate_dps`): an axis whose
+    /// RLG or V/F increment exceeds `span * max_counts_per_period` in
+    /// magnitude moved faster than the gyro physically can; its
+    /// [`sample_flags::implausible`] bit and
+    /// [`sample_flags::COUNTER_AMBIGUITY`] are set. Returns true if any axis
+    /// was flagged.
+    pub fn flag_implausible(&mut self, max_counts_per_period: u32) -> bool {
+        let max = u64::from(self.span.max(1)).saturating_mul(u64::from(max_counts_per_period));
+        let mut any = false;
+        for a in 0..3 {
+            if u64::from(self.rlg[a].unsigned_abs()) > max
+                || u64::from(self.vf[a].unsigned_abs()) > max
+            {
+                self.flags |= sample_flags::implausible(a) | sample_flags::COUNTER_AMBIGUITY;
+                any = true;
+            }
+        }
+        any
+    }
+
     /// Latches `later`, the next sample, onto this one: one sample covering
     /// both intervals, as latched counters deliver it after lost frames
     /// (ICD §6). Increments and `span` add up, `missing` too, `seq` and

@@ -176,6 +176,58 @@ pub fn run_merged(
     out
 }
 
+/// Like [`run`] on a stream with CSV gaps (`cfg.faults.drop_fraction`):
+/// the pulses of the missing rows are not in the recording (ICD §3), so the
+/// reference is the true case angle less its change over the missing
+/// periods (taken from the same run without the drops: the simulator's
+/// other processes do not depend on them). Returns the errors and the
+/// number of samples with at least one missing period before them.
+pub fn run_gaps(cfg: &SimConfig, mut m: Method<'_>, warmup_s: f64) -> ([AxisErr; 3], u64) {
+    let mut clean_cfg = cfg.clone();
+    clean_cfg.faults.drop_fraction = 0.0;
+    let clean: Vec<[f64; 3]> = Simulator::new(&clean_cfg)
+        .expect("valid sim config")
+        .map(|(_, t)| t.case_angle_rad)
+        .collect();
+    let w_rlg: [f64; 3] =
+        std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
+    let mut sum = [0.0f64; 3];
+    let mut lost = [0.0f64; 3];
+    let mut out = [AxisErr::default(); 3];
+    let mut sq = [0.0f64; 3];
+    let (mut n, mut gaps) = (0u64, 0u64);
+    let mut prev_seq: Option<u64> = None;
+    for (s, t) in Simulator::new(cfg).expect("valid sim config") {
+        if s.missing > 0 {
+            gaps += 1;
+            if let Some(p) = prev_seq {
+                // case rotation over the missing periods p+1 ..= seq-1
+                for a in 0..3 {
+                    lost[a] += clean[(s.seq - 1) as usize][a] - clean[p as usize][a];
+                }
+            }
+        }
+        prev_seq = Some(s.seq);
+        let after = t.t_s >= warmup_s;
+        for a in 0..3 {
+            let (d, valid) = m(a, input(&s, a), &t);
+            sum[a] += d;
+            let err = sum[a] - (t.case_angle_rad[a] - lost[a]) / w_rlg[a];
+            if after {
+                out[a].max = out[a].max.max(err.abs());
+                sq[a] += err * err;
+                out[a].last = err;
+                out[a].invalid += u64::from(!valid);
+            }
+        }
+        n += u64::from(after);
+    }
+    for a in 0..3 {
+        out[a].rms = (sq[a] / n.max(1) as f64).sqrt();
+    }
+    (out, gaps)
+}
+
 pub fn report(name: &str, e: &[AxisErr; 3]) {
     for (a, x) in e.iter().enumerate() {
         eprintln!(
