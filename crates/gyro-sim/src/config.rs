@@ -111,10 +111,157 @@ pub struct AxisPhysics {
     /// Fault: the dither stops at the end of the dither cycle running at the
     /// first sample at or after this time, s; the RLG then locks in. Default none.
     pub dither_stop_s: Option<f64>,
-    /// Lock-in threshold, deg/s, used only once the dither has stopped: a
-    /// sample interval whose mean case rate is below it adds no RLG pulses.
-    /// Default 0.1.
+    /// Lock-in threshold, deg/s, used only once the dither has stopped (or,
+    /// with a dither envelope, while its peak rate `E(t) A 2 pi f` is below
+    /// it): a sample interval whose mean case rate is below it adds no RLG
+    /// pulses. Default 0.1. A real RLG locks in below 0.01-0.1 deg/s
+    /// (36-360 deg/h); the dither exists to keep it out of that band.
     pub lock_in_dps: f64,
+
+    // ---- real-gyro behaviour (every knob off by default) ----
+    /// How the per-step amplitude draws pass into the angle (see
+    /// [`AmplitudeLaw`]). Default [`AmplitudeLaw::Smooth`]. `amp_step = true`
+    /// is the older spelling of [`AmplitudeLaw::StepPerCycle`].
+    pub amp_law: AmplitudeLaw,
+    /// Cycle-phase noise: a random walk `psi(t)` added to the dither phase,
+    /// deg/sqrt(s): `phi(t) = 2 pi integral f + phi0 + psi(t)`, with
+    /// `psi` piecewise linear between knots `Delta` apart (one nominal
+    /// dither period, longer if the V/F looks further back, see
+    /// [`SimConfig::validate`]), `psi_{j+1} = psi_j + sigma sqrt(Delta)
+    /// N(0,1)`, `sigma` this value in rad. The angle stays continuous; its
+    /// slope is a frequency jitter of rms `sigma / (2 pi sqrt(Delta))` Hz.
+    /// `Truth::dither_hz` keeps the noise-free `f(t)`. In [0, 100]. Default 0.
+    /// A real dither spring's phase diffuses by a few deg/sqrt(s) (drive
+    /// pulses, mechanical noise); the frequency walk `r(t)` is the slow part.
+    pub phase_noise_deg_per_sqrt_s: f64,
+    /// Cold start: the dither is absent (`E = 0`) until this time, s, then
+    /// builds up over `dither_build_s` ([`BuildShape`]). The frequency law
+    /// is unchanged (a spring comes up at its own resonance, which is the
+    /// true `f(t)`, off the nominal by `freq_offset_hz`). While the peak
+    /// dither rate is below `lock_in_dps` the RLG is locked in. Default none.
+    pub dither_start_s: Option<f64>,
+    /// Build-up time of the cold start, s (> 0). Default 2. A real dither
+    /// drive brings the spring to its amplitude in 0.5-5 s (the spring's
+    /// `Q / (pi f)` and the amplitude loop).
+    pub dither_build_s: f64,
+    /// Shape of the cold-start build-up. Default [`BuildShape::RaisedCosine`].
+    pub dither_build_shape: BuildShape,
+    /// Slow sag of the drive: from this time, s, the amplitude falls to
+    /// `sag_fraction` of its value over `sag_duration_s` ([`SagShape`]) and
+    /// stays there. Default none. A failing drive (ageing PZT, drive
+    /// electronics) sags over minutes to hours before the gyro locks in.
+    pub sag_start_s: Option<f64>,
+    /// Duration of the sag, s (> 0). Default 600.
+    pub sag_duration_s: f64,
+    /// Amplitude fraction `F` reached at the end of the sag, in [0, 1]
+    /// (`(0, 1]` for [`SagShape::Exponential`]). Default 0.2.
+    pub sag_fraction: f64,
+    /// Shape of the sag. Default [`SagShape::Linear`].
+    pub sag_shape: SagShape,
+    /// Ring-down: the drive fails at this time `t0`, s, and the free spring
+    /// decays, `E_r(t) = exp(-(t - t0) / ring_down_tau_s)` for `t >= t0`
+    /// (1 before), at its own frequency. Default none.
+    pub ring_down_s: Option<f64>,
+    /// Ring-down time constant, s, in [0.01, 1e6]. Default 1. A real dither
+    /// spring (Q of a few hundred to a few thousand at 300-800 Hz) rings
+    /// down in 0.05-30 s; 0.2-2 s is typical.
+    pub ring_down_tau_s: f64,
+    /// White rate noise at the V/F pickoff, density `D` in deg/s/sqrt(Hz)
+    /// (equivalently the angle random walk in deg/sqrt(s)): over an
+    /// interval `Delta` between V/F latches it adds `D sqrt(Delta) N(0,1)`
+    /// deg to the V/F input, so the rms rate over one sample period is
+    /// `D / sqrt(Delta)`. It is integrated by the V/F, so it accumulates in
+    /// `Theta = sum(vf - b)` as a random walk. In [0, 1]. Default 0. A real
+    /// pickoff chain (coil or PZT amplifier, V/F) has 1e-6-1e-5 deg/s/sqrt(Hz)
+    /// (tens of nV/sqrt(Hz) on a volt-level signal at 100 deg/s).
+    pub vf_white_noise_dps_per_sqrt_hz: f64,
+    /// Flicker (1/f) rate noise at the V/F pickoff, as its bias instability
+    /// `B` in deg/s (the Allan-deviation floor, `S(f) = B^2 / (2 ln2 f)`,
+    /// one-sided). Made of five first-order Gauss-Markov processes with
+    /// time constants `tau_i = 0.01, 0.1, 1, 10, 100` s, each of variance
+    /// `q = B^2 ln10 / (2 ln2)`, `x_{k} = a_i x_{k-1} + sqrt(q (1 - a_i^2))
+    /// N(0,1)`, `a_i = exp(-T_s / tau_i)` (`T_s` the sample period, states
+    /// drawn stationary at t = 0), summed and integrated with the trapezoid
+    /// rule between V/F latches: a 1/f spectrum between ~0.002 and ~20 Hz
+    /// within +-1 dB. The components with `tau_i >= 1` s are slow enough for
+    /// a window fit to see as bias, so `Truth::vf_bias_counts` includes
+    /// them; the faster ones are noise. In [0, 1]. Default 0. A real V/F
+    /// chain's offset flickers at 1e-6-1e-4 deg/s.
+    pub vf_flicker_dps: f64,
+    /// Odd (third-order) nonlinearity of the V/F chain `c3`:
+    /// `u = g (x + c3 x^3 / A^2) + O + N` with `x` the block-vs-case angle
+    /// seen by the pickoff and `A` the mean amplitude
+    /// ([`AxisPhysics::mean_amplitude_rad`]), so the error is `c3` of the
+    /// signal at the mean amplitude. For a sinusoid of amplitude `A_m` the
+    /// fundamental's gain is `g (1 + 3/4 c3 A_m^2 / A^2)` (what
+    /// `Truth::k` uses) and a third harmonic of `c3 A_m^3 / (4 A^2)`
+    /// appears. In [-0.1, 0.1]. Default 0. A real pickoff + V/F chain is
+    /// linear to 0.01-1 %.
+    pub vf_cubic: f64,
+    /// RLG-V/F latch skew of this axis, s: the V/F counter is latched at
+    /// `t_k + j_k + vf_latch_skew_s`, the RLG counter at `t_k + j_k`.
+    /// A later V/F latch sees the dither later: the V/F's phase lag
+    /// against the RLG becomes `2 pi f (tau - vf_latch_skew_s)`
+    /// (`Truth::phase_lag_rad`), so a *negative* skew (V/F latched first)
+    /// adds lag `2 pi f |skew|`. `|skew|` at most `min(1 ms, 0.25 / rate_hz)`.
+    /// Default 0. Real latch electronics skew the two counters by up to
+    /// ~20 us (counters read in sequence, different clock domains).
+    pub vf_latch_skew_s: f64,
+    /// Cross-axis dither coupling: fractions `c_ij` (amplitude ratio,
+    /// `20 log10 c` dB; 0.01 is -40 dB) of axis `j`'s dither angle that
+    /// appear in this axis' block-vs-case motion, hence in its RLG and in
+    /// its V/F pickoff: `x_i(t) = theta_d,i(t) + sum_j c_ij theta_d,j(t)`.
+    /// The own entry must be 0; each `|c_ij| <= 0.1`. Default 0. Real
+    /// IMU blocks couple the dithers of the other gyros at -60 to -30 dB.
+    pub dither_coupling: [f64; 3],
+}
+
+/// How the per-step dither amplitude draws `A_m = A (1 + amp_jitter u_m)`
+/// enter the angle ([`AxisPhysics::amp_law`]). Serialised in kebab case
+/// (`"smooth"`, `"step-per-cycle"`, `"step-per-half-cycle"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AmplitudeLaw {
+    /// One draw per cycle `m = floor(phi / 2 pi)`, passed smoothly over the
+    /// cycle, `A(phi) = A_{m-1} + (A_m - A_{m-1}) (1 - cos(pi frac)) / 2`,
+    /// so angle and rate stay continuous. A resonant spring with a smooth
+    /// amplitude loop.
+    #[default]
+    Smooth,
+    /// One draw per cycle, applied abruptly at the upward zero crossing
+    /// (continuous angle, the rate jumps).
+    StepPerCycle,
+    /// Pulsed drive: one draw per half cycle `h = floor(phi / pi)`,
+    /// applied at each zero crossing (both directions): continuous angle,
+    /// the rate steps twice a cycle. A real pulsed drive kicks the spring
+    /// at every crossing with a random +-20 % (`amp_jitter`) to scramble
+    /// lock-in.
+    StepPerHalfCycle,
+}
+
+/// Shape of the cold-start build-up ([`AxisPhysics::dither_build_shape`]),
+/// `x = (t - dither_start_s) / dither_build_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BuildShape {
+    /// `E_c = (1 - cos(pi x)) / 2` for `x` in [0, 1], 1 after.
+    #[default]
+    RaisedCosine,
+    /// `E_c = 1 - exp(-3 x)` (95 % at the end of the build time, as a
+    /// constant drive on a resonance builds up).
+    Exponential,
+}
+
+/// Shape of the drive sag ([`AxisPhysics::sag_shape`]),
+/// `x = min((t - sag_start_s) / sag_duration_s, 1)`, `F = sag_fraction`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SagShape {
+    /// `E_s = 1 - (1 - F) x`.
+    #[default]
+    Linear,
+    /// `E_s = F^x` (exponential in time, `F` at the end).
+    Exponential,
 }
 
 impl Default for AxisPhysics {
@@ -144,6 +291,22 @@ impl Default for AxisPhysics {
             vf_stop_s: None,
             dither_stop_s: None,
             lock_in_dps: 0.1,
+            amp_law: AmplitudeLaw::Smooth,
+            phase_noise_deg_per_sqrt_s: 0.0,
+            dither_start_s: None,
+            dither_build_s: 2.0,
+            dither_build_shape: BuildShape::RaisedCosine,
+            sag_start_s: None,
+            sag_duration_s: 600.0,
+            sag_fraction: 0.2,
+            sag_shape: SagShape::Linear,
+            ring_down_s: None,
+            ring_down_tau_s: 1.0,
+            vf_white_noise_dps_per_sqrt_hz: 0.0,
+            vf_flicker_dps: 0.0,
+            vf_cubic: 0.0,
+            vf_latch_skew_s: 0.0,
+            dither_coupling: [0.0; 3],
         }
     }
 }
@@ -157,6 +320,88 @@ impl AxisPhysics {
     /// Mean dither angle amplitude `A = peak_rate / (2 pi f(0))`, rad.
     pub fn mean_amplitude_rad(&self) -> f64 {
         self.dither_peak_rate_dps.to_radians() / (std::f64::consts::TAU * self.initial_dither_hz())
+    }
+
+    /// The amplitude law in force: `amp_step = true` is
+    /// [`AmplitudeLaw::StepPerCycle`], else `amp_law`.
+    pub fn amplitude_law(&self) -> AmplitudeLaw {
+        if self.amp_step {
+            AmplitudeLaw::StepPerCycle
+        } else {
+            self.amp_law
+        }
+    }
+
+    /// True if a dither envelope (cold start, sag or ring-down) is set.
+    pub fn has_envelope(&self) -> bool {
+        self.dither_start_s.is_some() || self.sag_start_s.is_some() || self.ring_down_s.is_some()
+    }
+
+    /// The dither envelope `E(t) = E_c(t) E_s(t) E_r(t)` in [0, 1]
+    /// (cold start, sag, ring-down; 1 when none is set): the true
+    /// amplitude is `E(t) A_m`.
+    pub fn envelope(&self, t: f64) -> f64 {
+        Envelope::of(self).eval(t)
+    }
+}
+
+/// The envelope parameters of one axis (a copy, evaluated per sample).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Envelope {
+    start: Option<f64>,
+    build: f64,
+    build_shape: BuildShape,
+    sag_start: Option<f64>,
+    sag_duration: f64,
+    sag_fraction: f64,
+    sag_shape: SagShape,
+    ring_down: Option<f64>,
+    ring_down_tau: f64,
+}
+
+impl Envelope {
+    pub(crate) fn of(p: &AxisPhysics) -> Self {
+        Self {
+            start: p.dither_start_s,
+            build: p.dither_build_s,
+            build_shape: p.dither_build_shape,
+            sag_start: p.sag_start_s,
+            sag_duration: p.sag_duration_s,
+            sag_fraction: p.sag_fraction,
+            sag_shape: p.sag_shape,
+            ring_down: p.ring_down_s,
+            ring_down_tau: p.ring_down_tau_s,
+        }
+    }
+
+    /// `E(t)`, see [`AxisPhysics::envelope`].
+    pub(crate) fn eval(&self, t: f64) -> f64 {
+        let mut e = 1.0;
+        if let Some(ts) = self.start {
+            let x = (t - ts) / self.build;
+            e *= if x <= 0.0 {
+                0.0
+            } else {
+                match self.build_shape {
+                    BuildShape::RaisedCosine if x >= 1.0 => 1.0,
+                    BuildShape::RaisedCosine => 0.5 * (1.0 - (std::f64::consts::PI * x).cos()),
+                    BuildShape::Exponential => -(-3.0 * x).exp_m1(),
+                }
+            };
+        }
+        if let Some(ts) = self.sag_start {
+            let x = ((t - ts) / self.sag_duration).clamp(0.0, 1.0);
+            e *= match self.sag_shape {
+                SagShape::Linear => 1.0 - (1.0 - self.sag_fraction) * x,
+                SagShape::Exponential => self.sag_fraction.powf(x),
+            };
+        }
+        if let Some(t0) = self.ring_down {
+            if t > t0 {
+                e *= (-(t - t0) / self.ring_down_tau).exp();
+            }
+        }
+        e
     }
 }
 
@@ -366,15 +611,128 @@ impl MotionProfile {
     }
 }
 
-/// Faults of the sample stream (not of a gyro).
+/// Faults of the sample stream (not of a gyro): missing CSV rows.
+///
+/// A burst of `L ~ U{1..=drop_burst_max}` rows starts with probability
+/// `q = p / (E[L] (1 - p))` at each kept row (never right after a burst,
+/// never at sample 0), so a fraction `p = drop_fraction` of the rows is
+/// missing. The next kept row has `missing = L` and
+/// [`rlg_wire::sample_flags::GAP`]; its increments cover only its own
+/// interval (ICD §3: the pulses of missing rows are gone). Missing rows in
+/// runs of 1-60 (a logger dropping writes) are
+/// `drop_fraction = 0.01, drop_burst_max = 60`. Latched CAN frames lost
+/// (their pulses kept) are [`CounterFaults`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct StreamFaults {
     /// Fraction of rows dropped (CSV gaps: `seq` jumps, the dropped pulses
     /// are lost), in [0, 0.5]. Sample 0 is never dropped. Default 0.
     pub drop_fraction: f64,
-    /// Dropped rows come in bursts of 1..=`drop_burst_max` rows (uniform). Default 1.
+    /// Dropped rows come in bursts of 1..=`drop_burst_max` rows (uniform),
+    /// in 1..=1000000. Default 1.
     pub drop_burst_max: u32,
+}
+
+/// Which counter a [`BitFlip`] corrupts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FlipCounter {
+    /// The RLG counter.
+    Rlg,
+    /// The V/F counter.
+    #[default]
+    Vf,
+}
+
+/// One corrupted counter value ([`CounterFaults::bit_flips`]), at the
+/// first sample whose latch time `t_k >= at_s`.
+///
+/// * `latched = true` (a CAN frame): bit `bit` (0..=15) of the 16-bit
+///   latched counter value `C_k mod 2^16` of that one frame is inverted.
+///   That sample's increment is off by `delta = +2^bit` if the bit was 0,
+///   `-2^bit` if it was 1, and the next emitted sample's by `-delta`: the
+///   counter is back to the truth one sample later. Both increments are
+///   what a 16-bit decoder reads (`(C_k - C_{k-1}) mod 2^16` as signed), so
+///   `bit = 15` wraps. If that sample's frame is lost
+///   ([`CounterFaults::frame_loss_fraction`]) the flip never arrives.
+/// * `latched = false` (a CSV row): bit `bit` (0..=31) of that row's `i32`
+///   increment is inverted (XOR); nothing returns.
+///
+/// The simulator flags nothing (a real gyro does not).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BitFlip {
+    /// Time of the corrupted sample, s (>= 0). Default 0.
+    pub at_s: f64,
+    /// Axis, 0..=2 (x, y, z). Default 0.
+    pub axis: usize,
+    /// Counter. Default [`FlipCounter::Vf`].
+    pub counter: FlipCounter,
+    /// Bit number (see above). Default 0.
+    pub bit: u32,
+    /// Latched 16-bit counter (CAN) or CSV increment. Default true.
+    pub latched: bool,
+}
+
+impl Default for BitFlip {
+    fn default() -> Self {
+        Self {
+            at_s: 0.0,
+            axis: 0,
+            counter: FlipCounter::Vf,
+            bit: 0,
+            latched: true,
+        }
+    }
+}
+
+/// Faults of the latched counters and their transport (CAN frames).
+///
+/// Lost frames: a run of `L ~ U{frame_loss_run_min..=frame_loss_run_max}`
+/// sample periods starts with probability `q = p / (E[L] (1 - p))` at each
+/// emitted sample (never right after a run, never at sample 0), so a
+/// fraction `p = frame_loss_fraction` of the periods is lost. The latched
+/// counters keep their pulses: the next emitted sample carries them all,
+/// one merged [`rlg_wire::RawSample`] with `span = L + 1`,
+/// [`rlg_wire::sample_flags::SPAN`] set and the increments of the `L + 1`
+/// periods summed (`RawSample::latch`); its truth is the last period's
+/// with the bias summed over the span. A run still open at the end of the
+/// run is never emitted. Real CAN buses under load lose 0.01-1 % of the
+/// frames, in bursts of a few to tens of frames (error frames, bus-off
+/// recovery). Every fault has its own random stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CounterFaults {
+    /// Fraction of sample periods whose frames are lost, in [0, 0.5].
+    /// Cannot be combined with [`StreamFaults::drop_fraction`] (a stream
+    /// is latched frames or CSV rows). Default 0.
+    pub frame_loss_fraction: f64,
+    /// Shortest run of lost periods, >= 1. Default 2.
+    pub frame_loss_run_min: u32,
+    /// Longest run of lost periods, in `frame_loss_run_min..=1000000`. Default 50.
+    pub frame_loss_run_max: u32,
+    /// Scheduled corrupted counter values. Default none.
+    pub bit_flips: Vec<BitFlip>,
+    /// Random corrupted values, per second (each period independently with
+    /// probability `rate / rate_hz`, in [0, rate_hz / 2]), on a uniform axis,
+    /// counter and bit (0..=15 latched, 0..=31 not). Default 0.
+    pub random_bit_flips_per_s: f64,
+    /// Whether the random flips are in latched frames (true) or CSV
+    /// increments. Default true.
+    pub random_bit_flips_latched: bool,
+}
+
+impl Default for CounterFaults {
+    fn default() -> Self {
+        Self {
+            frame_loss_fraction: 0.0,
+            frame_loss_run_min: 2,
+            frame_loss_run_max: 50,
+            bit_flips: Vec::new(),
+            random_bit_flips_per_s: 0.0,
+            random_bit_flips_latched: true,
+        }
+    }
 }
 
 impl Default for StreamFaults {
@@ -412,6 +770,17 @@ pub struct SimConfig {
     pub drift_horizon_s: Option<f64>,
     /// Stream faults (dropped rows).
     pub faults: StreamFaults,
+    /// Latch jitter, rms, s: every counter of every axis is latched at
+    /// `t_k + j_k`, `j_k ~ N(0, latch_jitter_s^2)` clipped at +-4 rms, the
+    /// same `j_k` for the RLG and the V/F counters of all axes (the V/F
+    /// adds its fixed [`AxisPhysics::vf_latch_skew_s`]); `seq` and `t_s`
+    /// stay nominal (the INS time-tags nominally) and
+    /// [`crate::Truth::latch_jitter_s`] reports `j_k`. In
+    /// `[0, 0.02 / rate_hz]`. Default 0. A real INS latch (sync pulse,
+    /// interrupt latency) jitters by ~1 us rms.
+    pub latch_jitter_s: f64,
+    /// Faults of the latched counters: lost frames, corrupted values.
+    pub counter_faults: CounterFaults,
 }
 
 impl Default for SimConfig {
@@ -428,6 +797,8 @@ impl Default for SimConfig {
             axes: [ax(412.0), ax(523.0), ax(617.0)],
             drift_horizon_s: None,
             faults: StreamFaults::default(),
+            latch_jitter_s: 0.0,
+            counter_faults: CounterFaults::default(),
         }
     }
 }
@@ -516,11 +887,91 @@ impl SimConfig {
             f.drop_burst_max as f64,
             "must lie in 1..=1000000",
         )?;
+        C::ok(
+            (0.0..=0.02 / self.rate_hz).contains(&self.latch_jitter_s),
+            "latch_jitter_s",
+            self.latch_jitter_s,
+            "must lie in [0, 0.02 / rate_hz]",
+        )?;
+        self.validate_counter_faults()?;
         let case_rate = self.motion.max_rate_rad_s();
         for (i, a) in self.axes.iter().enumerate() {
             self.validate_axis(i, a, case_rate)?;
         }
         Ok(())
+    }
+
+    fn validate_counter_faults(&self) -> Result<(), SimError> {
+        use Checker as C;
+        let f = &self.counter_faults;
+        C::ok(
+            (0.0..=0.5).contains(&f.frame_loss_fraction),
+            "counter_faults.frame_loss_fraction",
+            f.frame_loss_fraction,
+            "must lie in [0, 0.5]",
+        )?;
+        C::ok(
+            !(f.frame_loss_fraction > 0.0 && self.faults.drop_fraction > 0.0),
+            "counter_faults.frame_loss_fraction",
+            f.frame_loss_fraction,
+            "cannot be combined with faults.drop_fraction (latched frames or CSV rows)",
+        )?;
+        C::ok(
+            f.frame_loss_run_min >= 1,
+            "counter_faults.frame_loss_run_min",
+            f.frame_loss_run_min as f64,
+            "must be >= 1",
+        )?;
+        C::ok(
+            (f.frame_loss_run_min..=1_000_000).contains(&f.frame_loss_run_max),
+            "counter_faults.frame_loss_run_max",
+            f.frame_loss_run_max as f64,
+            "must lie in frame_loss_run_min..=1000000",
+        )?;
+        for (n, b) in f.bit_flips.iter().enumerate() {
+            let k = |name: &str| format!("counter_faults.bit_flips[{n}].{name}");
+            C::non_negative(&k("at_s"), b.at_s)?;
+            C::ok(b.axis < 3, &k("axis"), b.axis as f64, "must lie in 0..=2")?;
+            let bits = if b.latched { 16 } else { 32 };
+            C::ok(
+                b.bit < bits,
+                &k("bit"),
+                b.bit as f64,
+                if b.latched {
+                    "must lie in 0..=15 for a latched (16-bit) counter"
+                } else {
+                    "must lie in 0..=31 for an i32 increment"
+                },
+            )?;
+        }
+        C::ok(
+            (0.0..=0.5 * self.rate_hz).contains(&f.random_bit_flips_per_s),
+            "counter_faults.random_bit_flips_per_s",
+            f.random_bit_flips_per_s,
+            "must lie in [0, rate_hz / 2]",
+        )?;
+        Ok(())
+    }
+
+    /// How far before the latest latch instant of a sample the V/F of any
+    /// axis evaluates a dither, s: `2 max|skew| + max(tau)`, with the
+    /// longest pure delay `tau = lag / (360 f_min)`, `f_min` half the
+    /// nominal frequency (the lowest the validation allows).
+    pub(crate) fn look_back_s(&self) -> f64 {
+        let skew = self
+            .axes
+            .iter()
+            .fold(0.0f64, |m, a| m.max(a.vf_latch_skew_s.abs()));
+        let tau = self.axes.iter().fold(0.0f64, |m, a| {
+            m.max(a.vf_phase_lag_deg / (360.0 * 0.5 * a.nominal_dither_hz))
+        });
+        2.0 * skew + tau
+    }
+
+    /// Knot spacing of axis `i`'s phase-noise walk, s: one nominal dither
+    /// period, or twice [`SimConfig::look_back_s`] if that is longer.
+    pub(crate) fn phase_knot_s(&self, i: usize) -> f64 {
+        (1.0 / self.axes[i].nominal_dither_hz).max(2.0 * self.look_back_s())
     }
 
     fn validate_motion(&self) -> Result<(), SimError> {
@@ -641,6 +1092,97 @@ impl SimConfig {
             C::non_negative(&k("dither_stop_s"), t)?;
         }
         C::non_negative(&k("lock_in_dps"), a.lock_in_dps)?;
+        C::ok(
+            !(a.amp_step && a.amp_law == AmplitudeLaw::StepPerHalfCycle),
+            &k("amp_step"),
+            1.0,
+            "amp_step = true means amp_law = step-per-cycle: conflicts with step-per-half-cycle",
+        )?;
+        C::ok(
+            (0.0..=100.0).contains(&a.phase_noise_deg_per_sqrt_s),
+            &k("phase_noise_deg_per_sqrt_s"),
+            a.phase_noise_deg_per_sqrt_s,
+            "must lie in [0, 100]",
+        )?;
+        if let Some(t) = a.dither_start_s {
+            C::non_negative(&k("dither_start_s"), t)?;
+        }
+        C::ok(
+            (1e-3..=1e6).contains(&a.dither_build_s),
+            &k("dither_build_s"),
+            a.dither_build_s,
+            "must lie in [0.001, 1e6]",
+        )?;
+        if let Some(t) = a.sag_start_s {
+            C::non_negative(&k("sag_start_s"), t)?;
+        }
+        C::ok(
+            (1e-3..=1e9).contains(&a.sag_duration_s),
+            &k("sag_duration_s"),
+            a.sag_duration_s,
+            "must lie in [0.001, 1e9]",
+        )?;
+        match a.sag_shape {
+            SagShape::Linear => C::ok(
+                (0.0..=1.0).contains(&a.sag_fraction),
+                &k("sag_fraction"),
+                a.sag_fraction,
+                "must lie in [0, 1]",
+            )?,
+            SagShape::Exponential => C::ok(
+                a.sag_fraction > 0.0 && a.sag_fraction <= 1.0,
+                &k("sag_fraction"),
+                a.sag_fraction,
+                "must lie in (0, 1] for an exponential sag",
+            )?,
+        }
+        if let Some(t) = a.ring_down_s {
+            C::non_negative(&k("ring_down_s"), t)?;
+        }
+        C::ok(
+            (0.01..=1e6).contains(&a.ring_down_tau_s),
+            &k("ring_down_tau_s"),
+            a.ring_down_tau_s,
+            "must lie in [0.01, 1e6]",
+        )?;
+        C::ok(
+            (0.0..=1.0).contains(&a.vf_white_noise_dps_per_sqrt_hz),
+            &k("vf_white_noise_dps_per_sqrt_hz"),
+            a.vf_white_noise_dps_per_sqrt_hz,
+            "must lie in [0, 1]",
+        )?;
+        C::ok(
+            (0.0..=1.0).contains(&a.vf_flicker_dps),
+            &k("vf_flicker_dps"),
+            a.vf_flicker_dps,
+            "must lie in [0, 1]",
+        )?;
+        C::ok(
+            (-0.1..=0.1).contains(&a.vf_cubic),
+            &k("vf_cubic"),
+            a.vf_cubic,
+            "must lie in [-0.1, 0.1]",
+        )?;
+        let skew_max = (0.25 / self.rate_hz).min(1e-3);
+        C::ok(
+            (-skew_max..=skew_max).contains(&a.vf_latch_skew_s),
+            &k("vf_latch_skew_s"),
+            a.vf_latch_skew_s,
+            "|skew| must be at most min(1 ms, 0.25 / rate_hz)",
+        )?;
+        for (j, c) in a.dither_coupling.iter().enumerate() {
+            let key = k(&format!("dither_coupling[{j}]"));
+            if j == i {
+                C::ok(*c == 0.0, &key, *c, "an axis' coupling to itself must be 0")?;
+            } else {
+                C::ok(
+                    (-0.1..=0.1).contains(c),
+                    &key,
+                    *c,
+                    "must lie in [-0.1, 0.1] (-20 dB)",
+                )?;
+            }
+        }
         // Counts per sample must fit comfortably in i32.
         let dither_rate = a.dither_peak_rate_dps.to_radians() * (1.0 + a.amp_jitter) * 1.5;
         let w_min = a.rlg_pulse_arcsec.min(a.vf_pulse_arcsec) / 3600.0;

@@ -60,8 +60,9 @@ mod scenario;
 mod sim;
 
 pub use config::{
-    AxisPhysics, MicroMotion, MotionProfile, SimConfig, StreamFaults, Turns, Vibration,
-    EARTH_RATE_DEG_H, MAX_DITHER_FREQ_RATE_HZ_PER_S,
+    AmplitudeLaw, AxisPhysics, BitFlip, BuildShape, CounterFaults, FlipCounter, MicroMotion,
+    MotionProfile, SagShape, SimConfig, StreamFaults, Turns, Vibration, EARTH_RATE_DEG_H,
+    MAX_DITHER_FREQ_RATE_HZ_PER_S,
 };
 pub use scenario::{nominal_config_toml, Scenario};
 pub use sim::{Simulator, Truth};

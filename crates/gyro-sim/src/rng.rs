@@ -27,6 +27,18 @@ pub(crate) enum Stream {
     Drops = 5,
     /// Parameter draws of the `random` scenario.
     Scenario = 6,
+    /// Cycle-phase noise walk of an axis.
+    PhaseNoise = 7,
+    /// White V/F pickoff noise of an axis.
+    VfWhite = 8,
+    /// Flicker V/F pickoff noise of an axis.
+    VfFlicker = 9,
+    /// Latch jitter (common to all axes).
+    Jitter = 10,
+    /// Lost CAN frames.
+    FrameLoss = 11,
+    /// Random bit flips.
+    BitFlips = 12,
 }
 
 /// Independent 64-bit key for (seed, stream, axis).

@@ -5,7 +5,8 @@ use std::fmt::{self, Write as _};
 use rand::Rng;
 
 use crate::config::{
-    AxisPhysics, MotionProfile, SimConfig, StreamFaults, Turns, Vibration, AXIS_NAMES,
+    AxisPhysics, CounterFaults, MotionProfile, SimConfig, StreamFaults, Turns, Vibration,
+    AXIS_NAMES,
 };
 use crate::rng::{rng, Stream};
 use crate::SimError;
@@ -156,6 +157,8 @@ impl Scenario {
             axes: Self::paper_axes(),
             drift_horizon_s: None,
             faults: StreamFaults::default(),
+            latch_jitter_s: 0.0,
+            counter_faults: CounterFaults::default(),
         };
         let mut cfg = match self {
             Scenario::Paper => SimConfig {
@@ -257,6 +260,8 @@ fn random_config(seed: u64) -> SimConfig {
         axes,
         drift_horizon_s: None,
         faults: StreamFaults::default(),
+        latch_jitter_s: 0.0,
+        counter_faults: CounterFaults::default(),
     }
 }
 

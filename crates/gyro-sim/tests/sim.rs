@@ -19,6 +19,25 @@ fn run(cfg: &SimConfig) -> Vec<(RawSample, Truth)> {
     Simulator::new(cfg).expect("valid config").collect()
 }
 
+/// `2/n sum x_k e^{-j w k}` (`w` in rad/sample): the complex amplitude of
+/// the tone `a cos(w k + p)` is `a e^{j p}`.
+fn tone(x: &[f64], w: f64) -> (f64, f64) {
+    let (mut re, mut im) = (0.0, 0.0);
+    for (k, v) in x.iter().enumerate() {
+        let p = w * k as f64;
+        re += v * p.cos();
+        im -= v * p.sin();
+    }
+    let n = x.len() as f64;
+    (2.0 * re / n, 2.0 * im / n)
+}
+
+/// Amplitude of the tone at `w` rad/sample in `x`.
+fn tone_amplitude(x: &[f64], w: f64) -> f64 {
+    let (re, im) = tone(x, w);
+    re.hypot(im)
+}
+
 #[test]
 fn same_seed_same_output_other_seed_other_output() {
     let cfg = short(Scenario::Maneuver, 11, 5.0);
@@ -391,4 +410,292 @@ fn shortened_preset_is_a_prefix_of_the_full_run() {
     let short_run = run(&short(Scenario::Maneuver, 21, 1.5));
     assert_eq!(short_run.len(), 3000);
     assert_eq!(&long[..3000], &short_run[..]);
+}
+
+/// FNV-1a over every field of the samples and of the truth fields that
+/// existed before the real-gyro knobs (so the golden values below pin the
+/// default behaviour bit for bit).
+fn fingerprint(cfg: &SimConfig) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |x: u64| {
+        for b in x.to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for (s, t) in Simulator::new(cfg).expect("valid config") {
+        eat(s.seq);
+        eat(s.t_s.to_bits());
+        eat(u64::from(s.span));
+        eat(u64::from(s.missing));
+        eat(u64::from(s.flags));
+        for i in 0..3 {
+            eat(s.rlg[i] as u64);
+            eat(s.vf[i] as u64);
+        }
+        eat(t.seq);
+        eat(t.t_s.to_bits());
+        for v in [
+            t.case_angle_rad,
+            t.dither_angle_rad,
+            t.dither_amplitude_rad,
+            t.k,
+            t.vf_bias_counts,
+            t.dither_hz,
+            t.phase_lag_rad,
+        ] {
+            for x in v {
+                eat(x.to_bits());
+            }
+        }
+    }
+    h
+}
+
+/// The configurations pinned by [`defaults_are_bit_identical_to_before`]:
+/// every preset (2 s), four random gyros, and the old faults and options.
+fn pinned_configs() -> Vec<(String, SimConfig)> {
+    let mut v: Vec<(String, SimConfig)> = Scenario::ALL
+        .iter()
+        .filter(|s| !s.name().starts_with("realistic"))
+        .map(|s| (s.name().to_string(), short(*s, 3, 2.0)))
+        .collect();
+    for seed in 1..=4 {
+        v.push((format!("random-{seed}"), short(Scenario::Random, seed, 2.0)));
+    }
+    let mut c = short(Scenario::Maneuver, 9, 2.0);
+    c.faults.drop_fraction = 0.1;
+    c.faults.drop_burst_max = 3;
+    v.push(("drops".into(), c));
+    let mut c = short(Scenario::Static, 2, 2.0);
+    c.axes[1].vf_stop_s = Some(1.0);
+    c.axes[2].dither_stop_s = Some(0.5);
+    c.axes[0].amp_step = true;
+    v.push(("stops-amp-step".into(), c));
+    v
+}
+
+#[test]
+fn defaults_are_bit_identical_to_before() {
+    // Computed on da105fc, before the real-gyro knobs existed.
+    let golden: &[(&str, u64)] = &[
+        ("paper", 0xa1a70a48d6849642),
+        ("maneuver", 0x869d308899cbe61d),
+        ("vibration", 0x8f7cffb85a207776),
+        ("static", 0x3b8805862daec165),
+        ("demo", 0xeff1718e91b91420),
+        ("random", 0xe3dfdcd4b6c0a0c1),
+        ("random-1", 0x19bdc1ff730d13dc),
+        ("random-2", 0x8181d1547ceaf40c),
+        ("random-3", 0xe3dfdcd4b6c0a0c1),
+        ("random-4", 0x798c45750b2ebb48),
+        ("drops", 0x7012e380cc2046fb),
+        ("stops-amp-step", 0x84dfc650b59c90ad),
+    ];
+    let got: Vec<(String, u64)> = pinned_configs()
+        .into_iter()
+        .map(|(n, c)| {
+            let h = fingerprint(&c);
+            (n, h)
+        })
+        .collect();
+    assert_eq!(golden.len(), got.len(), "golden table incomplete");
+    for ((gn, gh), (n, h)) in golden.iter().zip(&got) {
+        assert_eq!((*gn, *gh), (n.as_str(), *h), "{n} changed");
+    }
+}
+
+// ---- real-gyro behaviour: dither envelope (ring-down, sag, cold start) ----
+
+/// A quiet gyro for the knob tests: no case motion, constant frequency,
+/// no amplitude jitter (so the envelope alone shapes the amplitude).
+fn quiet(seed: u64, duration_s: f64) -> SimConfig {
+    let mut cfg = short(Scenario::Static, seed, duration_s);
+    cfg.motion = MotionProfile::none();
+    for a in &mut cfg.axes {
+        a.amp_jitter = 0.0;
+        a.freq_rw_hz_per_sqrt_s = 0.0;
+        a.freq_drift_hz = 0.0;
+        a.gain_drift = 0.0;
+        a.offset_rw_dps_per_sqrt_s = 0.0;
+    }
+    cfg
+}
+
+/// The truth at time `t` (the sample whose latch is at `t`).
+fn at(run: &[(RawSample, Truth)], rate_hz: f64, t: f64) -> &Truth {
+    let k = ((t * rate_hz).round() as usize).saturating_sub(1);
+    &run[k].1
+}
+
+/// The other axes' samples and truth are those of `base`.
+fn other_axes_unchanged(a: &[(RawSample, Truth)], base: &[(RawSample, Truth)], axis: usize) {
+    assert_eq!(a.len(), base.len());
+    for ((s, t), (bs, bt)) in a.iter().zip(base) {
+        for i in (0..3).filter(|i| *i != axis) {
+            assert_eq!((s.rlg[i], s.vf[i]), (bs.rlg[i], bs.vf[i]), "axis {i}");
+            assert_eq!(t.dither_angle_rad[i], bt.dither_angle_rad[i]);
+        }
+    }
+}
+
+#[test]
+fn ring_down_decays_to_one_over_e_after_tau() {
+    let base = quiet(1, 6.0);
+    let mut cfg = base.clone();
+    cfg.axes[0].ring_down_s = Some(2.0);
+    cfg.axes[0].ring_down_tau_s = 1.0;
+    let r = run(&cfg);
+    let a = cfg.axes[0].mean_amplitude_rad();
+    let amp = |t: f64| at(&r, 2000.0, t).dither_amplitude_rad[0];
+    assert_eq!(amp(1.9), a);
+    assert_eq!(amp(2.0), a);
+    assert!(
+        (amp(3.0) / a - (-1.0f64).exp()).abs() < 1e-9,
+        "{}",
+        amp(3.0) / a
+    );
+    assert!((amp(5.0) / a - (-3.0f64).exp()).abs() < 1e-9);
+    // The V/F sees it too: its dither tone falls by 1/e from t0 to t0 + tau.
+    let vf: Vec<f64> = r.iter().map(|(s, _)| f64::from(s.vf[0])).collect();
+    let w = std::f64::consts::TAU * r[0].1.dither_hz[0] / 2000.0;
+    let tone = |t: f64| {
+        let k = (t * 2000.0) as usize;
+        tone_amplitude(&vf[k - 50..k + 50], w)
+    };
+    let ratio = tone(3.0) / tone(1.5);
+    assert!((ratio - (-1.0f64).exp()).abs() < 0.02, "{ratio}");
+    // The frequency goes on (a free spring rings at its resonance).
+    assert!(at(&r, 2000.0, 5.0).dither_hz[0] > 400.0);
+    other_axes_unchanged(&r, &run(&base), 0);
+}
+
+#[test]
+fn a_fast_ring_down_ends_in_lock_in() {
+    let mut cfg = short(Scenario::Static, 2, 3.0);
+    cfg.axes[1].ring_down_s = Some(1.0);
+    cfg.axes[1].ring_down_tau_s = 0.05;
+    let mut after = 0i64;
+    for (s, t) in Simulator::new(&cfg).unwrap() {
+        // peak rate 100 deg/s * exp(-20) at t = 2 s: far below lock-in
+        if t.t_s > 2.0 {
+            after += i64::from(s.rlg[1].abs());
+        }
+    }
+    assert_eq!(after, 0, "static case rates are below lock-in");
+}
+
+#[test]
+fn sag_falls_to_its_fraction_and_stays() {
+    use gyro_sim::SagShape;
+    let base = quiet(3, 8.0);
+    for shape in [SagShape::Linear, SagShape::Exponential] {
+        let mut cfg = base.clone();
+        cfg.axes[2].sag_start_s = Some(1.0);
+        cfg.axes[2].sag_duration_s = 4.0;
+        cfg.axes[2].sag_fraction = 0.3;
+        cfg.axes[2].sag_shape = shape;
+        let r = run(&cfg);
+        let a = cfg.axes[2].mean_amplitude_rad();
+        let amp = |t: f64| at(&r, 2000.0, t).dither_amplitude_rad[2] / a;
+        let mid = match shape {
+            SagShape::Linear => 1.0 - 0.7 * 0.5,
+            SagShape::Exponential => 0.3f64.sqrt(),
+        };
+        assert_eq!(amp(1.0), 1.0);
+        assert!((amp(3.0) - mid).abs() < 1e-9, "{shape:?} {}", amp(3.0));
+        assert!((amp(5.0) - 0.3).abs() < 1e-9);
+        assert!((amp(7.5) - 0.3).abs() < 1e-9);
+        // monotone in between
+        let mut prev = f64::MAX;
+        for (_, t) in &r {
+            assert!(t.dither_amplitude_rad[2] <= prev);
+            prev = t.dither_amplitude_rad[2];
+        }
+        assert_eq!(cfg.axes[2].envelope(3.0), mid);
+        other_axes_unchanged(&r, &run(&base), 2);
+    }
+}
+
+#[test]
+fn cold_start_builds_the_dither_up_and_unlocks_the_rlg() {
+    use gyro_sim::BuildShape;
+    for shape in [BuildShape::RaisedCosine, BuildShape::Exponential] {
+        let mut cfg = short(Scenario::Static, 4, 6.0);
+        for a in &mut cfg.axes {
+            a.amp_jitter = 0.0;
+        }
+        cfg.axes[0].dither_start_s = Some(1.0);
+        cfg.axes[0].dither_build_s = 2.0;
+        cfg.axes[0].dither_build_shape = shape;
+        let r = run(&cfg);
+        let a = cfg.axes[0].mean_amplitude_rad();
+        let amp = |t: f64| at(&r, 2000.0, t).dither_amplitude_rad[0] / a;
+        let (mid, end) = match shape {
+            BuildShape::RaisedCosine => (0.5, 1.0),
+            BuildShape::Exponential => (-(-1.5f64).exp_m1(), -(-3.0f64).exp_m1()),
+        };
+        assert_eq!(amp(0.5), 0.0);
+        assert_eq!(amp(1.0), 0.0);
+        assert!((amp(2.0) - mid).abs() < 1e-9, "{shape:?} {}", amp(2.0));
+        assert!((amp(3.0) - end).abs() < 1e-9);
+        // the frequency law runs from t = 0
+        assert!((at(&r, 2000.0, 1.5).dither_hz[0] - cfg.axes[0].initial_dither_hz()).abs() < 0.1);
+        // locked in (no pulses) while the dither is absent, then every
+        // pulse of the block's motion from there on: no jump at unlock
+        let w = cfg.axes[0].rlg_pulse_arcsec * ARCSEC;
+        let mut sum = 0i64;
+        let mut unlocked_at: Option<(f64, f64)> = None;
+        for (s, t) in &r {
+            sum += i64::from(s.rlg[0]);
+            if t.t_s <= 1.0 {
+                assert_eq!(s.rlg[0], 0, "t {}", t.t_s);
+            }
+            let block = (t.case_angle_rad[0] + t.dither_angle_rad[0]) / w;
+            if sum != 0 && unlocked_at.is_none() {
+                unlocked_at = Some((t.t_s, block - sum as f64));
+            }
+            if let Some((_, lost)) = unlocked_at {
+                // counts follow the block from the unlock on (quantization only)
+                assert!((block - sum as f64 - lost).abs() < 2.0, "t {}", t.t_s);
+            }
+            assert!(s.rlg[0].abs() < 200, "no jump: {}", s.rlg[0]);
+        }
+        let (t_unlock, _) = unlocked_at.expect("the RLG unlocks");
+        assert!((1.0..1.3).contains(&t_unlock), "{t_unlock}");
+    }
+}
+
+#[test]
+fn envelope_knobs_are_validated_by_key() {
+    let key = |cfg: &SimConfig| match cfg.validate() {
+        Err(SimError::InvalidParameter { key, .. }) => key,
+        other => panic!("{other:?}"),
+    };
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[0].ring_down_s = Some(1.0);
+    cfg.axes[0].ring_down_tau_s = 0.0;
+    assert_eq!(key(&cfg), "axes[0].ring_down_tau_s");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[1].sag_fraction = 1.5;
+    assert_eq!(key(&cfg), "axes[1].sag_fraction");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[1].sag_fraction = 0.0;
+    cfg.axes[1].sag_shape = gyro_sim::SagShape::Exponential;
+    assert_eq!(key(&cfg), "axes[1].sag_fraction");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[2].dither_start_s = Some(-1.0);
+    assert_eq!(key(&cfg), "axes[2].dither_start_s");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[2].dither_build_s = f64::NAN;
+    assert_eq!(key(&cfg), "axes[2].dither_build_s");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.axes[0].sag_duration_s = 0.0;
+    assert_eq!(key(&cfg), "axes[0].sag_duration_s");
+    // TOML spelling
+    let text = "[[axes]]\nring_down_s = 3.0\nring_down_tau_s = 0.5\nsag_shape = \"exponential\"\n\
+                dither_build_shape = \"exponential\"\n[[axes]]\n[[axes]]\n";
+    let cfg: SimConfig = toml::from_str(text).expect("parses");
+    assert_eq!(cfg.axes[0].ring_down_s, Some(3.0));
+    assert_eq!(cfg.axes[0].sag_shape, gyro_sim::SagShape::Exponential);
 }
