@@ -699,3 +699,257 @@ fn envelope_knobs_are_validated_by_key() {
     assert_eq!(cfg.axes[0].ring_down_s, Some(3.0));
     assert_eq!(cfg.axes[0].sag_shape, gyro_sim::SagShape::Exponential);
 }
+
+// ---- counter faults: lost frames, corrupted values, missing rows ----
+
+#[test]
+fn lost_frames_merge_into_spans_that_carry_every_pulse() {
+    use gyro_sim::CounterFaults;
+    let base = short(Scenario::Maneuver, 7, 30.0);
+    let full = run(&base);
+    let mut cfg = base.clone();
+    cfg.counter_faults = CounterFaults {
+        frame_loss_fraction: 0.01,
+        frame_loss_run_min: 2,
+        frame_loss_run_max: 50,
+        ..CounterFaults::default()
+    };
+    let lossy = run(&cfg);
+    let mut prev: Option<u64> = None;
+    let mut lost = 0u64;
+    let mut runs = Vec::new();
+    for (s, t) in &lossy {
+        let first = prev.map_or(0, |p| p + 1);
+        let span = s.seq - first + 1;
+        assert_eq!(u64::from(s.span), span, "seq {}", s.seq);
+        assert_eq!(s.missing, 0);
+        assert_eq!(s.flags & sample_flags::SPAN != 0, span > 1);
+        assert_eq!(s.t_s, full[s.seq as usize].0.t_s);
+        let mut rlg = [0i32; 3];
+        let mut vf = [0i32; 3];
+        let mut bias = [0.0f64; 3];
+        for (fs, ft) in &full[first as usize..=s.seq as usize] {
+            for i in 0..3 {
+                rlg[i] += fs.rlg[i];
+                vf[i] += fs.vf[i];
+                bias[i] += ft.vf_bias_counts[i];
+            }
+        }
+        assert_eq!((s.rlg, s.vf), (rlg, vf), "seq {}", s.seq);
+        let ft = &full[s.seq as usize].1;
+        assert_eq!(t.case_angle_rad, ft.case_angle_rad);
+        assert_eq!(t.k, ft.k);
+        for i in 0..3 {
+            assert!((t.vf_bias_counts[i] - bias[i]).abs() < 1e-9);
+        }
+        if span > 1 {
+            lost += span - 1;
+            runs.push(span - 1);
+        }
+        prev = Some(s.seq);
+    }
+    let frac = lost as f64 / full.len() as f64;
+    assert!((0.006..0.014).contains(&frac), "{frac}");
+    assert!(runs.iter().all(|r| (2..=50).contains(r)), "{runs:?}");
+    assert!(runs.iter().any(|r| *r > 40) && runs.iter().any(|r| *r < 10));
+}
+
+fn flip(
+    at_s: f64,
+    axis: usize,
+    counter: gyro_sim::FlipCounter,
+    bit: u32,
+    latched: bool,
+) -> gyro_sim::BitFlip {
+    gyro_sim::BitFlip {
+        at_s,
+        axis,
+        counter,
+        bit,
+        latched,
+    }
+}
+
+#[test]
+fn a_latched_bit_flip_returns_to_the_truth_one_sample_later() {
+    use gyro_sim::FlipCounter::{Rlg, Vf};
+    let base = short(Scenario::Static, 5, 3.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    cfg.counter_faults.bit_flips = vec![flip(1.0, 1, Vf, 3, true), flip(2.0, 0, Rlg, 10, true)];
+    let bad = run(&cfg);
+    assert_eq!(bad.len(), clean.len());
+    // the latched counter values C_k (sums from t = 0) decide the sign
+    let mut c = [[0i64; 3]; 2];
+    for (k, ((s, t), (cs, ct))) in bad.iter().zip(&clean).enumerate() {
+        assert_eq!(t, ct, "the truth knows nothing of it");
+        for i in 0..3 {
+            c[0][i] += i64::from(cs.rlg[i]);
+            c[1][i] += i64::from(cs.vf[i]);
+        }
+        let expect = |ctr: usize, axis: usize, bit: u32, at: usize| -> i32 {
+            let sign = if (c[ctr][axis].rem_euclid(65_536) >> bit) & 1 == 1 {
+                -1
+            } else {
+                1
+            };
+            if k == at {
+                sign << bit
+            } else {
+                0
+            }
+        };
+        // sample 1999 (t = 1.0) is flipped; 2000 returns
+        let dvf1 = s.vf[1] - cs.vf[1];
+        let drlg0 = s.rlg[0] - cs.rlg[0];
+        match k {
+            1999 => assert_eq!(dvf1, expect(1, 1, 3, 1999)),
+            2000 => assert_eq!(dvf1, -(bad[1999].0.vf[1] - clean[1999].0.vf[1])),
+            3999 => assert_eq!(drlg0, expect(0, 0, 10, 3999)),
+            4000 => assert_eq!(drlg0, -(bad[3999].0.rlg[0] - clean[3999].0.rlg[0])),
+            _ => assert_eq!((s.rlg, s.vf), (cs.rlg, cs.vf), "k {k}"),
+        }
+        if k == 1999 || k == 3999 {
+            assert_eq!(s.flags, 0, "the simulator flags nothing");
+        }
+    }
+    assert_eq!((bad[1999].0.vf[1] - clean[1999].0.vf[1]).abs(), 8);
+    assert_eq!((bad[3999].0.rlg[0] - clean[3999].0.rlg[0]).abs(), 1024);
+}
+
+#[test]
+fn a_flip_of_bit_15_wraps_as_a_16_bit_decoder_reads_it() {
+    use gyro_sim::FlipCounter::Rlg;
+    let base = short(Scenario::Static, 6, 1.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    cfg.counter_faults.bit_flips = vec![flip(0.5, 2, Rlg, 15, true)];
+    let bad = run(&cfg);
+    for k in [999usize, 1000] {
+        let (d, c) = (bad[k].0.rlg[2], clean[k].0.rlg[2]);
+        assert!((-32_768..=32_767).contains(&d), "{d}");
+        assert_eq!((i64::from(d) - i64::from(c)).rem_euclid(65_536), 32_768);
+    }
+    let sum = |r: &[(RawSample, Truth)]| r.iter().map(|(s, _)| i64::from(s.rlg[2])).sum::<i64>();
+    assert_eq!((sum(&bad) - sum(&clean)).rem_euclid(65_536), 0);
+}
+
+#[test]
+fn a_csv_bit_flip_xors_one_increment_for_good() {
+    use gyro_sim::FlipCounter::{Rlg, Vf};
+    let base = short(Scenario::Static, 8, 2.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    cfg.counter_faults.bit_flips =
+        vec![flip(0.75, 2, Vf, 20, false), flip(1.25, 1, Rlg, 31, false)];
+    let bad = run(&cfg);
+    for (k, ((s, _), (cs, _))) in bad.iter().zip(&clean).enumerate() {
+        match k {
+            1499 => assert_eq!(s.vf[2], cs.vf[2] ^ (1 << 20)),
+            2499 => assert_eq!(s.rlg[1], cs.rlg[1] ^ i32::MIN),
+            _ => assert_eq!((s.rlg, s.vf), (cs.rlg, cs.vf), "k {k}"),
+        }
+    }
+}
+
+#[test]
+fn a_flip_in_a_lost_frame_never_arrives_and_random_flips_come_at_their_rate() {
+    use gyro_sim::FlipCounter::Vf;
+    let mut base = short(Scenario::Static, 9, 20.0);
+    base.counter_faults.frame_loss_fraction = 0.02;
+    let lossy = run(&base);
+    // a lost period: one inside a merged span
+    let (s, _) = lossy.iter().find(|(s, _)| s.span > 3).unwrap();
+    let lost_seq = s.seq - 1;
+    let mut cfg = base.clone();
+    cfg.counter_faults.bit_flips = vec![flip((lost_seq + 1) as f64 / 2000.0, 0, Vf, 4, true)];
+    assert_eq!(run(&cfg), lossy, "the flipped frame was lost");
+
+    // random flips: about rate * duration of them, each one sample, returned
+    let mut cfg = short(Scenario::Static, 9, 20.0);
+    let clean = run(&cfg);
+    cfg.counter_faults.random_bit_flips_per_s = 2.0;
+    let bad = run(&cfg);
+    let changed = bad
+        .iter()
+        .zip(&clean)
+        .filter(|((s, _), (c, _))| (s.rlg, s.vf) != (c.rlg, c.vf))
+        .count();
+    // each flip changes its sample and the next one
+    assert!((40..=120).contains(&changed), "{changed}");
+    let sums = |r: &[(RawSample, Truth)]| {
+        let mut v = [0i64; 6];
+        for (s, _) in r {
+            for i in 0..3 {
+                v[i] += i64::from(s.rlg[i]);
+                v[3 + i] += i64::from(s.vf[i]);
+            }
+        }
+        v
+    };
+    let (a, b) = (sums(&bad), sums(&clean));
+    for i in 0..6 {
+        assert_eq!((a[i] - b[i]).rem_euclid(65_536), 0, "counters return");
+    }
+}
+
+#[test]
+fn missing_rows_come_in_runs_of_one_to_sixty() {
+    let base = short(Scenario::Maneuver, 10, 60.0);
+    let full = run(&base);
+    let mut cfg = base.clone();
+    cfg.faults.drop_fraction = 0.01;
+    cfg.faults.drop_burst_max = 60;
+    let part = run(&cfg);
+    let frac = 1.0 - part.len() as f64 / full.len() as f64;
+    assert!((0.006..0.014).contains(&frac), "{frac}");
+    let mut seen = [false; 61];
+    for (s, t) in &part {
+        assert!(s.missing <= 60);
+        seen[s.missing as usize] = true;
+        assert_eq!(
+            (s.rlg, s.vf),
+            (full[s.seq as usize].0.rlg, full[s.seq as usize].0.vf)
+        );
+        assert_eq!(*t, full[s.seq as usize].1);
+    }
+    assert!(seen[1..=10].iter().any(|x| *x) && seen[50..=60].iter().any(|x| *x));
+}
+
+#[test]
+fn counter_faults_are_validated_by_key() {
+    use gyro_sim::FlipCounter::Rlg;
+    let key = |cfg: &SimConfig| match cfg.validate() {
+        Err(SimError::InvalidParameter { key, .. }) => key,
+        other => panic!("{other:?}"),
+    };
+    let mut cfg = Scenario::Static.config(0);
+    cfg.counter_faults.bit_flips = vec![flip(1.0, 0, Rlg, 3, true), flip(1.0, 0, Rlg, 16, true)];
+    assert_eq!(key(&cfg), "counter_faults.bit_flips[1].bit");
+    cfg.counter_faults.bit_flips[1].latched = false;
+    cfg.validate().unwrap();
+    cfg.counter_faults.bit_flips[1].axis = 3;
+    assert_eq!(key(&cfg), "counter_faults.bit_flips[1].axis");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.counter_faults.bit_flips = vec![flip(-1.0, 0, Rlg, 3, true)];
+    assert_eq!(key(&cfg), "counter_faults.bit_flips[0].at_s");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.counter_faults.frame_loss_fraction = 0.01;
+    cfg.faults.drop_fraction = 0.01;
+    assert_eq!(key(&cfg), "counter_faults.frame_loss_fraction");
+    cfg.faults.drop_fraction = 0.0;
+    cfg.counter_faults.frame_loss_run_max = 1;
+    assert_eq!(key(&cfg), "counter_faults.frame_loss_run_max");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.counter_faults.frame_loss_fraction = f64::NAN;
+    assert_eq!(key(&cfg), "counter_faults.frame_loss_fraction");
+    let mut cfg = Scenario::Static.config(0);
+    cfg.counter_faults.random_bit_flips_per_s = -1.0;
+    assert_eq!(key(&cfg), "counter_faults.random_bit_flips_per_s");
+    let text = "[counter_faults]\nframe_loss_fraction = 0.01\n\
+                [[counter_faults.bit_flips]]\nat_s = 1.5\naxis = 2\ncounter = \"rlg\"\nbit = 4\n";
+    let cfg: SimConfig = toml::from_str(text).expect("parses");
+    assert_eq!(cfg.counter_faults.frame_loss_run_max, 50);
+    assert_eq!(cfg.counter_faults.bit_flips[0].counter, Rlg);
+    assert!(cfg.counter_faults.bit_flips[0].latched);
+}
