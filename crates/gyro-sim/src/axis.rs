@@ -131,6 +131,8 @@ pub(crate) struct AxisModel {
     vf_stop_s: Option<f64>,
     vf_cubic: f64,
     inv_amp_mean2: f64,
+    /// `3/4 c3 (1 + amp_jitter^2 / 3)`: the cubic's gain at the mean square amplitude.
+    cubic_k: f64,
     skew: f64,
     coupling: [f64; 3],
     coupled: bool,
@@ -152,6 +154,9 @@ pub(crate) struct AxisModel {
     rlg_angle: f64,
     rlg_lost: f64,
     locked: bool,
+    /// The V/F input `u - u0` of the last latch (unit tests).
+    #[cfg(test)]
+    last_u: f64,
 }
 
 /// Quantizes `x / w + c0` to the latched counter value.
@@ -255,6 +260,7 @@ impl AxisModel {
             } else {
                 0.0
             },
+            cubic_k: 0.75 * p.vf_cubic * (1.0 + p.amp_jitter * p.amp_jitter / 3.0),
             skew: p.vf_latch_skew_s,
             coupling: p.dither_coupling,
             coupled: p.dither_coupling.iter().any(|c| *c != 0.0),
@@ -275,6 +281,8 @@ impl AxisModel {
             rlg_angle: 0.0,
             rlg_lost: 0.0,
             locked: false,
+            #[cfg(test)]
+            last_u: 0.0,
         }
     }
 
@@ -492,6 +500,10 @@ impl AxisModel {
             if self.white.is_some() || self.flicker.is_some() {
                 u += self.noise_angle;
             }
+            #[cfg(test)]
+            {
+                self.last_u = u - self.u0;
+            }
             let c_vf = counter(u - self.u0, self.w_vf, self.c0_vf);
             let d = increment(c_vf, self.prev_c_vf);
             self.prev_c_vf = c_vf;
@@ -502,12 +514,15 @@ impl AxisModel {
         self.prev_case = case;
         self.prev_t = t;
         self.prev_t_v = l.t_v;
-        // describing-function gain of the cubic at the amplitude the V/F sees
+        // describing-function gain of the cubic at the mean square
+        // amplitude the V/F sees, E^2 A^2 (1 + j^2 / 3): a gain that
+        // followed each cycle's draw would, summed against the dither
+        // increments, drift (sum u dK does not average out)
         let g_fund = if self.vf_cubic == 0.0 {
             g
         } else {
-            let r = l.own_v.1 * l.own_v.1 * self.inv_amp_mean2;
-            g * (1.0 + 0.75 * self.vf_cubic * r)
+            let e = self.env.as_ref().map_or(1.0, |e| e.eval(l.src));
+            g * (1.0 + self.cubic_k * e * e)
         };
         let lag = if self.skew == 0.0 {
             TAU * f * tau
@@ -610,6 +625,40 @@ mod tests {
             assert_eq!(sum_rlg, c_rlg, "rlg at k={k}");
             let c_vf = (m.vf_input(t) / w_vf + p.c0_vf).floor() as i64;
             assert_eq!(sum_vf, c_vf, "vf at k={k}");
+        }
+    }
+
+    /// With every V/F knob on (noise, nonlinearity, skew, pulsed drive,
+    /// phase noise) the V/F counter is still the exact quantization of its
+    /// (noisy) input.
+    #[test]
+    fn noisy_vf_counter_is_exact_quantization_of_its_input() {
+        let p = AxisPhysics {
+            vf_pulse_arcsec: 1.2,
+            vf_gain: 1.05,
+            amp_law: AmplitudeLaw::StepPerHalfCycle,
+            phase_noise_deg_per_sqrt_s: 5.0,
+            vf_white_noise_dps_per_sqrt_hz: 1e-3,
+            vf_flicker_dps: 1e-2,
+            vf_cubic: 0.01,
+            vf_latch_skew_s: -15e-6,
+            ..AxisPhysics::default()
+        };
+        let cfg = SimConfig {
+            axes: [p.clone(), AxisPhysics::default(), AxisPhysics::default()],
+            seed: 4,
+            ..SimConfig::default()
+        };
+        let mut m = AxisModel::new(&cfg, 0);
+        let r = m.reference_latch();
+        m.init_references(&r, 0.0, 0.0);
+        let (_, w_vf) = m.weights();
+        let mut sum = 0i64;
+        for k in 0..100_000u64 {
+            let t = (k + 1) as f64 / 2000.0;
+            let s = m.step(t);
+            sum += i64::from(s.d_vf);
+            assert_eq!(sum, (m.last_u / w_vf + p.c0_vf).floor() as i64, "k {k}");
         }
     }
 

@@ -21,10 +21,11 @@ pub const EARTH_RATE_DEG_H: f64 = 15.041;
 /// Dither (block-vs-case angle, rad):
 ///
 /// ```text
-/// theta_d(t) = A_m * sin(phi(t)),   phi(t) = 2*pi * integral_0^t f(s) ds + phi0
+/// theta_d(t) = E(t) * A(t) * sin(phi(t)),   phi(t) = 2*pi * integral_0^t f(s) ds + phi0 + psi(t)
 /// f(t)       = nominal_dither_hz + freq_offset_hz + freq_drift_hz * t / T + r(t)
 /// A          = dither_peak_rate / (2*pi*f(0))          (mean angle amplitude)
 /// A_m        = A * (1 + amp_jitter * u_m),  u_m ~ U[-1, 1]
+/// x_i(t)     = theta_d,i(t) + sum_j c_ij theta_d,j(t)  (block vs case, with cross-axis coupling)
 /// ```
 ///
 /// `T` is the drift horizon ([`SimConfig::drift_horizon_s`], by default the
@@ -32,19 +33,26 @@ pub const EARTH_RATE_DEG_H: f64 = 15.041;
 /// (knots every second, step `freq_rw_hz_per_sqrt_s * sqrt(1 s)`, reflected at
 /// `+-freq_rw_bound_hz`) and `|df/dt| <= 0.05 Hz/s` always
 /// ([`MAX_DITHER_FREQ_RATE_HZ_PER_S`]). A new amplitude `A_m` is drawn for each
-/// dither cycle `m = floor(phi / 2pi)`, i.e. at the upward zero crossings of
-/// `sin(phi)`, so the angle is continuous.
+/// dither cycle `m = floor(phi / 2pi)` (or each half cycle), and `A(t)`
+/// follows [`AmplitudeLaw`]; the zero crossings of `sin(phi)` are where
+/// it steps, so the angle is continuous. `psi(t)` is the cycle-phase noise
+/// (`phase_noise_deg_per_sqrt_s`), `E(t)` the envelope of a cold start, a
+/// sag and a ring-down ([`AxisPhysics::envelope`]), `c_ij` the
+/// `dither_coupling`. All of these are off by default.
 ///
-/// RLG counter (exact latched quantization, `w_rlg = rlg_pulse_arcsec` in rad):
+/// RLG counter (exact latched quantization, `w_rlg = rlg_pulse_arcsec` in
+/// rad), latched at `t_r = t_k + j_k` ([`SimConfig::latch_jitter_s`]):
 ///
 /// ```text
-/// C_rlg(t) = floor((theta_c(t) + theta_d(t) - theta_d(0)) / w_rlg + c0_rlg)
+/// C_rlg(t_r) = floor((theta_c(t_r) + x(t_r) - x(0)) / w_rlg + c0_rlg)
 /// ```
 ///
-/// V/F counter (`w_vf = vf_pulse_arcsec` nominal weight, in rad):
+/// V/F counter (`w_vf = vf_pulse_arcsec` nominal weight, in rad), latched at
+/// `t_v = t_r + vf_latch_skew_s`:
 ///
 /// ```text
-/// C_vf(t) = floor((u(t) - u(0)) / w_vf + c0_vf),   u(t) = g(t) * theta_d(t - tau) + O(t)
+/// C_vf(t_v) = floor((u(t_v) - u(skew)) / w_vf + c0_vf)
+/// u(t)    = g(t) * NL(x(t - tau)) + O(t) + N(t),   NL(x) = x + vf_cubic * x^3 / A^2
 /// g(t)    = vf_gain * (1 + gain_drift * (1 - exp(-t/gain_drift_tau_s)) / (1 - exp(-T/gain_drift_tau_s)))
 /// tau     = vf_phase_lag_deg / (360 * f(t))            (pure delay)
 /// O(t)    = integral_0^t o(s) ds,
@@ -52,10 +60,14 @@ pub const EARTH_RATE_DEG_H: f64 = 15.041;
 /// ```
 ///
 /// with `w(t)` a piecewise-linear random walk (knots every second, step
-/// `offset_rw_dps_per_sqrt_s * sqrt(1 s)`). The counters are referenced to
-/// t = 0, so both read 0 at t = 0 whatever `c0` in `[0, 1)`; `c0` is the
-/// fractional fringe/pulse phase at t = 0 and the default 0.5 makes the
-/// counters round to nearest.
+/// `offset_rw_dps_per_sqrt_s * sqrt(1 s)`) and `N(t)` the pickoff noise
+/// (`vf_white_noise_dps_per_sqrt_hz`, `vf_flicker_dps`; its slow flicker
+/// part counts as bias). The counters are referenced to their first latch
+/// (RLG at t = 0, V/F at `t = skew`), so both read 0 there whatever `c0`
+/// in `[0, 1)`; `c0` is the fractional fringe/pulse phase at t = 0 and the
+/// default 0.5 makes the counters round to nearest.
+///
+/// Typical ranges of a real gyro (ICD §1 and beside it) are on each knob.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AxisPhysics {
@@ -126,8 +138,8 @@ pub struct AxisPhysics {
     /// Cycle-phase noise: a random walk `psi(t)` added to the dither phase,
     /// deg/sqrt(s): `phi(t) = 2 pi integral f + phi0 + psi(t)`, with
     /// `psi` piecewise linear between knots `Delta` apart (one nominal
-    /// dither period, longer if the V/F looks further back, see
-    /// [`SimConfig::validate`]), `psi_{j+1} = psi_j + sigma sqrt(Delta)
+    /// dither period, or twice the V/F's look-back `2 max|skew| + max tau`
+    /// over the axes if that is longer), `psi_{j+1} = psi_j + sigma sqrt(Delta)
     /// N(0,1)`, `sigma` this value in rad. The angle stays continuous; its
     /// slope is a frequency jitter of rms `sigma / (2 pi sqrt(Delta))` Hz.
     /// `Truth::dither_hz` keeps the noise-free `f(t)`. In [0, 100]. Default 0.
@@ -193,10 +205,13 @@ pub struct AxisPhysics {
     /// seen by the pickoff and `A` the mean amplitude
     /// ([`AxisPhysics::mean_amplitude_rad`]), so the error is `c3` of the
     /// signal at the mean amplitude. For a sinusoid of amplitude `A_m` the
-    /// fundamental's gain is `g (1 + 3/4 c3 A_m^2 / A^2)` (what
-    /// `Truth::k` uses) and a third harmonic of `c3 A_m^3 / (4 A^2)`
-    /// appears. In [-0.1, 0.1]. Default 0. A real pickoff + V/F chain is
-    /// linear to 0.01-1 %.
+    /// fundamental's gain is `g (1 + 3/4 c3 A_m^2 / A^2)` and a third
+    /// harmonic of `c3 A_m^3 / (4 A^2)` appears. `Truth::k` uses the gain
+    /// at the mean square amplitude, `E[A_m^2] = E(t)^2 A^2 (1 +
+    /// amp_jitter^2 / 3)` (a per-cycle gain, multiplied into the V/F
+    /// increments, would drift: the dither and the gain's changes are
+    /// correlated within a cycle). In [-0.1, 0.1]. Default 0. A real
+    /// pickoff + V/F chain is linear to 0.01-1 %.
     pub vf_cubic: f64,
     /// RLG-V/F latch skew of this axis, s: the V/F counter is latched at
     /// `t_k + j_k + vf_latch_skew_s`, the RLG counter at `t_k + j_k`.
@@ -1184,7 +1199,9 @@ impl SimConfig {
             }
         }
         // Counts per sample must fit comfortably in i32.
-        let dither_rate = a.dither_peak_rate_dps.to_radians() * (1.0 + a.amp_jitter) * 1.5;
+        let coupled: f64 = a.dither_coupling.iter().map(|c| c.abs()).sum();
+        let dither_rate =
+            a.dither_peak_rate_dps.to_radians() * (1.0 + a.amp_jitter) * 1.5 * (1.0 + coupled);
         let w_min = a.rlg_pulse_arcsec.min(a.vf_pulse_arcsec) / 3600.0;
         let offset = a
             .offset_initial_dps

@@ -45,10 +45,31 @@
 //! quantities of the stripping law `case = RLG - K (VF - b)`. Details and
 //! defaults are on [`AxisPhysics`] and [`MotionProfile`].
 //!
+//! # A real gyro's behaviour
+//!
+//! Every knob below is off by default (a configuration that sets none of
+//! them runs bit for bit as before they existed); each knob's doc states
+//! its equation and what a real gyro does.
+//!
+//! | behaviour | knobs |
+//! |---|---|
+//! | pulsed dither drive, cycle-phase noise | [`AxisPhysics::amp_law`] ([`AmplitudeLaw`]), [`AxisPhysics::phase_noise_deg_per_sqrt_s`] |
+//! | ring-down, drive sag, cold start | [`AxisPhysics::ring_down_s`], [`AxisPhysics::sag_start_s`], [`AxisPhysics::dither_start_s`] and their shape keys |
+//! | V/F pickoff noise and nonlinearity | [`AxisPhysics::vf_white_noise_dps_per_sqrt_hz`], [`AxisPhysics::vf_flicker_dps`], [`AxisPhysics::vf_cubic`] |
+//! | latch jitter and RLG-V/F skew | [`SimConfig::latch_jitter_s`], [`AxisPhysics::vf_latch_skew_s`] |
+//! | cross-axis dither coupling | [`AxisPhysics::dither_coupling`] |
+//! | lost CAN frames, bit flips | [`SimConfig::counter_faults`] ([`CounterFaults`], [`BitFlip`]) |
+//! | missing CSV rows | [`SimConfig::faults`] ([`StreamFaults`]) |
+//!
+//! [`Truth`] stays what is knowable (true K, bias, phase lag with the skew,
+//! frequency, case angle at the latch), so an oracle stripping with it is
+//! the floor any estimator can reach on the same run.
+//!
 //! Every random process (frequency walk, offset walk, per-cycle amplitudes,
-//! initial phases, micro-motion, dropped rows) has its own PCG64 stream
-//! derived from the seed, so the same seed gives the same run bit for bit,
-//! and switching one fault on leaves the others unchanged.
+//! initial phases, micro-motion, phase noise, pickoff noise, latch jitter,
+//! dropped rows, lost frames, bit flips) has its own PCG64 stream derived
+//! from the seed, so the same seed gives the same run bit for bit, and
+//! switching one fault on leaves the others unchanged.
 #![warn(missing_docs)]
 #![forbid(unsafe_code)]
 

@@ -34,9 +34,11 @@ pub struct Truth {
     /// times the envelope (cold start, sag, ring-down); 0 once stopped.
     pub dither_amplitude_rad: [f64; 3],
     /// True K per axis: RLG counts per V/F count of dither,
-    /// `w_vf / (g(t) w_rlg)`; with a V/F nonlinearity the gain at the
-    /// fundamental, `w_vf / (g (1 + 3/4 c3 A_m^2 / A^2) w_rlg)`, `A_m` the
-    /// amplitude the V/F sees. Noise does not enter it.
+    /// `w_vf / (g(t) w_rlg)`; with a V/F nonlinearity `c3` the gain at the
+    /// fundamental for the mean square amplitude,
+    /// `w_vf / (g (1 + 3/4 c3 E^2 (1 + amp_jitter^2 / 3)) w_rlg)` (`E` the
+    /// envelope; see [`crate::AxisPhysics::vf_cubic`]). Noise does not
+    /// enter it.
     pub k: [f64; 3],
     /// True V/F bias of this interval in V/F counts,
     /// `(O(t_v,k) - O(t_v,k-1)) / w_vf` at the V/F latches `t_v`, with the

@@ -953,3 +953,531 @@ fn counter_faults_are_validated_by_key() {
     assert_eq!(cfg.counter_faults.bit_flips[0].counter, Rlg);
     assert!(cfg.counter_faults.bit_flips[0].latched);
 }
+
+// ---- real-gyro behaviour: drive, V/F chain, latches, coupling ----
+
+#[test]
+fn pulsed_drive_steps_the_amplitude_at_every_zero_crossing() {
+    use gyro_sim::AmplitudeLaw;
+    let mut base = quiet(12, 5.0);
+    for a in &mut base.axes {
+        a.amp_jitter = 0.2;
+    }
+    for law in [AmplitudeLaw::StepPerCycle, AmplitudeLaw::StepPerHalfCycle] {
+        let mut cfg = base.clone();
+        for a in &mut cfg.axes {
+            a.amp_law = law;
+        }
+        let r = run(&cfg);
+        for i in 0..3 {
+            let a = cfg.axes[i].mean_amplitude_rad();
+            let (mut same, mut changed, mut crossings) = (0, 0, 0);
+            for w in r.windows(2) {
+                let (p, t) = (&w[0].1, &w[1].1);
+                let (x0, x1) = (p.dither_angle_rad[i], t.dither_angle_rad[i]);
+                let r = t.dither_amplitude_rad[i] / a;
+                assert!((0.8 - 1e-12..=1.2 + 1e-12).contains(&r), "{r}");
+                let step = t.dither_amplitude_rad[i] != p.dither_amplitude_rad[i];
+                let crossing = match law {
+                    AmplitudeLaw::StepPerHalfCycle => (x0 < 0.0) != (x1 < 0.0),
+                    _ => x0 < 0.0 && x1 >= 0.0,
+                };
+                if crossing {
+                    crossings += 1;
+                    changed += usize::from(step);
+                } else {
+                    assert!(
+                        !step,
+                        "{law:?} axis {i}: step without a crossing at {}",
+                        t.t_s
+                    );
+                    same += 1;
+                }
+            }
+            let f = r[0].1.dither_hz[i];
+            let per_s = match law {
+                AmplitudeLaw::StepPerHalfCycle => 2.0 * f,
+                _ => f,
+            };
+            assert!(
+                (crossings as f64 / 5.0 / per_s - 1.0).abs() < 0.01,
+                "{crossings}"
+            );
+            assert!(changed as f64 > 0.99 * crossings as f64 && same > 0);
+        }
+    }
+    // the older spelling is the same law, bit for bit
+    let mut a = base.clone();
+    let mut b = base.clone();
+    a.axes[0].amp_step = true;
+    b.axes[0].amp_law = AmplitudeLaw::StepPerCycle;
+    assert_eq!(run(&a), run(&b));
+    let text = "[[axes]]\namp_law = \"step-per-half-cycle\"\n[[axes]]\n[[axes]]\n";
+    let cfg: SimConfig = toml::from_str(text).expect("parses");
+    assert_eq!(cfg.axes[0].amp_law, AmplitudeLaw::StepPerHalfCycle);
+}
+
+/// Phase of the tone at `w` in each block of `n` samples, rad (unwrapped).
+fn block_phases(x: &[f64], w: f64, n: usize) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::new();
+    for (b, chunk) in x.chunks_exact(n).enumerate() {
+        let (re, im) = tone(chunk, w);
+        // the block's own time origin: refer the phase to sample 0
+        let mut p = im.atan2(re) + w * (b * n) as f64;
+        if let Some(prev) = out.last() {
+            p -= std::f64::consts::TAU * ((p - prev) / std::f64::consts::TAU).round();
+        }
+        out.push(p);
+    }
+    out
+}
+
+#[test]
+fn cycle_phase_noise_is_a_random_walk_of_the_set_intensity() {
+    let base = quiet(13, 120.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    for a in &mut cfg.axes {
+        a.phase_noise_deg_per_sqrt_s = 3.0;
+    }
+    let noisy = run(&cfg);
+    let mut incs = Vec::new();
+    for i in 0..3 {
+        let w = std::f64::consts::TAU * clean[0].1.dither_hz[i] / 2000.0;
+        let series = |r: &[(RawSample, Truth)]| -> Vec<f64> {
+            r.iter().map(|(_, t)| t.dither_angle_rad[i]).collect()
+        };
+        let pn = block_phases(&series(&noisy), w, 50);
+        let pc = block_phases(&series(&clean), w, 50);
+        let psi: Vec<f64> = pn.iter().zip(&pc).map(|(a, b)| a - b).collect();
+        // increments over 1 s (40 blocks of 25 ms)
+        incs.extend(
+            psi.windows(41)
+                .step_by(40)
+                .map(|w| (w[40] - w[0]).to_degrees()),
+        );
+        // the angle stays continuous and the frequency truth noise-free
+        assert_eq!(noisy[100].1.dither_hz[i], clean[100].1.dither_hz[i]);
+    }
+    let n = incs.len() as f64;
+    let mean = incs.iter().sum::<f64>() / n;
+    let sd = (incs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+    assert!(
+        (sd / 3.0 - 1.0).abs() < 0.15,
+        "{sd} deg per sqrt(s) over {n} increments"
+    );
+}
+
+/// Cumulative V/F counts of axis `i` minus those of `base`'s run.
+fn vf_excess(r: &[(RawSample, Truth)], base: &[(RawSample, Truth)], i: usize) -> Vec<f64> {
+    let mut acc = 0i64;
+    r.iter()
+        .zip(base)
+        .map(|((s, _), (b, _))| {
+            acc += i64::from(s.vf[i]) - i64::from(b.vf[i]);
+            acc as f64
+        })
+        .collect()
+}
+
+#[test]
+fn white_vf_noise_is_a_random_walk_in_the_vf_angle() {
+    let base = quiet(14, 60.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    let d = 0.01; // deg/s/sqrt(Hz)
+    for a in &mut cfg.axes {
+        a.vf_white_noise_dps_per_sqrt_hz = d;
+    }
+    let noisy = run(&cfg);
+    let mut ratios = Vec::new();
+    for i in 0..3 {
+        let w_vf_deg = cfg.axes[i].vf_pulse_arcsec / 3600.0;
+        let x = vf_excess(&noisy, &clean, i);
+        // over 1 s the angle moves by d * sqrt(1 s) rms
+        for w in x.chunks_exact(2000) {
+            ratios.push((w[1999] - w[0]) * w_vf_deg / d);
+        }
+        // the truth knows nothing of it
+        assert_eq!(noisy[500].1.vf_bias_counts, clean[500].1.vf_bias_counts);
+        assert_eq!(noisy[500].1.k, clean[500].1.k);
+    }
+    let n = ratios.len() as f64;
+    let rms = (ratios.iter().map(|x| x * x).sum::<f64>() / n).sqrt();
+    assert!((rms - 1.0).abs() < 0.15, "{rms} over {n}");
+}
+
+/// Overlapping Allan deviation of the rate whose angle samples (every
+/// `dt`) are `x`, at `tau = m dt`.
+fn allan(x: &[f64], m: usize, dt: f64) -> f64 {
+    let tau = m as f64 * dt;
+    let stride = (m / 4).max(1);
+    let (mut s, mut n) = (0.0, 0.0);
+    let mut k = 0;
+    while k + 2 * m < x.len() {
+        let d = x[k + 2 * m] - 2.0 * x[k + m] + x[k];
+        s += d * d;
+        n += 1.0;
+        k += stride;
+    }
+    (s / (2.0 * tau * tau * n)).sqrt()
+}
+
+#[test]
+fn flicker_vf_noise_has_its_allan_floor_and_the_slow_part_is_bias() {
+    let base = quiet(15, 600.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    let b = 0.05; // deg/s
+    for a in &mut cfg.axes {
+        a.vf_flicker_dps = b;
+    }
+    let noisy = run(&cfg);
+    for i in 0..3 {
+        let w_vf_deg = cfg.axes[i].vf_pulse_arcsec / 3600.0;
+        let x: Vec<f64> = vf_excess(&noisy, &clean, i)
+            .iter()
+            .map(|c| c * w_vf_deg)
+            .collect();
+        for m in [200, 2000, 20_000] {
+            let a = allan(&x, m, 5e-4);
+            assert!(
+                (a / b - 1.0).abs() < 0.35,
+                "axis {i} tau {}: {a}",
+                m as f64 / 2000.0
+            );
+        }
+        // what is left after the truth's bias is the fast (unknowable) part
+        let mut acc = 0.0;
+        let y: Vec<f64> = x
+            .iter()
+            .zip(noisy.iter().zip(&clean))
+            .map(|(x, ((_, tn), (_, tc)))| {
+                acc += (tn.vf_bias_counts[i] - tc.vf_bias_counts[i]) * w_vf_deg;
+                x - acc
+            })
+            .collect();
+        let slow_gone = allan(&y, 20_000, 5e-4);
+        assert!(slow_gone < 0.35 * b, "axis {i}: {slow_gone}");
+    }
+}
+
+#[test]
+fn vf_cubic_adds_a_third_harmonic_and_scales_the_fundamental() {
+    let base = quiet(16, 10.0);
+    let clean = run(&base);
+    let mut cfg = base.clone();
+    let c3 = 0.05;
+    cfg.axes[0].vf_cubic = c3;
+    let nl = run(&cfg);
+    let a = &cfg.axes[0];
+    // u - u_lin = g c3 x^3 / A^2 = g c3 A (3/4 sin(phi) - 1/4 sin(3 phi)), counts:
+    let scale = a.vf_gain * c3 * a.mean_amplitude_rad() / (a.vf_pulse_arcsec * ARCSEC);
+    let x = vf_excess(&nl, &clean, 0);
+    let w = std::f64::consts::TAU * clean[0].1.dither_hz[0] / 2000.0;
+    let h1 = tone_amplitude(&x, w) / scale;
+    let h3 = tone_amplitude(&x, 3.0 * w) / scale;
+    assert!((h1 / 0.75 - 1.0).abs() < 0.02, "{h1}");
+    assert!((h3 / 0.25 - 1.0).abs() < 0.02, "{h3}");
+    // the truth's K is the gain at the fundamental
+    let ratio = nl[777].1.k[0] / clean[777].1.k[0];
+    assert!((ratio * (1.0 + 0.75 * c3) - 1.0).abs() < 1e-12, "{ratio}");
+    other_axes_unchanged(&nl, &clean, 0);
+}
+
+#[test]
+fn latch_jitter_is_common_gaussian_and_the_truth_follows_it() {
+    let mut cfg = short(Scenario::Maneuver, 17, 10.0);
+    for a in &mut cfg.axes {
+        a.dither_phase0_rad = Some(0.0);
+    }
+    let clean = run(&cfg);
+    cfg.latch_jitter_s = 1e-6;
+    let r = run(&cfg);
+    let j: Vec<f64> = r.iter().map(|(_, t)| t.latch_jitter_s).collect();
+    let n = j.len() as f64;
+    let mean = j.iter().sum::<f64>() / n;
+    let sd = (j.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    assert!(mean.abs() < 3e-6 / n.sqrt(), "{mean}");
+    assert!((sd / 1e-6 - 1.0).abs() < 0.02, "{sd}");
+    assert!(j.iter().all(|x| x.abs() <= 4e-6));
+    // the counters are latched at t_k + j_k: the RLG is the exact
+    // quantization of the truth (taken at the same instant); t_s is nominal
+    let mut sum = [0i64; 3];
+    let mut differs = 0;
+    for (k, ((s, t), (cs, _))) in r.iter().zip(&clean).enumerate() {
+        assert_eq!(s.t_s, (k + 1) as f64 / 2000.0);
+        assert_eq!(t.t_s, s.t_s);
+        for i in 0..3 {
+            sum[i] += i64::from(s.rlg[i]);
+            let w = cfg.axes[i].rlg_pulse_arcsec * ARCSEC;
+            let c = ((t.case_angle_rad[i] + t.dither_angle_rad[i]) / w + cfg.axes[i].c0_rlg).floor()
+                as i64;
+            assert_eq!(sum[i], c, "axis {i} seq {}", s.seq);
+        }
+        differs += usize::from(s.rlg != cs.rlg || s.vf != cs.vf);
+    }
+    assert!(differs > r.len() / 20, "{differs}");
+}
+
+#[test]
+fn latch_skew_is_a_phase_lag_and_the_truth_includes_it() {
+    let base = quiet(18, 10.0);
+    let mut cfg = base.clone();
+    let skew = [-20e-6, 5e-6, 0.0];
+    for i in 0..3 {
+        cfg.axes[i].vf_latch_skew_s = skew[i];
+    }
+    let r0 = run(&base);
+    let r1 = run(&cfg);
+    for i in 0..3 {
+        let f = r1[0].1.dither_hz[i];
+        let w = std::f64::consts::TAU * f / 2000.0;
+        // V/F phase against the RLG, from the increments
+        let rel = |r: &[(RawSample, Truth)]| {
+            let rlg: Vec<f64> = r.iter().map(|(s, _)| f64::from(s.rlg[i])).collect();
+            let vf: Vec<f64> = r.iter().map(|(s, _)| f64::from(s.vf[i])).collect();
+            let (a, b) = (tone(&rlg, w), tone(&vf, w));
+            // arg(vf / rlg): minus the lag
+            (b.1 * a.0 - b.0 * a.1).atan2(b.0 * a.0 + b.1 * a.1)
+        };
+        let extra_lag = -(rel(&r1) - rel(&r0));
+        let expect = -std::f64::consts::TAU * f * skew[i];
+        assert!(
+            (extra_lag - expect).abs() < 0.002_f64.to_radians().max(0.02 * expect.abs()),
+            "axis {i}: {} vs {} deg",
+            extra_lag.to_degrees(),
+            expect.to_degrees()
+        );
+        let truth = r1[5000].1.phase_lag_rad[i] - r0[5000].1.phase_lag_rad[i];
+        assert!((truth - expect).abs() < 1e-9, "axis {i}");
+    }
+}
+
+#[test]
+fn cross_coupling_puts_the_other_axis_tone_at_minus_forty_db() {
+    let base = quiet(19, 10.0);
+    let mut cfg = base.clone();
+    cfg.axes[0].dither_coupling = [0.0, 0.01, 0.0];
+    let r = run(&cfg);
+    let w1 = std::f64::consts::TAU * r[0].1.dither_hz[1] / 2000.0;
+    let series = |f: &dyn Fn(&RawSample) -> i32| -> Vec<f64> {
+        r.iter().map(|(s, _)| f64::from(f(s))).collect()
+    };
+    let ax = &cfg.axes;
+    let rlg0 = tone_amplitude(&series(&|s| s.rlg[0]), w1) * ax[0].rlg_pulse_arcsec;
+    let rlg1 = tone_amplitude(&series(&|s| s.rlg[1]), w1) * ax[1].rlg_pulse_arcsec;
+    let db = 20.0 * (rlg0 / rlg1).log10();
+    assert!((db + 40.0).abs() < 0.3, "RLG {db} dB");
+    let vf0 = tone_amplitude(&series(&|s| s.vf[0]), w1) * ax[0].vf_pulse_arcsec / ax[0].vf_gain;
+    let db = 20.0 * (vf0 / rlg1).log10();
+    assert!((db + 40.0).abs() < 0.3, "V/F {db} dB");
+    // both channels carry it alike: the truth's K strips it
+    let stripped: Vec<f64> = r
+        .iter()
+        .map(|(s, t)| f64::from(s.rlg[0]) - t.k[0] * (f64::from(s.vf[0]) - t.vf_bias_counts[0]))
+        .collect();
+    let left = tone_amplitude(&stripped, w1) * ax[0].rlg_pulse_arcsec;
+    assert!(left < 0.05 * rlg0, "{left} of {rlg0}");
+    other_axes_unchanged(&r, &run(&base), 0);
+}
+
+/// A named change of a configuration.
+type Knob = (&'static str, Box<dyn Fn(&mut SimConfig)>);
+
+#[test]
+fn gyro_knobs_are_validated_by_key() {
+    use gyro_sim::AmplitudeLaw;
+    let key = |cfg: &SimConfig| match cfg.validate() {
+        Err(SimError::InvalidParameter { key, .. }) => key,
+        other => panic!("{other:?}"),
+    };
+    let cases: Vec<Knob> = vec![
+        (
+            "axes[0].amp_step",
+            Box::new(|c| {
+                c.axes[0].amp_step = true;
+                c.axes[0].amp_law = AmplitudeLaw::StepPerHalfCycle;
+            }),
+        ),
+        (
+            "axes[1].phase_noise_deg_per_sqrt_s",
+            Box::new(|c| c.axes[1].phase_noise_deg_per_sqrt_s = -1.0),
+        ),
+        (
+            "axes[2].vf_white_noise_dps_per_sqrt_hz",
+            Box::new(|c| c.axes[2].vf_white_noise_dps_per_sqrt_hz = f64::INFINITY),
+        ),
+        (
+            "axes[0].vf_flicker_dps",
+            Box::new(|c| c.axes[0].vf_flicker_dps = f64::NAN),
+        ),
+        ("axes[1].vf_cubic", Box::new(|c| c.axes[1].vf_cubic = 0.2)),
+        (
+            "axes[2].vf_latch_skew_s",
+            Box::new(|c| c.axes[2].vf_latch_skew_s = 2e-3),
+        ),
+        (
+            "axes[0].dither_coupling[0]",
+            Box::new(|c| c.axes[0].dither_coupling[0] = 0.01),
+        ),
+        (
+            "axes[1].dither_coupling[2]",
+            Box::new(|c| c.axes[1].dither_coupling[2] = 0.5),
+        ),
+        ("latch_jitter_s", Box::new(|c| c.latch_jitter_s = 1e-4)),
+        ("latch_jitter_s", Box::new(|c| c.latch_jitter_s = -1e-6)),
+    ];
+    for (want, set) in cases {
+        let mut cfg = Scenario::Static.config(0);
+        set(&mut cfg);
+        assert_eq!(key(&cfg), want);
+        assert!(Simulator::new(&cfg).is_err(), "no panic, an error");
+    }
+}
+
+/// The truth's stripping: `rlg - K H(vf - b)` with `H(z) = u + v z^-1`
+/// the two-tap phase advance by the true lag at the true frequency
+/// (`H(e^{jw}) = e^{j lag}`). Max |integrated error - its value at
+/// `warmup_s`| after `warmup_s`, RLG pulses.
+fn truth_strip_error(cfg: &SimConfig, warmup_s: f64) -> [f64; 3] {
+    strip_error_with(cfg, warmup_s, true)
+}
+
+/// [`truth_strip_error`], with the latch skew left out of the truth's
+/// phase if `skew_in_truth` is false.
+fn strip_error_with(cfg: &SimConfig, warmup_s: f64, skew_in_truth: bool) -> [f64; 3] {
+    let w_rlg: [f64; 3] = std::array::from_fn(|i| cfg.axes[i].rlg_pulse_arcsec * ARCSEC);
+    let mut prev_d = [0.0f64; 3];
+    let mut acc = [0.0f64; 3];
+    let mut at_warmup: Option<[f64; 3]> = None;
+    let mut worst = [0.0f64; 3];
+    for (s, t) in Simulator::new(cfg).expect("valid config") {
+        let mut err = [0.0; 3];
+        for i in 0..3 {
+            let w = std::f64::consts::TAU * t.dither_hz[i] / cfg.rate_hz;
+            let phi = if skew_in_truth {
+                t.phase_lag_rad[i]
+            } else {
+                t.phase_lag_rad[i]
+                    + std::f64::consts::TAU * t.dither_hz[i] * cfg.axes[i].vf_latch_skew_s
+            };
+            let (u, v) = ((w + phi).sin() / w.sin(), -phi.sin() / w.sin());
+            let d = f64::from(s.vf[i]) - t.vf_bias_counts[i];
+            acc[i] += f64::from(s.rlg[i]) - t.k[i] * (u * d + v * prev_d[i]);
+            prev_d[i] = d;
+            err[i] = acc[i] - t.case_angle_rad[i] / w_rlg[i];
+        }
+        if t.t_s >= warmup_s {
+            let e0 = *at_warmup.get_or_insert(err);
+            for i in 0..3 {
+                worst[i] = worst[i].max((err[i] - e0[i]).abs());
+            }
+        }
+    }
+    worst
+}
+
+#[test]
+fn the_truth_strips_every_gyro_knob_to_quantization() {
+    use gyro_sim::AmplitudeLaw;
+    let base = short(Scenario::Maneuver, 20, 30.0);
+    let floor = truth_strip_error(&base, 5.0);
+    let knobs: Vec<Knob> = vec![
+        (
+            "pulsed drive",
+            Box::new(|c| {
+                c.axes
+                    .iter_mut()
+                    .for_each(|a| a.amp_law = AmplitudeLaw::StepPerHalfCycle)
+            }),
+        ),
+        (
+            "phase noise",
+            Box::new(|c| {
+                c.axes
+                    .iter_mut()
+                    .for_each(|a| a.phase_noise_deg_per_sqrt_s = 3.0)
+            }),
+        ),
+        (
+            "white V/F",
+            Box::new(|c| {
+                c.axes
+                    .iter_mut()
+                    .for_each(|a| a.vf_white_noise_dps_per_sqrt_hz = 5e-6)
+            }),
+        ),
+        (
+            "flicker V/F",
+            Box::new(|c| c.axes.iter_mut().for_each(|a| a.vf_flicker_dps = 1e-5)),
+        ),
+        (
+            "cubic",
+            Box::new(|c| c.axes.iter_mut().for_each(|a| a.vf_cubic = 0.01)),
+        ),
+        ("jitter", Box::new(|c| c.latch_jitter_s = 1e-6)),
+        (
+            "skew",
+            Box::new(|c| c.axes.iter_mut().for_each(|a| a.vf_latch_skew_s = -5e-6)),
+        ),
+        (
+            "coupling",
+            Box::new(|c| {
+                c.axes[0].dither_coupling = [0.0, 0.01, 0.01];
+                c.axes[1].dither_coupling = [0.01, 0.0, 0.01];
+                c.axes[2].dither_coupling = [0.01, 0.01, 0.0];
+            }),
+        ),
+        (
+            "ring-down",
+            Box::new(|c| c.axes[0].ring_down_s = Some(20.0)),
+        ),
+        (
+            "sag",
+            Box::new(|c| {
+                c.axes[1].sag_start_s = Some(5.0);
+                c.axes[1].sag_duration_s = 20.0;
+            }),
+        ),
+        (
+            "cold start",
+            Box::new(|c| c.axes[2].dither_start_s = Some(0.0)),
+        ),
+    ];
+    eprintln!("{:>14}: {:.2?}", "none", floor);
+    for (name, set) in knobs {
+        let mut cfg = base.clone();
+        set(&mut cfg);
+        let e = truth_strip_error(&cfg, 5.0);
+        eprintln!("{name:>14}: {e:.2?}");
+        for i in 0..3 {
+            assert!(
+                e[i] < floor[i].max(1.5) + 1.0,
+                "{name} axis {i}: {} vs {}",
+                e[i],
+                floor[i]
+            );
+        }
+    }
+    // a skew strips like the same lag of the V/F (both are a pure delay;
+    // the two-tap phase correction at the carrier leaves more of a larger
+    // delay's amplitude-modulation sidebands, the same for both), and
+    // worse when the truth's phase leaves it out
+    let mut skewed = base.clone();
+    let mut lagged = base.clone();
+    for i in 0..3 {
+        skewed.axes[i].vf_latch_skew_s = -20e-6;
+        lagged.axes[i].vf_phase_lag_deg += 360.0 * base.axes[i].initial_dither_hz() * 20e-6;
+    }
+    let (es, el) = (
+        truth_strip_error(&skewed, 5.0),
+        truth_strip_error(&lagged, 5.0),
+    );
+    let blind = strip_error_with(&skewed, 5.0, false);
+    eprintln!("skew 20 us: {es:.2?}, same lag: {el:.2?}, skew left out: {blind:.2?}");
+    for i in 0..3 {
+        assert!((es[i] - el[i]).abs() < 0.5, "axis {i}");
+        assert!(blind[i] > es[i] + 2.0, "axis {i}");
+    }
+}
