@@ -69,7 +69,8 @@ enum Cmd {
     ///
     /// Example: rlgd sim --scenario maneuver --out out/
     Sim {
-        /// Preset: paper (2000 s static), maneuver, vibration, static, demo, random.
+        /// Preset: paper (2000 s static), maneuver, vibration, static, demo, random,
+        /// realistic (120 s static, a real gyro's behaviour), realistic-maneuver.
         #[arg(long, default_value = "paper")]
         scenario: gyro_sim::Scenario,
         /// Seed of every random process (same seed, same recording).

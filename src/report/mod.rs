@@ -128,6 +128,13 @@ fn scenario_description(s: Scenario) -> &'static str {
         Scenario::Static => "The gyro at rest.",
         Scenario::Demo => "Moderate motion (turns every 10 s, 0.5 deg vibration).",
         Scenario::Random => "A gyro drawn from the seed within the ICD ranges, combined motion.",
+        Scenario::Realistic => {
+            "The paper gyro at rest with a real gyro's behaviour: pulsed drive, phase noise, \
+             V/F pickoff noise and nonlinearity, latch jitter and skew, cross-axis coupling."
+        }
+        Scenario::RealisticManeuver => {
+            "The realistic gyro under turns and 6-9 Hz vibration (combined motion)."
+        }
     }
 }
 

@@ -737,6 +737,30 @@ pub struct CounterFaults {
     pub random_bit_flips_latched: bool,
 }
 
+impl CounterFaults {
+    /// A CAN bus losing 1 % of the samples in runs of 2-50 (issue 12's
+    /// candump case).
+    pub fn lossy_can() -> Self {
+        Self {
+            frame_loss_fraction: 0.01,
+            frame_loss_run_min: 2,
+            frame_loss_run_max: 50,
+            ..Self::default()
+        }
+    }
+}
+
+impl StreamFaults {
+    /// A recording missing 1 % of its rows in runs of 1-60 (issue 12's
+    /// CSV case).
+    pub fn lossy_csv() -> Self {
+        Self {
+            drop_fraction: 0.01,
+            drop_burst_max: 60,
+        }
+    }
+}
+
 impl Default for CounterFaults {
     fn default() -> Self {
         Self {

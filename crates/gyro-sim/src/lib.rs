@@ -5,7 +5,8 @@
 //! A [`SimConfig`] (sample rate, duration, seed, a shared [`MotionProfile`] of
 //! the case and one [`AxisPhysics`] per axis) drives a [`Simulator`], an
 //! iterator over `(RawSample, Truth)`. [`Scenario`] names ready-made presets
-//! (`paper`, `maneuver`, `vibration`, `static`, `demo`, `random`) and
+//! (`paper`, `maneuver`, `vibration`, `static`, `demo`, `random`,
+//! `realistic`, `realistic-maneuver`) and
 //! [`nominal_config_toml`] writes the rlgd configuration (ICD §2) that a user
 //! of the simulated gyro would have: nominal values only.
 //!

@@ -5,14 +5,15 @@ use std::fmt::{self, Write as _};
 use rand::Rng;
 
 use crate::config::{
-    AxisPhysics, CounterFaults, MotionProfile, SimConfig, StreamFaults, Turns, Vibration,
-    AXIS_NAMES,
+    AmplitudeLaw, AxisPhysics, CounterFaults, MotionProfile, SimConfig, StreamFaults, Turns,
+    Vibration, AXIS_NAMES,
 };
 use crate::rng::{rng, Stream};
 use crate::SimError;
 
 /// Named simulator presets (`paper`, `maneuver`, `vibration`, `static`,
-/// `demo`, `random`). All run at 2 kHz except `random`.
+/// `demo`, `random`, `realistic`, `realistic-maneuver`). All run at 2 kHz
+/// except `random`.
 ///
 /// The gyro of every preset but `random` is the "paper" gyro
 /// ([`Scenario::paper_axes`]):
@@ -29,6 +30,34 @@ use crate::SimError;
 /// (`drift_horizon_s` is set to it), so shorter presets drift faster, and a
 /// preset run shortened by changing `duration_s` is an exact prefix of the
 /// full run.
+///
+/// The `realistic` presets add every behaviour of a real gyro
+/// ([`Scenario::realistic_axes`], latch jitter 1 us rms) and none of the
+/// faults (no ring-down, sag, cold start, lost frames or flips: a test
+/// adds those as knobs):
+///
+/// | knob | x | y | z |
+/// |---|---|---|---|
+/// | `amp_law`, `amp_jitter` | step-per-half-cycle, 20 % | same | same |
+/// | `phase_noise_deg_per_sqrt_s` | 3 | 3 | 3 |
+/// | `vf_white_noise_dps_per_sqrt_hz` | 5e-6 | 5e-6 | 5e-6 |
+/// | `vf_flicker_dps` | 1e-5 | 1e-5 | 1e-5 |
+/// | `vf_cubic` | 0.5 % | 0.3 % | 0.8 % |
+/// | `vf_latch_skew_s` | +20 us | -5 us | +12 us |
+/// | V/F phase lag, `vf_phase_lag_deg` - 360 f skew | 1.8 - 2.98 = -1.18 deg (a lead) | 0.7 + 0.94 = 1.64 deg | 1.3 - 2.67 = -1.37 deg (a lead) |
+/// | `dither_coupling` from x, y, z | 0, -40 dB, -44 dB | -40 dB, 0, -42 dB | -43 dB, -40 dB, 0 |
+///
+/// The skews differ in sign so that the preset has a V/F that leads the
+/// RLG (latched later than its phase lag) and one that lags; with the
+/// pulsed drive, larger net lags or leads cost any causal stripping more
+/// (a two-tap phase correction with the truth: 2.1-2.8 pulses at these
+/// skews, 4-6.5 with -5/-12/-20 us).
+///
+/// `random` draws its three nominal dither frequencies at least 20 Hz
+/// apart (rejection sampling, with 310/340/370 Hz as the fallback), so no
+/// two axes' dithers share a window fit's frequency bin; real IMUs space
+/// their gyros' dithers similarly to keep the mechanical coupling off
+/// resonance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Scenario {
     /// 2000 s static (earth rate + micro-motion): the paper's test.
@@ -43,25 +72,42 @@ pub enum Scenario {
     /// 24 h of moderate motion (turns every 10 s, 0.5 deg vibration): for the daemon.
     Demo,
     /// 120 s of combined motion with a gyro drawn from the seed within the
-    /// ICD ranges (dither 300-800 Hz, offsets +-2 Hz, gain +-10 %, lag
-    /// 0.5-2 deg, V/F offset 0.05-0.3 deg/s, rate 1-4 kHz).
+    /// ICD ranges (dither 300-800 Hz, nominal frequencies >= 20 Hz apart,
+    /// offsets +-2 Hz, gain +-10 %, lag 0.5-2 deg, V/F offset 0.05-0.3
+    /// deg/s, rate 1-4 kHz).
     Random,
+    /// 120 s static with the realistic gyro (table above).
+    Realistic,
+    /// 120 s of turns and vibration ([`MotionProfile::combined`]) with the
+    /// realistic gyro.
+    RealisticManeuver,
 }
 
 impl Scenario {
     /// Every preset, in [`Scenario::names`] order.
-    pub const ALL: [Scenario; 6] = [
+    pub const ALL: [Scenario; 8] = [
         Scenario::Paper,
         Scenario::Maneuver,
         Scenario::Vibration,
         Scenario::Static,
         Scenario::Demo,
         Scenario::Random,
+        Scenario::Realistic,
+        Scenario::RealisticManeuver,
     ];
 
     /// The preset names.
     pub fn names() -> &'static [&'static str] {
-        &["paper", "maneuver", "vibration", "static", "demo", "random"]
+        &[
+            "paper",
+            "maneuver",
+            "vibration",
+            "static",
+            "demo",
+            "random",
+            "realistic",
+            "realistic-maneuver",
+        ]
     }
 
     /// This preset's name.
@@ -73,6 +119,8 @@ impl Scenario {
             Scenario::Static => "static",
             Scenario::Demo => "demo",
             Scenario::Random => "random",
+            Scenario::Realistic => "realistic",
+            Scenario::RealisticManeuver => "realistic-maneuver",
         }
     }
 
@@ -147,6 +195,26 @@ impl Scenario {
         ]
     }
 
+    /// The paper gyro ([`Scenario::paper_axes`]) with every real-gyro
+    /// behaviour at a realistic level and no fault (table above).
+    pub fn realistic_axes() -> [AxisPhysics; 3] {
+        let skew_s = [20e-6, -5e-6, 12e-6];
+        let cubic = [0.005, 0.003, 0.008];
+        let coupling = [[0.0, 0.01, 0.006], [0.01, 0.0, 0.008], [0.007, 0.01, 0.0]];
+        let mut axes = Self::paper_axes();
+        for (i, a) in axes.iter_mut().enumerate() {
+            a.amp_law = AmplitudeLaw::StepPerHalfCycle;
+            a.amp_jitter = 0.2;
+            a.phase_noise_deg_per_sqrt_s = 3.0;
+            a.vf_white_noise_dps_per_sqrt_hz = 5e-6;
+            a.vf_flicker_dps = 1e-5;
+            a.vf_cubic = cubic[i];
+            a.vf_latch_skew_s = skew_s[i];
+            a.dither_coupling = coupling[i];
+        }
+        axes
+    }
+
     /// The preset's configuration with the given seed.
     pub fn config(&self, seed: u64) -> SimConfig {
         let base = SimConfig {
@@ -200,6 +268,19 @@ impl Scenario {
                 ..base
             },
             Scenario::Random => random_config(seed),
+            Scenario::Realistic => SimConfig {
+                duration_s: 120.0,
+                axes: Self::realistic_axes(),
+                latch_jitter_s: 1e-6,
+                ..base
+            },
+            Scenario::RealisticManeuver => SimConfig {
+                duration_s: 120.0,
+                motion: MotionProfile::combined(),
+                axes: Self::realistic_axes(),
+                latch_jitter_s: 1e-6,
+                ..base
+            },
         };
         cfg.drift_horizon_s = Some(cfg.duration_s);
         cfg

@@ -1481,3 +1481,59 @@ fn the_truth_strips_every_gyro_knob_to_quantization() {
         assert!(blind[i] > es[i] + 2.0, "axis {i}");
     }
 }
+
+// ---- the realistic presets ----
+
+#[test]
+fn realistic_presets_have_every_gyro_behaviour_and_no_fault() {
+    use gyro_sim::{AmplitudeLaw, CounterFaults};
+    for s in [Scenario::Realistic, Scenario::RealisticManeuver] {
+        let cfg = s.config(1);
+        assert_eq!(cfg.duration_s, 120.0);
+        assert_eq!(cfg.rate_hz, 2000.0);
+        assert_eq!(cfg.latch_jitter_s, 1e-6);
+        assert_eq!(cfg.faults, StreamFaults::default());
+        assert_eq!(cfg.counter_faults, CounterFaults::default());
+        assert_eq!(cfg.motion.turns.is_some(), s == Scenario::RealisticManeuver);
+        let paper = Scenario::paper_axes();
+        let mut skews = Vec::new();
+        for (i, a) in cfg.axes.iter().enumerate() {
+            assert_eq!(a.amp_law, AmplitudeLaw::StepPerHalfCycle);
+            assert_eq!(a.amp_jitter, 0.2);
+            assert!((1.0..=5.0).contains(&a.phase_noise_deg_per_sqrt_s));
+            assert!(a.vf_white_noise_dps_per_sqrt_hz > 0.0 && a.vf_flicker_dps > 0.0);
+            assert!((0.003..=0.01).contains(&a.vf_cubic));
+            assert!((5e-6..=20e-6).contains(&a.vf_latch_skew_s.abs()));
+            skews.push(a.vf_latch_skew_s);
+            let strongest = a.dither_coupling.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+            assert!((20.0 * strongest.log10() + 40.0).abs() < 0.5);
+            assert!(!a.has_envelope() && a.dither_stop_s.is_none() && a.vf_stop_s.is_none());
+            // the paper gyro underneath
+            assert_eq!(a.nominal_dither_hz, paper[i].nominal_dither_hz);
+            assert_eq!(a.vf_gain, paper[i].vf_gain);
+            assert_eq!(a.vf_phase_lag_deg, paper[i].vf_phase_lag_deg);
+        }
+        assert!(skews[0] != skews[1] && skews[1] != skews[2] && skews[0] != skews[2]);
+    }
+    // a shortened realistic run is a prefix of the full one
+    let long = run(&short(Scenario::RealisticManeuver, 21, 3.0));
+    let short_run = run(&short(Scenario::RealisticManeuver, 21, 1.5));
+    assert_eq!(&long[..3000], &short_run[..]);
+}
+
+#[test]
+fn the_truth_strips_the_realistic_presets_to_quantization() {
+    for s in [Scenario::Realistic, Scenario::RealisticManeuver] {
+        let cfg = s.config(1);
+        let start = std::time::Instant::now();
+        let n = Simulator::new(&cfg).unwrap().count();
+        let took = start.elapsed().as_secs_f64();
+        let e = truth_strip_error(&cfg, 5.0);
+        eprintln!(
+            "{s}: {n} samples simulated in {took:.3} s; truth strip max error {e:.2?} pulses"
+        );
+        for i in 0..3 {
+            assert!(e[i] < 3.0, "{s} axis {i}: {}", e[i]);
+        }
+    }
+}
