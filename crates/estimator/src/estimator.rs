@@ -52,11 +52,13 @@ pub struct AxisInput {
     pub rlg: i32,
     /// V/F pulse increment.
     pub vf: i32,
-    /// The counts cannot be trusted (a counter increment beyond the
-    /// physical maximum: corrupted or reset; `RawSample::untrusted`): the
-    /// sample is missing for the fit and for the dither angle, and its
-    /// periods are stripped from the model's prediction instead.
-    pub implausible: bool,
+    /// The RLG count cannot be trusted (an increment beyond the physical
+    /// maximum: a corrupted or reset counter; `RawSample::untrusted`): the
+    /// model's prediction of its periods stands in for it.
+    pub rlg_implausible: bool,
+    /// The V/F count cannot be trusted: the model's prediction stands in
+    /// for it in the fit and in the dither angle.
+    pub vf_implausible: bool,
 }
 
 impl AxisInput {
@@ -69,7 +71,8 @@ impl AxisInput {
             missing: s.missing,
             rlg: s.rlg[axis],
             vf: s.vf[axis],
-            implausible: s.untrusted(axis),
+            rlg_implausible: s.untrusted(axis).0,
+            vf_implausible: s.untrusted(axis).1,
         }
     }
 }
@@ -222,6 +225,10 @@ struct In {
     /// (plus a share of the observed totals), not a measurement of the
     /// dither, so the gain, phase and frequency do not learn from it.
     synthetic: bool,
+    /// The RLG count is not data: the output is this case increment
+    /// (RLG counts) instead, the rate of the sample before (`rlg` still
+    /// feeds the fit).
+    hold_case: Option<f64>,
     rlg: f64,
     vf: f64,
 }
@@ -290,6 +297,8 @@ pub struct AxisEstimator {
     started: bool,
     period: u64,
     start_period: u64,
+    /// Period before the warm-up buffer's first entry (the replay's start).
+    wbuf_start: u64,
     restarted: bool,
     warm: Option<WarmStart>,
     /// 1 s averages of the window amplitudes (V/F, RLG) while converged
@@ -319,6 +328,11 @@ pub struct AxisEstimator {
     /// The last two RLG increments less the fitted case rate (the RLG's
     /// dither increments), for the split's local prediction.
     rlg_d: (f64, f64),
+    /// The last output's case increment per period, RLG counts: what an
+    /// implausible RLG count's periods are stripped to.
+    case_rate: f64,
+    /// The one before `case_rate`.
+    case_prev: f64,
     /// Samples still to strip with the held bias `b_long` (a CSV gap less
     /// than a window ago: the window has a hole).
     bias_hold: usize,
@@ -364,6 +378,10 @@ const GAIN_GATE: f64 = 0.9;
 /// output, so 3 % is ~3 pulses of residual dither.
 const GAIN_AGREEMENT: f64 = 0.03;
 
+/// A dither or V/F declared lost below `min_dither_fraction` counts as
+/// back only above this multiple of it.
+const RECOVER: f64 = 5.0 / 3.0;
+
 /// Samples between refreshes of `K` and the phase taps.
 const GAIN_EVERY: u32 = 4;
 
@@ -377,8 +395,10 @@ impl AxisEstimator {
     pub fn new(cfg: EstimatorConfig) -> Self {
         let s = &cfg.settings;
         let n = cfg.n_window;
+        // the warm-up buffer holds ~10 s at the defaults: a dither building
+        // up over seconds and a frequency loop acquiring from its limit
         let wcap =
-            ((2.0 * s.converge_s + 4.0 * s.window_s + 1.0) * s.rate_hz).ceil() as usize + 2 * n;
+            ((2.0 * s.converge_s + 4.0 * s.window_s + 6.0) * s.rate_hz).ceil() as usize + 2 * n;
         let mut me = Self {
             fit: Fit::new(s.window, n, s.ramp),
             replay_fit: Fit::new(WindowKind::Rectangular, n, s.ramp),
@@ -422,6 +442,7 @@ impl AxisEstimator {
             started: false,
             period: 0,
             start_period: 0,
+            wbuf_start: 0,
             restarted: true,
             warm: None,
             amp_avg: (0.0, 0.0),
@@ -438,6 +459,8 @@ impl AxisEstimator {
             settle_hold: 0,
             frozen_tail: None,
             rlg_d: (0.0, 0.0),
+            case_rate: 0.0,
+            case_prev: 0.0,
             bias_hold: 0,
             b_long: LongBias::new(s.rate_hz),
             theta_c: 0.0,
@@ -565,10 +588,11 @@ impl AxisEstimator {
     pub fn update(&mut self, input: AxisInput) -> AxisOutput {
         let span = input.span.max(1);
         let modelled = self.started && self.fit.is_full() && self.last.rows > 0;
-        if input.implausible && !modelled {
+        let implausible = input.rlg_implausible || input.vf_implausible;
+        if implausible && !modelled {
             return self.output_skipped();
         }
-        if modelled && (input.implausible || span > 1) && span <= MAX_SPLIT_PERIODS {
+        if modelled && (implausible || span > 1) && span <= MAX_SPLIT_PERIODS {
             return self.update_split(input);
         }
         self.update_one(In {
@@ -576,6 +600,7 @@ impl AxisEstimator {
             span,
             missing: input.missing,
             synthetic: false,
+            hold_case: None,
             rlg: input.rlg as f64,
             vf: input.vf as f64,
         })
@@ -655,23 +680,33 @@ impl AxisEstimator {
     /// pulse counts once.
     fn push_entry(&mut self, e: Entry) {
         if self.wbuf.len() == self.wbuf.capacity() {
-            let half = self.wbuf.len() / 2;
-            let (cw, _) = self.osc.cs();
-            if self.frozen_tail.is_none() {
-                self.start_corr = self.warmup_start_corr(cw);
-            }
-            let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
-            let mut frozen = 0.0;
-            for x in self.wbuf.drain(..half) {
-                let d = x.vf - x.bias;
-                frozen += d;
-                (d_prev, d_last) = advance_increments(d_prev, d_last, d, x.span, cw);
-            }
-            self.theta_frozen += frozen;
-            self.frozen_tail = Some((d_prev, d_last));
-            self.wfit_idx.clear();
+            self.freeze_oldest(self.wbuf.len() / 2);
         }
         self.wbuf.push(e);
+    }
+
+    /// Freezes the warm-up buffer's oldest `count` entries (see
+    /// [`Self::push_entry`]); the replay then starts after them.
+    fn freeze_oldest(&mut self, count: usize) {
+        let count = count.min(self.wbuf.len());
+        if count == 0 {
+            return;
+        }
+        let (cw, _) = self.osc.cs();
+        if self.frozen_tail.is_none() {
+            self.start_corr = self.warmup_start_corr(cw);
+        }
+        let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
+        let mut frozen = 0.0;
+        for x in self.wbuf.drain(..count) {
+            let d = x.vf - x.bias;
+            frozen += d;
+            (d_prev, d_last) = advance_increments(d_prev, d_last, d, x.span, cw);
+            self.wbuf_start += x.missing as u64 + x.span as u64;
+        }
+        self.theta_frozen += frozen;
+        self.frozen_tail = Some((d_prev, d_last));
+        self.wfit_idx.clear();
     }
 
     /// The taps' constant for the virtual increments before the warm-up's
@@ -695,13 +730,13 @@ impl AxisEstimator {
     /// samples whose increments are the fitted model's prediction
     /// ([`Self::model_increments`]), plus, if the sample's totals are data
     /// (`implausible` not set: latched counters after lost frames), the
-    /// remainder `total - sum prediction` in the last period, so that their
-    /// sums equal the observed totals exactly; no pulse is lost because the
-    /// outputs are summed: `sum dtheta = rlg_total - (R_end - R_start)`.
-    /// An implausible sample's totals are not data: its periods are the
-    /// prediction alone (the pulses of a corrupted CSV value are lost; a
-    /// latched source has already latched a corrupted frame onto the next
-    /// one, see `rlg_source::AssemblerConfig::flag_implausible`).
+    /// remainder `total - sum prediction`, so that their sums equal the
+    /// observed totals exactly; no pulse is lost because the outputs are
+    /// summed: `sum dtheta = rlg_total - (R_end - R_start)`. An implausible
+    /// counter's total is not data: its periods are the prediction alone
+    /// (the pulses of a corrupted CSV value are lost; a latched source has
+    /// already latched a corrupted frame onto the next one, see
+    /// `rlg_source::AssemblerConfig::flag_implausible`).
     ///
     /// The fit keeps its time-invariant window (a hole or a merged row
     /// would make the bias filter time-varying for a window, and its
@@ -733,9 +768,9 @@ impl AxisEstimator {
         // pass 1: the prediction's sums, the remainder and the span's last
         // phasor; pass 2 recomputes them one by one (no buffer: any span up
         // to MAX_SPLIT_PERIODS)
-        let (rem, end_ph) = if input.implausible {
-            ([0.0; 2], (1.0, 0.0))
-        } else {
+        // an implausible counter's total is not data: its periods are the
+        // prediction alone
+        let (rem, end_ph) = {
             let mut p = pred0;
             let mut sums = [0.0f64; 2];
             for _ in 0..m {
@@ -743,8 +778,12 @@ impl AxisEstimator {
                 sums[0] += x[0];
                 sums[1] += x[1];
             }
+            let rem = |bad: bool, total: i32, sum: f64| if bad { 0.0 } else { total as f64 - sum };
             (
-                [input.vf as f64 - sums[0], input.rlg as f64 - sums[1]],
+                [
+                    rem(input.vf_implausible, input.vf, sums[0]),
+                    rem(input.rlg_implausible, input.rlg, sums[1]),
+                ],
                 (p.osc.re, p.osc.im),
             )
         };
@@ -753,6 +792,23 @@ impl AxisEstimator {
         // shaped as the V/F's, the latter spread evenly (it is smooth)
         let k = self.k_gain;
         let rlg_case = (rem[1] - k * rem[0]) / m as f64;
+        // one V/F count lost, its RLG count sound: the V/F increment that
+        // makes the RLG's dither, `K delta_k + u (delta_k - delta_{k-1}) +
+        // v (delta_{k-1} - delta_{k-2}) = rlg_k - case`, with the case
+        // increment of the sample before (it changes little in a period):
+        // far closer than the model's, whose error is the dither's amplitude
+        // modulation
+        let vf_from_rlg = (m == 1 && input.vf_implausible && !input.rlg_implausible)
+            .then(|| {
+                let (u, v) = (self.tap_u, self.tap_v);
+                // the case increment extrapolated along its slope (vibration)
+                let case = 2.0 * self.case_rate - self.case_prev;
+                let dr = input.rlg as f64 - case;
+                let d = (dr + u * self.d_last - v * (self.d_last - self.d_prev)) / (k + u);
+                d + self.bias_now
+            })
+            .filter(|x| x.is_finite());
+        let hold_case = input.rlg_implausible.then_some(self.case_rate);
         let base = input.seq.saturating_sub(m as u64);
         let mut p = pred0;
         let (mut g_prev, mut total) = (0.0, 0.0);
@@ -772,11 +828,15 @@ impl AxisEstimator {
                 x[VF] += rem[0] / m as f64;
                 x[RLG] += rem[1] / m as f64;
             }
+            if let Some(vf) = vf_from_rlg {
+                x[VF] = vf;
+            }
             let o = self.update_one(In {
                 seq: base.saturating_add(j as u64),
                 span: 1,
                 missing: if j == 1 { input.missing } else { 0 },
                 synthetic: short,
+                hold_case,
                 rlg: x[1],
                 vf: x[0],
             });
@@ -807,6 +867,7 @@ impl AxisEstimator {
             self.started = true;
             self.period = input.seq.saturating_sub(span as u64 + input.missing as u64);
             self.start_period = self.period;
+            self.wbuf_start = self.period;
             self.fit.reset(self.period);
         }
         // periods since the last sample whose pulses are not in the data
@@ -879,6 +940,10 @@ impl AxisEstimator {
                 }
             }
             (Some(f), true) => f.bias_sum(VF, m, tau_rel),
+            // before a cold start's first fit nothing is known of the bias
+            // or the dither: the increments count as bias (the replay
+            // recomputes them); a warm start has its bias
+            _ if self.last.rows == 0 && self.warm.is_none() => entry.vf,
             _ => self.bias_now * m,
         };
         let delta = entry.vf - b_sum;
@@ -947,6 +1012,17 @@ impl AxisEstimator {
                 (cr.0 * cr.0 + cr.1 * cr.1).sqrt(),
             );
             let vf_sound = !input.synthetic && self.gain_gate(cv, cr);
+            // no dither (yet): nothing to learn K, the phase or the
+            // frequency from (a loop running on noise winds up at its limit
+            // and takes seconds to come back once the dither is there), and
+            // a warm-up starts only once it is there
+            let dither = self.amp.1 >= self.rlg_floor;
+            if !dither && self.state == State::Warming {
+                self.start_period = self.period;
+                (self.p_re, self.p_im, self.q, self.g2) = (0.0, 0.0, 0.0, (0.0, 0.0));
+                self.ef_smooth = f64::INFINITY;
+            }
+            let vf_sound = vf_sound && dither;
             if !self.frozen() && vf_sound {
                 let lam = if periods == 1.0 {
                     self.lam_k
@@ -980,11 +1056,20 @@ impl AxisEstimator {
                         // type-2 loop (PI on the frequency error): a drift of
                         // the dither frequency is followed without lag;
                         // 2 zeta w_n = 1/freq_tau_s, zeta = 0.7
-                        self.rho_f += self.nu_f * e * periods;
-                        let w = (self.osc.omega() + self.mu_f * e + self.rho_f * periods)
-                            .clamp(self.omega_lo, self.omega_hi);
+                        // anti-windup: at a limit the integrator only moves
+                        // back inwards
+                        let w0 = self.osc.omega();
+                        let rho = self.rho_f + self.nu_f * e * periods;
+                        let w_free = w0 + self.mu_f * e + rho * periods;
+                        let w = w_free.clamp(self.omega_lo, self.omega_hi);
+                        if w == w_free || (w_free > w) != (rho > self.rho_f) {
+                            self.rho_f = rho;
+                        }
                         self.osc.set_omega(w);
                         let a = 1.0 / (0.05 * self.cfg.settings.rate_hz);
+                        if !self.ef_smooth.is_finite() {
+                            self.ef_smooth = e;
+                        }
                         self.ef_smooth += a * (e - self.ef_smooth);
                     }
                     self.prev_c = Some(cv);
@@ -1030,7 +1115,12 @@ impl AxisEstimator {
                 + self.tap_v * self.d_prev
                 + self.corr_off
         };
-        let dcounts = input.rlg - (r - self.r_prev);
+        let dcounts = match input.hold_case {
+            Some(c) => c,
+            None => input.rlg - (r - self.r_prev),
+        };
+        self.case_prev = self.case_rate;
+        self.case_rate = dcounts / span as f64;
         self.r_prev = r;
         let restarted = std::mem::take(&mut self.restarted);
         self.bias_hold = self.bias_hold.saturating_sub(1);
@@ -1178,11 +1268,21 @@ impl AxisEstimator {
             return Reason::IllConditioned;
         }
         let (av, ar) = self.amp;
+        // hysteresis: a lost dither or V/F is back at RECOVER times the
+        // threshold, not at the threshold it hovers around while dying
+        let lost = |r: Reason| self.state == State::Degraded && self.reason == r;
         let f = s.min_dither_fraction;
-        if ar < f * self.rlg_ref || ar < self.rlg_floor {
+        let fd = if lost(Reason::DitherLost) {
+            RECOVER * f
+        } else {
+            f
+        };
+        let floor = self.rlg_floor * fd / f.max(f64::MIN_POSITIVE);
+        if ar < fd * self.rlg_ref || ar < floor {
             return Reason::DitherLost;
         }
-        if av * self.k_gain < f * ar {
+        let fv = if lost(Reason::VfLost) { RECOVER * f } else { f };
+        if av * self.k_gain < fv * ar {
             return Reason::VfLost;
         }
         let kn = self.cfg.k_nominal;
@@ -1210,12 +1310,16 @@ impl AxisEstimator {
                 }
                 let elapsed = (self.period - self.start_period) as f64 / s.rate_hz;
                 let ef_hz = self.ef_smooth.abs() * s.rate_hz / std::f64::consts::TAU;
+                // no convergence on a dither that is not there (yet): the
+                // RLG's amplitude above the floor from the configured peak
+                let dither = self.amp.1 >= self.rlg_floor;
                 let ready = if self.warm.is_some() {
-                    solved
+                    solved && dither
                 } else {
                     solved
                         && self.wbuf.len() >= 2 * n
                         && elapsed >= s.converge_s
+                        && dither
                         && (!s.track_frequency || ef_hz < 0.01)
                 };
                 if !ready {
@@ -1276,7 +1380,7 @@ impl AxisEstimator {
             // the first window's rows, causal bias for the rest
             let omega = self.osc.omega();
             let mut osc = Osc::new(omega);
-            let (start, a) = (self.start_period, self.bsm_alpha);
+            let (start, a) = (self.wbuf_start, self.bsm_alpha);
             let wbuf = &mut self.wbuf;
             replay(
                 &mut self.replay_fit,

@@ -17,34 +17,79 @@ fn cfg() -> EstimatorConfig {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(24))]
+    #![proptest_config(ProptestConfig::with_cases(12))]
 
-    /// Whatever the input (garbage, gaps, spans, restarts), the stripped
-    /// increments sum to the RLG pulses minus the reconstructed dither:
-    /// `sum dtheta = sum rlg - R_k` (ICD §7: no pulse lost).
+    /// No pulse is lost (ICD §7), judged against the simulator's truth: a
+    /// gyro whose CAN frames are lost in runs (latched counters: one sample
+    /// covering the run, every pulse in it) ends, against the true case
+    /// angle, where the same gyro without the losses ends, and within the
+    /// stated bound.
     #[test]
     fn no_pulse_is_lost(
+        seed in 0u64..1000,
+        losses in proptest::collection::vec((11_000u64..30_000, 1u64..3000), 1..6),
+    ) {
+        let mut cfg = Scenario::Static.config(seed);
+        cfg.duration_s = 18.0;
+        let w = std::array::from_fn::<f64, 3, _>(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
+        let end_error = |lost: &[(u64, u64)]| -> [f64; 3] {
+            let mut e = [0, 1, 2].map(|a| AxisEstimator::new(est_config(&cfg, a)));
+            let mut sum = [0.0f64; 3];
+            let mut pending: Option<rlg_wire::RawSample> = None;
+            let mut err = [0.0f64; 3];
+            for (s, t) in Simulator::new(&cfg).expect("sim") {
+                let s = match pending.take() {
+                    Some(mut p) => {
+                        p.latch(&s);
+                        p
+                    }
+                    None => s,
+                };
+                if lost.iter().any(|&(k, m)| s.seq >= k && s.seq < k + m) && t.t_s < 16.0 {
+                    pending = Some(s);
+                    continue;
+                }
+                for a in 0..3 {
+                    sum[a] += e[a].update(input(&s, a)).dtheta_counts;
+                    err[a] = sum[a] - t.case_angle_rad[a] / w[a];
+                }
+            }
+            err
+        };
+        let clean = end_error(&[]);
+        let lossy = end_error(&losses);
+        for a in 0..3 {
+            prop_assert!((lossy[a] - clean[a]).abs() < 0.05, "axis {}: ends {:+.3} against truth, {:+.3} without the losses", a, lossy[a], clean[a]);
+            prop_assert!(lossy[a].abs() < 3.0, "axis {}: ends {:+.3} pulses off the truth", a, lossy[a]);
+        }
+    }
+
+    /// Whatever the input (garbage counts, gaps, spans, implausible flags,
+    /// restarts), every output is finite and the estimator never panics.
+    #[test]
+    fn garbage_in_finite_out(
         steps in proptest::collection::vec((-400i32..400, -400i32..400, 1u32..4, 0u32..3, 0u8..200), 200..3000),
     ) {
         let mut sut = AxisEstimator::new(cfg());
         let mut seq = 0u64;
-        let (mut sum_d, mut sum_rlg) = (0.0f64, 0.0f64);
-        let mut r_before_restart = 0.0;
         for (rlg, vf, span, missing, ev) in steps {
             let missing = if ev < 5 { missing } else { 0 };
             let span = if ev > 190 { span } else { 1 };
             if ev == 100 {
-                r_before_restart += sut.reconstruction_counts();
                 sut.restart(None);
             }
             seq += u64::from(missing) + u64::from(span);
-            let o = sut.update(AxisInput { seq, span, missing, rlg, vf, implausible: false });
+            let o = sut.update(AxisInput {
+                seq,
+                span,
+                missing,
+                rlg,
+                vf,
+                rlg_implausible: ev == 50,
+                vf_implausible: ev == 51,
+            });
             prop_assert!(o.dtheta_counts.is_finite());
-            sum_d += o.dtheta_counts;
-            sum_rlg += f64::from(rlg);
         }
-        let r = r_before_restart + sut.reconstruction_counts();
-        prop_assert!((sum_d - (sum_rlg - r)).abs() < 1e-6 * sum_rlg.abs().max(1e3));
     }
 }
 

@@ -36,8 +36,8 @@ pub struct AssemblerConfig {
     /// (one sample covering both periods, exactly as if the frame had
     /// been lost: latched counters keep every pulse). If the latched pair
     /// is still implausible (a counter that reset or jumped for good), it
-    /// is emitted with [`sample_flags::COUNTER_AMBIGUITY`] and the per-axis
-    /// [`sample_flags::implausible`] bits, counted in `ambiguous` too, and
+    /// is emitted with [`sample_flags::COUNTER_AMBIGUITY`] and the
+    /// per-counter implausible bits ([`RawSample::flag_implausible`]), counted in `ambiguous` too, and
     /// the estimator predicts those axes instead of trusting them.
     /// Off in [`new`](Self::new), for synthetic streams with arbitrary
     /// increments; rlgd turns it on.
@@ -595,7 +595,7 @@ mod tests {
                     4,
                     sample_flags::SPAN
                         | sample_flags::COUNTER_AMBIGUITY
-                        | sample_flags::IMPLAUSIBLE_X
+                        | sample_flags::IMPLAUSIBLE_RLG_X
                 ),
                 (5, 0),
                 (8, sample_flags::SPAN)
@@ -660,7 +660,7 @@ mod tests {
         assert_eq!(out.len(), 2);
         assert_eq!(
             out[1].flags,
-            sample_flags::COUNTER_AMBIGUITY | sample_flags::IMPLAUSIBLE_Z
+            sample_flags::COUNTER_AMBIGUITY | sample_flags::IMPLAUSIBLE_VF_Z
         );
         assert_eq!(out[1].vf[2], 8990);
     }

@@ -14,27 +14,47 @@ pub mod sample_flags {
     /// The source re-synchronised (e.g. `seq` went backwards): the
     /// estimator should treat this as a fresh start of the phase model.
     pub const RESYNC: u16 = 1 << 3;
-    /// Axis x's counters in this sample are implausible: an increment beyond
-    /// `span` times the physical maximum per period (a corrupted or reset
-    /// counter; [`RawSample::flag_implausible`]). Always set together with
-    /// [`COUNTER_AMBIGUITY`]. The estimator treats that axis' sample as
-    /// missing and predicts it from its model.
-    pub const IMPLAUSIBLE_X: u16 = 1 << 4;
-    /// Axis y's counters are implausible (see [`IMPLAUSIBLE_X`]).
-    pub const IMPLAUSIBLE_Y: u16 = 1 << 5;
-    /// Axis z's counters are implausible (see [`IMPLAUSIBLE_X`]).
-    pub const IMPLAUSIBLE_Z: u16 = 1 << 6;
-    /// Any of the per-axis implausible bits.
-    pub const IMPLAUSIBLE_ANY: u16 = IMPLAUSIBLE_X | IMPLAUSIBLE_Y | IMPLAUSIBLE_Z;
+    /// Axis x's RLG counter in this sample is implausible: its increment
+    /// exceeds `span` times the physical maximum per period (a corrupted or
+    /// reset counter; [`RawSample::flag_implausible`]). Always set together
+    /// with [`COUNTER_AMBIGUITY`]. The estimator predicts that counter's
+    /// periods from its model instead of trusting it.
+    pub const IMPLAUSIBLE_RLG_X: u16 = 1 << 4;
+    /// Axis y's RLG counter is implausible (see [`IMPLAUSIBLE_RLG_X`]).
+    pub const IMPLAUSIBLE_RLG_Y: u16 = 1 << 5;
+    /// Axis z's RLG counter is implausible (see [`IMPLAUSIBLE_RLG_X`]).
+    pub const IMPLAUSIBLE_RLG_Z: u16 = 1 << 6;
+    /// Axis x's V/F counter is implausible (see [`IMPLAUSIBLE_RLG_X`]).
+    pub const IMPLAUSIBLE_VF_X: u16 = 1 << 7;
+    /// Axis y's V/F counter is implausible (see [`IMPLAUSIBLE_RLG_X`]).
+    pub const IMPLAUSIBLE_VF_Y: u16 = 1 << 8;
+    /// Axis z's V/F counter is implausible (see [`IMPLAUSIBLE_RLG_X`]).
+    pub const IMPLAUSIBLE_VF_Z: u16 = 1 << 9;
+    /// Any of the per-counter implausible bits.
+    pub const IMPLAUSIBLE_ANY: u16 = IMPLAUSIBLE_RLG_X
+        | IMPLAUSIBLE_RLG_Y
+        | IMPLAUSIBLE_RLG_Z
+        | IMPLAUSIBLE_VF_X
+        | IMPLAUSIBLE_VF_Y
+        | IMPLAUSIBLE_VF_Z;
 
-    /// The implausible bit of axis `axis` (0, 1, 2; others: none).
+    /// The implausible bit of axis `axis`' RLG counter (0, 1, 2; others: none).
     #[inline]
-    pub const fn implausible(axis: usize) -> u16 {
-        match axis {
-            0 => IMPLAUSIBLE_X,
-            1 => IMPLAUSIBLE_Y,
-            2 => IMPLAUSIBLE_Z,
-            _ => 0,
+    pub const fn implausible_rlg(axis: usize) -> u16 {
+        if axis < 3 {
+            IMPLAUSIBLE_RLG_X << axis
+        } else {
+            0
+        }
+    }
+
+    /// The implausible bit of axis `axis`' V/F counter (0, 1, 2; others: none).
+    #[inline]
+    pub const fn implausible_vf(axis: usize) -> u16 {
+        if axis < 3 {
+            IMPLAUSIBLE_VF_X << axis
+        } else {
+            0
         }
     }
 }
@@ -71,35 +91,43 @@ pub struct RawSample {
 }
 
 impl RawSample {
-    /// True if axis `axis`' counts in this sample cannot be trusted: its
-    /// [`sample_flags::implausible`] bit is set, or the sample is a counter
-    /// ambiguity without per-axis bits (a gap too long to unwrap: every
-    /// axis).
+    /// Whether axis `axis`' (RLG, V/F) counts in this sample cannot be
+    /// trusted: its per-counter [`sample_flags::implausible_rlg`] /
+    /// [`sample_flags::implausible_vf`] bits, or both if the sample is a
+    /// counter ambiguity without per-counter bits (a gap too long to
+    /// unwrap: every counter).
     #[inline]
-    pub fn untrusted(&self, axis: usize) -> bool {
+    pub fn untrusted(&self, axis: usize) -> (bool, bool) {
         use sample_flags::*;
-        self.flags & implausible(axis) != 0
-            || (self.flags & COUNTER_AMBIGUITY != 0 && self.flags & IMPLAUSIBLE_ANY == 0)
+        if self.flags & COUNTER_AMBIGUITY != 0 && self.flags & IMPLAUSIBLE_ANY == 0 {
+            return (true, true);
+        }
+        (
+            self.flags & implausible_rlg(axis) != 0,
+            self.flags & implausible_vf(axis) != 0,
+        )
     }
 
     /// The plausibility rule (ICD §6, `[can] max_rate_dps`): an axis whose
     /// RLG or V/F increment exceeds `span * max_counts_per_period` in
-    /// magnitude moved faster than the gyro physically can; its
-    /// [`sample_flags::implausible`] bit and
-    /// [`sample_flags::COUNTER_AMBIGUITY`] are set. Returns true if any axis
-    /// was flagged.
+    /// magnitude moved faster than the gyro physically can; that counter's
+    /// implausible bit and [`sample_flags::COUNTER_AMBIGUITY`] are set.
+    /// Returns true if any counter was flagged.
     pub fn flag_implausible(&mut self, max_counts_per_period: u32) -> bool {
         let max = u64::from(self.span.max(1)).saturating_mul(u64::from(max_counts_per_period));
-        let mut any = false;
+        let mut bits = 0;
         for a in 0..3 {
-            if u64::from(self.rlg[a].unsigned_abs()) > max
-                || u64::from(self.vf[a].unsigned_abs()) > max
-            {
-                self.flags |= sample_flags::implausible(a) | sample_flags::COUNTER_AMBIGUITY;
-                any = true;
+            if u64::from(self.rlg[a].unsigned_abs()) > max {
+                bits |= sample_flags::implausible_rlg(a);
+            }
+            if u64::from(self.vf[a].unsigned_abs()) > max {
+                bits |= sample_flags::implausible_vf(a);
             }
         }
-        any
+        if bits != 0 {
+            self.flags |= bits | sample_flags::COUNTER_AMBIGUITY;
+        }
+        bits != 0
     }
 
     /// Latches `later`, the next sample, onto this one: one sample covering
