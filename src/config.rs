@@ -106,6 +106,7 @@ struct RawEstimator {
     converge_s: Option<Spanned<f64>>,
     max_gain_error: Option<Spanned<f64>>,
     min_dither_fraction: Option<Spanned<f64>>,
+    dither_peak_rate_dps: Option<Spanned<f64>>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -365,6 +366,7 @@ impl Config {
                 "converge_s" => e.converge_s.as_ref().map(|v| v.span()),
                 "max_gain_error" => e.max_gain_error.as_ref().map(|v| v.span()),
                 "min_dither_fraction" => e.min_dither_fraction.as_ref().map(|v| v.span()),
+                "dither_peak_rate_dps" => e.dither_peak_rate_dps.as_ref().map(|v| v.span()),
                 _ => None,
             };
             s.unwrap_or(est_span.clone())
@@ -409,6 +411,7 @@ impl Config {
             set!(converge_s);
             set!(max_gain_error);
             set!(min_dither_fraction);
+            set!(dither_peak_rate_dps);
             let c = EstimatorConfig::new(s).map_err(|se| {
                 let name = AXES[i];
                 let raw_axis = raw_axes[i];
@@ -619,7 +622,7 @@ impl Config {
         s += &format!(
             "\n[estimator]\nwindow = \"{}\"\nwindow_s = {}\nramp = {}\ngain_tau_s = {}\ntrack_frequency = {}\n\
              freq_tau_s = {}\nmax_freq_offset_hz = {}\nphase_compensation = {}\nconverge_s = {}\n\
-             max_gain_error = {}\nmin_dither_fraction = {}\n",
+             max_gain_error = {}\nmin_dither_fraction = {}\ndither_peak_rate_dps = {}\n",
             match e.window {
                 WindowKind::Rectangular => "rectangular",
                 WindowKind::Exponential => "exponential",
@@ -633,7 +636,8 @@ impl Config {
             e.phase_compensation,
             e.converge_s,
             e.max_gain_error,
-            e.min_dither_fraction
+            e.min_dither_fraction,
+            e.dither_peak_rate_dps
         );
         for (name, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
             s += &format!(

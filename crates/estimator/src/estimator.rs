@@ -297,6 +297,8 @@ pub struct AxisEstimator {
     started: bool,
     period: u64,
     start_period: u64,
+    /// Entries the warm-up buffer holds.
+    wcap: usize,
     /// Period before the warm-up buffer's first entry (the replay's start).
     wbuf_start: u64,
     restarted: bool,
@@ -442,6 +444,7 @@ impl AxisEstimator {
             started: false,
             period: 0,
             start_period: 0,
+            wcap,
             wbuf_start: 0,
             restarted: true,
             warm: None,
@@ -679,7 +682,8 @@ impl AxisEstimator {
     /// `theta` is the live sum over all of them and is not touched: each
     /// pulse counts once.
     fn push_entry(&mut self, e: Entry) {
-        if self.wbuf.len() == self.wbuf.capacity() {
+        // the capacity given at construction (a clone's Vec may have less)
+        if self.wbuf.len() >= self.wcap {
             self.freeze_oldest(self.wbuf.len() / 2);
         }
         self.wbuf.push(e);

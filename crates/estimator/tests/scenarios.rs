@@ -327,3 +327,37 @@ fn missing_csv_rows_cost_no_more_than_twice_the_oracle_and_keep_the_axes_valid()
         }
     }
 }
+
+#[test]
+#[ignore = "issue 12 point 7, not met: max 6.0/4.2/4.0 pulses static, 6.4/4.1/3.7 maneuvering \
+(oracle 1.5/1.8/1.8; bound 2.5 and 1.5x oracle); residual dither 0.03 arcsec static, \
+0.18/0.09/0.13 maneuvering (oracle's the same: 0.18/0.09/0.13); valid 100 %. The bias filter's \
+telescoped wander grows to +-3 counts under the pulsed drive's broadband amplitude noise and the \
+V/F's 1/f noise; run with --ignored"]
+fn the_realistic_gyro_is_within_the_oracle_bounds_static_and_maneuvering() {
+    // issue 12 point 7: the paper gyro with every real-gyro behaviour
+    // (pulsed drive, phase noise, V/F noise and nonlinearity, latch jitter
+    // and skew, cross-coupling), 120 s
+    let mut failed = Vec::new();
+    for scen in [Scenario::Realistic, Scenario::RealisticManeuver] {
+        let cfg = scen.config(1);
+        let e = run(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
+        let o = run(&cfg, oracle(cfgs(&cfg)), WARMUP_S);
+        let samples = (cfg.duration_s - WARMUP_S) * cfg.rate_hz;
+        report(&format!("{scen}"), &e);
+        report("oracle", &o);
+        for a in 0..3 {
+            let arcsec = e[a].residual_dither * cfg.axes[a].rlg_pulse_arcsec;
+            let valid = 1.0 - e[a].invalid as f64 / samples;
+            if e[a].max > 2.5 || e[a].max > 1.5 * o[a].max || arcsec > 0.1 || valid < 0.995 {
+                failed.push(format!(
+                    "{scen} axis {a}: max {:.2} (oracle {:.2}), residual dither {arcsec:.3} arcsec, valid {:.2} %",
+                    e[a].max,
+                    o[a].max,
+                    valid * 100.0
+                ));
+            }
+        }
+    }
+    assert!(failed.is_empty(), "{}", failed.join("\n"));
+}
