@@ -13,11 +13,16 @@
 //!   `SlidingFit::<4>::push` + `solve` alone, same data and window length.
 //! * `batch_per_sample/rectangular`: the same window re-solved in batch
 //!   every sample: `push` + `rows_now` + `batch_solve` (nalgebra QR; allocates).
+//! * `ratio` (printed last, not criterion): the whole update against the bare
+//!   fit (rectangular), timed in alternation over the same buffer
+//!   ([`RATIO_ROUNDS`] rounds of [`BUF_S`] s each), medians and their ratio
+//!   (issue 12: <= 1.5x). `cargo bench --bench estimator -- ratio` runs only
+//!   this (the filter matches no criterion bench).
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use criterion::{criterion_group, Criterion, Throughput};
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::lse::{batch_solve, Row, SlidingFit};
 use rlg_estimator::osc::Osc;
@@ -54,13 +59,7 @@ fn data() -> Data {
     let warm = (WARM_S * sim.rate_hz).round() as usize;
     let inputs = Simulator::new(&sim)
         .expect("valid simulator config")
-        .map(|(s, _)| AxisInput {
-            seq: s.seq,
-            span: s.span,
-            missing: s.missing,
-            rlg: s.rlg[AXIS],
-            vf: s.vf[AXIS],
-        })
+        .map(|(s, _)| AxisInput::from_sample(&s, AXIS))
         .collect();
     Data {
         settings,
@@ -234,5 +233,72 @@ fn benches(c: &mut Criterion) {
     bench_batch(c, &d);
 }
 
+/// Rounds of the alternating `ratio` measurement.
+const RATIO_ROUNDS: usize = 201;
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The whole update vs the bare fit in one run: each round times both over
+/// the same buffer (update, fit; the order alternates round by round), so a
+/// change of the machine's speed during the run hits both alike.
+fn ratio(quick: bool) {
+    let d = data();
+    let kind = WindowKind::Rectangular;
+    let cfg = config(&d, kind);
+    let mut est = AxisEstimator::new(cfg.clone());
+    for &i in &d.inputs[..d.warm] {
+        est.update(i);
+    }
+    assert_eq!(est.state(), State::Converged);
+    let rows = rows(&d, &cfg);
+    let fit = filled_fit(&d, &cfg, kind, &rows);
+    let (ibuf, rbuf) = (&d.inputs[d.warm..], &rows[d.warm..]);
+    let n = ibuf.len() as u64;
+    let per_ns = |t: Duration| t.as_secs_f64() * 1e9 / n as f64;
+    let time_update = || {
+        per_ns(run_cycled(n, &est, ibuf, |e, i| {
+            black_box(e.update(i));
+        }))
+    };
+    let time_fit = || {
+        per_ns(run_cycled(n, &fit, rbuf, |f, r| {
+            f.push(r);
+            let _ = black_box(f.solve());
+        }))
+    };
+    // warm the caches and the branch predictors of both
+    time_update();
+    time_fit();
+    let rounds = if quick { 1 } else { RATIO_ROUNDS };
+    let (mut tu, mut tf) = (Vec::new(), Vec::new());
+    for r in 0..rounds {
+        if r % 2 == 0 {
+            tu.push(time_update());
+            tf.push(time_fit());
+        } else {
+            tf.push(time_fit());
+            tu.push(time_update());
+        }
+    }
+    let (mu, mf) = (median(tu), median(tf));
+    println!(
+        "ratio: estimator_update/rectangular median {mu:.1} ns, sliding_fit4_push_solve/rectangular \
+         median {mf:.1} ns per sample ({rounds} alternating rounds of {n} samples): \
+         update / fit = {:.2}x (target <= 1.5x)",
+        mu / mf
+    );
+}
+
 criterion_group!(estimator, benches);
-criterion_main!(estimator);
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    estimator();
+    Criterion::default().configure_from_args().final_summary();
+    if !args.iter().any(|a| a == "--list") {
+        ratio(args.iter().any(|a| a == "--test"));
+    }
+}

@@ -1,6 +1,9 @@
 //! `rlgd strip` end-to-end throughput on a 2000 s, 2 kHz recording (the
-//! paper preset): CSV in and out, and candump in. Prints the median of three
-//! runs in samples/s. Target (issue 2): >= 1 M samples/s.
+//! paper preset): CSV in and out, and candump in. Prints the median of the
+//! runs in samples/s. Target (issue 2): >= 1 M samples/s. CSV in and out is
+//! also run with `--method trapping` (the I/O floor) in alternation with the
+//! estimator, and the ratio of the median wall times printed (issue 12:
+//! <= 1.2x).
 //!
 //! `cargo bench --bench strip` (writes ~0.5 GB to a temp folder, removed after).
 
@@ -9,6 +12,9 @@ use std::time::Instant;
 use rlgd::config::Config;
 use rlgd::sim::{Scenario, SimOptions};
 use rlgd::strip::{Method, StripOptions};
+
+/// Alternating estimator / trapping runs of CSV in, CSV out.
+const RATIO_ROUNDS: usize = 5;
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -35,35 +41,73 @@ fn main() -> anyhow::Result<()> {
         t.elapsed().as_secs_f64()
     );
     let cfg = Config::load(&files.config)?;
-    for (name, input) in [
-        ("csv", files.raw_csv.clone()),
-        ("candump", files.candump.clone().expect("candump written")),
-    ] {
-        let mut rates = Vec::new();
-        for _ in 0..3 {
-            let s = rlgd::strip::run(
-                &cfg,
-                &StripOptions {
-                    input: input.clone(),
-                    output: dir.path().join("stripped.csv"),
-                    format: None,
-                    method: Method::Estimator,
-                    diagnostics: false,
-                    lenient: false,
-                    progress: false,
-                },
-            )?;
-            rates.push(s.rows as f64 / s.seconds);
+    let strip = |input: &std::path::Path, method: Method| -> anyhow::Result<(f64, f64)> {
+        let t = Instant::now();
+        let s = rlgd::strip::run(
+            &cfg,
+            &StripOptions {
+                input: input.to_path_buf(),
+                output: dir.path().join("stripped.csv"),
+                format: None,
+                method,
+                diagnostics: false,
+                lenient: false,
+                progress: false,
+            },
+        )?;
+        Ok((s.rows as f64 / s.seconds, t.elapsed().as_secs_f64()))
+    };
+    let list = |v: &[f64], scale: f64| {
+        v.iter()
+            .map(|r| format!("{:.2}", r / scale))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+
+    // CSV in, CSV out: the estimator and trapping (the I/O floor: the same
+    // parse and write, a near-free strip) in alternation, so that both see
+    // the same machine; the ratio of the median wall times (issue 12: <= 1.2x)
+    let (mut est_wall, mut trap_wall, mut rates) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..RATIO_ROUNDS {
+        let order = if r % 2 == 0 {
+            [Method::Estimator, Method::Trapping]
+        } else {
+            [Method::Trapping, Method::Estimator]
+        };
+        for m in order {
+            let (rate, wall) = strip(&files.raw_csv, m)?;
+            if m == Method::Estimator {
+                rates.push(rate);
+                est_wall.push(wall);
+            } else {
+                trap_wall.push(wall);
+            }
         }
-        println!(
-            "strip {name:>8} -> csv: median {:.2} M samples/s (runs: {})",
-            median(rates.clone()) / 1e6,
-            rates
-                .iter()
-                .map(|r| format!("{:.2}", r / 1e6))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
     }
+    println!(
+        "strip      csv -> csv: median {:.2} M samples/s (runs: {})",
+        median(rates.clone()) / 1e6,
+        list(&rates, 1e6)
+    );
+    let (me, mt) = (median(est_wall.clone()), median(trap_wall.clone()));
+    println!(
+        "strip csv -> csv wall time, median of {RATIO_ROUNDS} alternating runs: estimator \
+         {me:.2} s (runs: {}), --method trapping {mt:.2} s (runs: {}): estimator / trapping \
+         = {:.2}x (target <= 1.2x)",
+        list(&est_wall, 1.0),
+        list(&trap_wall, 1.0),
+        me / mt
+    );
+
+    let candump = files.candump.clone().expect("candump written");
+    let mut rates = Vec::new();
+    for _ in 0..3 {
+        rates.push(strip(&candump, Method::Estimator)?.0);
+    }
+    println!(
+        "strip  candump -> csv: median {:.2} M samples/s (runs: {})",
+        median(rates.clone()) / 1e6,
+        list(&rates, 1e6)
+    );
     Ok(())
 }
