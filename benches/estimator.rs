@@ -16,7 +16,8 @@
 //! * `ratio` (printed last, not criterion): the whole update against the bare
 //!   fit (rectangular), timed in alternation over the same buffer
 //!   ([`RATIO_ROUNDS`] rounds of [`BUF_S`] s each), medians and their ratio
-//!   (issue 12: <= 1.5x). `cargo bench --bench estimator -- ratio` runs only
+//!   (issue 12: <= 1.5x), in this thread's CPU time (what the code costs,
+//!   whatever else the machine runs) and in wall time. `cargo bench --bench estimator -- ratio` runs only
 //!   this (the filter matches no criterion bench).
 
 use std::hint::black_box;
@@ -87,18 +88,58 @@ fn run_cycled<S: Clone, T: Copy>(
     iters: u64,
     start: &S,
     buf: &[T],
+    per: impl FnMut(&mut S, T),
+) -> Duration {
+    run_cycled_on(Clock::Wall, iters, start, buf, per)
+}
+
+/// What a measurement reads.
+#[derive(Clone, Copy)]
+enum Clock {
+    /// `Instant` (criterion's benches, as before).
+    Wall,
+    /// This thread's CPU time (`CLOCK_THREAD_CPUTIME_ID`): the time the
+    /// thread ran, without the time other processes had its core, which on
+    /// this shared 2-vCPU VM is most of a long enough wall-time interval.
+    ThreadCpu,
+}
+
+impl Clock {
+    fn now(self, wall0: Instant) -> Duration {
+        match self {
+            Clock::Wall => wall0.elapsed(),
+            Clock::ThreadCpu => {
+                let mut ts = libc::timespec {
+                    tv_sec: 0,
+                    tv_nsec: 0,
+                };
+                // SAFETY: `ts` is a valid, writable timespec.
+                let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+                assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+                Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+            }
+        }
+    }
+}
+
+fn run_cycled_on<S: Clone, T: Copy>(
+    clock: Clock,
+    iters: u64,
+    start: &S,
+    buf: &[T],
     mut per: impl FnMut(&mut S, T),
 ) -> Duration {
+    let wall0 = Instant::now();
     let mut total = Duration::ZERO;
     let mut left = iters;
     while left > 0 {
         let mut st = start.clone();
         let k = (left.min(buf.len() as u64)) as usize;
-        let t0 = Instant::now();
+        let t0 = clock.now(wall0);
         for &x in &buf[..k] {
             per(&mut st, black_box(x));
         }
-        total += t0.elapsed();
+        total += clock.now(wall0) - t0;
         black_box(&st);
         left -= k as u64;
     }
@@ -258,38 +299,44 @@ fn ratio(quick: bool) {
     let (ibuf, rbuf) = (&d.inputs[d.warm..], &rows[d.warm..]);
     let n = ibuf.len() as u64;
     let per_ns = |t: Duration| t.as_secs_f64() * 1e9 / n as f64;
-    let time_update = || {
-        per_ns(run_cycled(n, &est, ibuf, |e, i| {
-            black_box(e.update(i));
-        }))
-    };
-    let time_fit = || {
-        per_ns(run_cycled(n, &fit, rbuf, |f, r| {
-            f.push(r);
-            let _ = black_box(f.solve());
-        }))
-    };
-    // warm the caches and the branch predictors of both
-    time_update();
-    time_fit();
     let rounds = if quick { 1 } else { RATIO_ROUNDS };
-    let (mut tu, mut tf) = (Vec::new(), Vec::new());
-    for r in 0..rounds {
-        if r % 2 == 0 {
-            tu.push(time_update());
-            tf.push(time_fit());
-        } else {
-            tf.push(time_fit());
-            tu.push(time_update());
+    for (clock, name) in [
+        (Clock::ThreadCpu, "thread CPU time"),
+        (Clock::Wall, "wall time"),
+    ] {
+        let time_update = || {
+            per_ns(run_cycled_on(clock, n, &est, ibuf, |e, i| {
+                black_box(e.update(i));
+            }))
+        };
+        let time_fit = || {
+            per_ns(run_cycled_on(clock, n, &fit, rbuf, |f, r| {
+                f.push(r);
+                let _ = black_box(f.solve());
+            }))
+        };
+        // warm the caches and the branch predictors of both
+        time_update();
+        time_fit();
+        let (mut tu, mut tf) = (Vec::new(), Vec::new());
+        for r in 0..rounds {
+            if r % 2 == 0 {
+                tu.push(time_update());
+                tf.push(time_fit());
+            } else {
+                tf.push(time_fit());
+                tu.push(time_update());
+            }
         }
+        let (mu, mf) = (median(tu), median(tf));
+        println!(
+            "ratio ({name}): estimator_update/rectangular median {mu:.1} ns, \
+             sliding_fit4_push_solve/rectangular median {mf:.1} ns per sample \
+             ({rounds} alternating rounds of {n} samples): update / fit = {:.2}x \
+             (target <= 1.5x)",
+            mu / mf
+        );
     }
-    let (mu, mf) = (median(tu), median(tf));
-    println!(
-        "ratio: estimator_update/rectangular median {mu:.1} ns, sliding_fit4_push_solve/rectangular \
-         median {mf:.1} ns per sample ({rounds} alternating rounds of {n} samples): \
-         update / fit = {:.2}x (target <= 1.5x)",
-        mu / mf
-    );
 }
 
 criterion_group!(estimator, benches);

@@ -497,8 +497,8 @@ fn parent(args: &[String]) -> ExitCode {
         out_dir.display()
     );
     println!(
-        "{:<9} {:>12} {:>12} {:>8} {:>7}  {}",
-        "case", "measured", "budget", "ratio", "limit", "verdict / note"
+        "{:<9} {:>12} {:>12} {:>8} {:>7}  verdict / note",
+        "case", "measured", "budget", "ratio", "limit"
     );
     let mut over = 0;
     let mut missing = 0;

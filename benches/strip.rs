@@ -16,6 +16,17 @@ use rlgd::strip::{Method, StripOptions};
 /// Alternating estimator / trapping runs of CSV in, CSV out.
 const RATIO_ROUNDS: usize = 5;
 
+/// User + system CPU time of this process so far (all its threads), s.
+fn cpu_s() -> f64 {
+    // SAFETY: an all-zero rusage is valid, and getrusage only writes to it.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: `ru` is a valid, writable rusage.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
+    assert_eq!(rc, 0, "getrusage");
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -41,7 +52,9 @@ fn main() -> anyhow::Result<()> {
         t.elapsed().as_secs_f64()
     );
     let cfg = Config::load(&files.config)?;
-    let strip = |input: &std::path::Path, method: Method| -> anyhow::Result<(f64, f64)> {
+    // (samples/s, wall s, process CPU s)
+    let strip = |input: &std::path::Path, method: Method| -> anyhow::Result<(f64, f64, f64)> {
+        let c = cpu_s();
         let t = Instant::now();
         let s = rlgd::strip::run(
             &cfg,
@@ -55,7 +68,11 @@ fn main() -> anyhow::Result<()> {
                 progress: false,
             },
         )?;
-        Ok((s.rows as f64 / s.seconds, t.elapsed().as_secs_f64()))
+        Ok((
+            s.rows as f64 / s.seconds,
+            t.elapsed().as_secs_f64(),
+            cpu_s() - c,
+        ))
     };
     let list = |v: &[f64], scale: f64| {
         v.iter()
@@ -68,6 +85,7 @@ fn main() -> anyhow::Result<()> {
     // parse and write, a near-free strip) in alternation, so that both see
     // the same machine; the ratio of the median wall times (issue 12: <= 1.2x)
     let (mut est_wall, mut trap_wall, mut rates) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut est_cpu, mut trap_cpu) = (Vec::new(), Vec::new());
     for r in 0..RATIO_ROUNDS {
         let order = if r % 2 == 0 {
             [Method::Estimator, Method::Trapping]
@@ -75,12 +93,14 @@ fn main() -> anyhow::Result<()> {
             [Method::Trapping, Method::Estimator]
         };
         for m in order {
-            let (rate, wall) = strip(&files.raw_csv, m)?;
+            let (rate, wall, cpu) = strip(&files.raw_csv, m)?;
             if m == Method::Estimator {
                 rates.push(rate);
                 est_wall.push(wall);
+                est_cpu.push(cpu);
             } else {
                 trap_wall.push(wall);
+                trap_cpu.push(cpu);
             }
         }
     }
@@ -97,6 +117,15 @@ fn main() -> anyhow::Result<()> {
         list(&est_wall, 1.0),
         list(&trap_wall, 1.0),
         me / mt
+    );
+    let (ce, ct) = (median(est_cpu.clone()), median(trap_cpu.clone()));
+    println!(
+        "strip csv -> csv CPU time (all threads), median of {RATIO_ROUNDS} alternating runs: \
+         estimator {ce:.2} s (runs: {}), --method trapping {ct:.2} s (runs: {}): estimator \
+         / trapping = {:.2}x",
+        list(&est_cpu, 1.0),
+        list(&trap_cpu, 1.0),
+        ce / ct
     );
 
     let candump = files.candump.clone().expect("candump written");
