@@ -327,9 +327,6 @@ pub struct AxisEstimator {
     /// After a drain of the warm-up buffer: the last two frozen increments
     /// `(delta_{k-1}, delta_k)`.
     frozen_tail: Option<(f64, f64)>,
-    /// The last two RLG increments less the fitted case rate (the RLG's
-    /// dither increments), for the split's local prediction.
-    rlg_d: (f64, f64),
     /// The last output's case increment per period, RLG counts: what an
     /// implausible RLG count's periods are stripped to.
     case_rate: f64,
@@ -461,7 +458,6 @@ impl AxisEstimator {
             gate_ratio: 0.0,
             settle_hold: 0,
             frozen_tail: None,
-            rlg_d: (0.0, 0.0),
             case_rate: 0.0,
             case_prev: 0.0,
             bias_hold: 0,
@@ -987,20 +983,17 @@ impl AxisEstimator {
         }
         self.theta += delta;
         (self.d_prev, self.d_last) = advance_increments(self.d_prev, self.d_last, delta, span, cw);
-        if self.state != State::Warming && self.last.rows > 0 {
+        if self.state != State::Warming
+            && self.last.rows > 0
+            && self.period.is_multiple_of(u64::from(GAIN_EVERY))
+        {
             // centre of the V/F angle's oscillation around the model (see
-            // `update_split`): a one-window average of `Theta - M`
-            let a = 2.0 / n as f64;
+            // `Predictor`): a half-window average of `Theta - M`, every
+            // GAIN_EVERY periods (it changes over windows)
+            let a = (2 * GAIN_EVERY) as f64 / n as f64;
             let dm = self.theta - Self::model_angle(&self.last, &self.osc);
             self.theta_c += a * (dm - self.theta_c);
         }
-        self.rlg_d = advance_increments(
-            self.rlg_d.0,
-            self.rlg_d.1,
-            input.rlg - self.last.x[RLG][2] * span as f64,
-            span,
-            cw,
-        );
         if self.state == State::Warming {
             entry.bias = b_sum;
             self.push_entry(entry);
@@ -1297,7 +1290,8 @@ impl AxisEstimator {
         if s.track_frequency && (w <= self.omega_lo || w >= self.omega_hi) {
             return Reason::FrequencyAtLimit;
         }
-        if (ar / (av * self.k_gain) - 1.0).abs() > GAIN_AGREEMENT {
+        // |ar / (av K) - 1| > GAIN_AGREEMENT, without a division
+        if (ar - av * self.k_gain).abs() > GAIN_AGREEMENT * av * self.k_gain {
             return Reason::Settling;
         }
         Reason::Ok
@@ -1530,6 +1524,7 @@ struct LongBias {
     e2: f64,
     seen: f64,
     tau: f64,
+    inv_tau: f64,
     /// Periods held since the last `push`.
     held: u64,
 }
@@ -1541,6 +1536,7 @@ impl LongBias {
             e2: 0.0,
             seen: 0.0,
             tau: rate_hz.max(1.0),
+            inv_tau: 1.0 / rate_hz.max(1.0),
             held: 0,
         }
     }
@@ -1555,8 +1551,12 @@ impl LongBias {
 
     #[inline]
     fn push(&mut self, b: f64) {
-        self.seen += 1.0;
-        let a = 1.0 / self.seen.min(self.tau);
+        let a = if self.seen < self.tau {
+            self.seen += 1.0;
+            1.0 / self.seen
+        } else {
+            self.inv_tau
+        };
         self.e1 += a * (b - self.e1);
         self.e2 += a * (self.e1 - self.e2);
         self.held = 0;
