@@ -272,6 +272,8 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut last_raw: Option<RawMsg> = None;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let mut last_axis = [AxisMsg::default(); 3];
+    // pulse weights and rate for the status line's deg/h, as rlgmon has them
+    let nominal = crate::monitor::nominal(cfg);
     let (mut count, mut last_seq, mut valid) = (0u64, 0u64, 0u16);
     let mut lat_us: Vec<f64> = Vec::with_capacity(8192);
     let mut next_status = Instant::now() + Duration::from_secs(1);
@@ -415,9 +417,19 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     p(1.0)
                 );
                 for (a, n) in ["x", "y", "z"].iter().enumerate() {
+                    // the V/F bias as the rate error it stands for, as
+                    // rlgmon shows it (counts per period mean nothing to
+                    // a reader without the pulse weight and the rate)
+                    let m = &last_axis[a];
                     line += &format!(
-                        " | {n} K {:.5} b {:+.4}",
-                        last_axis[a].k_gain, last_axis[a].bias_counts
+                        " | {n} K {:.5} b {:+.1} deg/h",
+                        m.k_gain,
+                        rlgmon::model::bias_deg_h(
+                            m.bias_counts,
+                            m.k_gain,
+                            cfg.rate_hz,
+                            &nominal.axes[a]
+                        )
                     );
                 }
                 let restarts: u32 = stages.iter().map(|s| s.restarts).sum();
