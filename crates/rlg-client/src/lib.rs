@@ -116,6 +116,15 @@ pub enum ClientError {
     /// daemon's service account (`deploy/README.md`, "Access model").
     #[error(transparent)]
     PermissionDenied(#[from] rlg_ipc::AccessDenied),
+    /// The prefix given to [`RateClientBuilder::prefix`] is not a valid
+    /// iceoryx2 prefix (a file name: no `/`, not empty, at most 255 bytes).
+    #[error("`{prefix}` is not a valid iceoryx2 prefix (a file name): {reason}")]
+    InvalidPrefix {
+        /// The prefix.
+        prefix: String,
+        /// iceoryx2's error.
+        reason: String,
+    },
     /// The iceoryx2 config file (`RLGD_IOX2_CONFIG`, `/etc/rlgd/iceoryx2.toml`) could not be read.
     #[error("{0}")]
     Config(String),
@@ -226,6 +235,7 @@ pub struct RateClientBuilder {
     name: String,
     buffer: usize,
     handle_signals: bool,
+    prefix: Option<String>,
 }
 
 impl RateClientBuilder {
@@ -248,6 +258,15 @@ impl RateClientBuilder {
         self
     }
 
+    /// iceoryx2 `global.prefix` of the daemon to read (default: the
+    /// `RLGD_IOX2_PREFIX` environment variable if set, else the config
+    /// file's, else iceoryx2's `iox2_`). Set it to read a separate instance
+    /// (tests, a second gyro) without touching the environment.
+    pub fn prefix(mut self, prefix: &str) -> Self {
+        self.prefix = Some(prefix.to_string());
+        self
+    }
+
     /// Creates the node and opens `rlg/rate` (never creates it).
     pub fn open(self) -> Result<RateClient, ClientError> {
         if self.buffer == 0 || self.buffer > MAX_BUFFER {
@@ -266,7 +285,14 @@ impl RateClientBuilder {
         } else {
             SignalHandlingMode::Disabled
         };
-        let config = rlg_ipc::iox2_config().map_err(|e| ClientError::Config(e.to_string()))?;
+        let mut config = rlg_ipc::iox2_config().map_err(|e| ClientError::Config(e.to_string()))?;
+        if let Some(p) = &self.prefix {
+            config.global.prefix =
+                FileName::new(p.as_bytes()).map_err(|e| ClientError::InvalidPrefix {
+                    prefix: p.clone(),
+                    reason: format!("{e:?}"),
+                })?;
+        }
         // owner-only iceoryx2 files: say so instead of iceoryx2's InternalError
         rlg_ipc::check_access(&config)?;
         let node = NodeBuilder::new()
@@ -368,6 +394,7 @@ impl RateClient {
             name: name.to_string(),
             buffer: DEFAULT_BUFFER,
             handle_signals: false,
+            prefix: None,
         }
     }
 
@@ -680,6 +707,14 @@ mod tests {
         m.valid = VALID_ALL | 0x8000;
         assert!(all_valid(&m));
         assert!(has_flag(&m, rate_flags::GAP) && !has_flag(&m, rate_flags::RESTARTED));
+    }
+
+    #[test]
+    fn an_invalid_prefix_is_refused() {
+        match RateClient::builder("rlgc-prefix").prefix("a/b").open() {
+            Err(ClientError::InvalidPrefix { prefix, .. }) => assert_eq!(prefix, "a/b"),
+            other => panic!("{other:?}"),
+        }
     }
 
     #[test]
