@@ -25,7 +25,10 @@
  */
 #define RLG_CLIENT_ABI_VERSION 1
 
-
+/**
+ * Largest subscriber buffer, samples (ICD §7); also the default (`buffer` 0).
+ */
+#define RLG_CLIENT_MAX_BUFFER 256
 
 /**
  * What a call did. Negative values are failures.

@@ -40,7 +40,7 @@ use rlg_client::{ClientError, RateClient, SeqEvent, SeqTracker, StrippedRate};
 pub const RLG_CLIENT_ABI_VERSION: u32 = 1;
 
 /// Largest subscriber buffer, samples (ICD §7); also the default (`buffer` 0).
-pub const RLG_CLIENT_MAX_BUFFER: u32 = rlg_client::MAX_BUFFER as u32;
+pub const RLG_CLIENT_MAX_BUFFER: u32 = 256;
 
 /// What a call did. Negative values are failures.
 #[repr(i32)]
@@ -642,7 +642,7 @@ mod tests {
     use std::ptr::{null, null_mut};
 
     fn open(prefix: &CStr, buffer: u32) -> (RlgStatus, *mut RlgClient, String) {
-        let mut out = 1 as *mut RlgClient; // must be overwritten
+        let mut out = std::ptr::dangling_mut::<RlgClient>(); // must be overwritten
         let mut err = [0 as c_char; 512];
         // SAFETY: valid strings, out and err buffers.
         let s = unsafe {
@@ -715,6 +715,11 @@ mod tests {
         // SAFETY: NUL-terminated above.
         let s = unsafe { CStr::from_ptr(buf.as_ptr()) };
         assert_eq!(s.to_str(), Ok("ab"), "the 2-byte char does not fit in 3");
+    }
+
+    #[test]
+    fn max_buffer_is_the_clients() {
+        assert_eq!(RLG_CLIENT_MAX_BUFFER as usize, rlg_client::MAX_BUFFER);
     }
 
     #[test]

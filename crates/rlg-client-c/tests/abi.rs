@@ -169,13 +169,13 @@ fn abi_against_a_real_publisher() {
     let mut n = 0usize;
     let (s, a) = armed(|| {
         // SAFETY: 256-element buffers, a live client.
-        unsafe {
-            rlg_client_recv_batch(c, 0, buf.as_mut_ptr(), verdicts.as_mut_ptr(), 256, &mut n)
-        }
+        unsafe { rlg_client_recv_batch(c, 0, buf.as_mut_ptr(), verdicts.as_mut_ptr(), 256, &mut n) }
     });
     assert_eq!((s, n, a), (RlgStatus::Ok, 200, 0));
     assert_eq!(buf[199].seq, 207);
-    assert!(verdicts[..200].iter().all(|v| v.kind == RlgSeqKind::InOrder));
+    assert!(verdicts[..200]
+        .iter()
+        .all(|v| v.kind == RlgSeqKind::InOrder));
     // nothing pending: a timeout, at once for 0, after the wait for 20 ms
     // SAFETY: as above.
     let s = unsafe { rlg_client_recv_batch(c, 20_000, buf.as_mut_ptr(), null_mut(), 256, &mut n) };
@@ -190,7 +190,13 @@ fn abi_against_a_real_publisher() {
         assert_eq!(rlg_client_angle(c, angle.as_mut_ptr()), RlgStatus::Ok);
     }
     assert_eq!(
-        (st.messages, st.gaps, st.missing_periods, st.duplicates, st.resets),
+        (
+            st.messages,
+            st.gaps,
+            st.missing_periods,
+            st.duplicates,
+            st.resets
+        ),
         (4302, 1, 10, 1, 1)
     );
     assert_eq!((st.last_seq, st.has_last_seq), (207, 1));
