@@ -7,7 +7,7 @@
 mod common;
 
 use common::*;
-use gyro_sim::{Scenario, SimConfig};
+use gyro_sim::{Scenario, SimConfig, Simulator};
 use rlg_estimator::baselines::{Differentiation, PaperLse, StdRatio, Trapping};
 use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
 
@@ -285,13 +285,27 @@ fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
 }
 
 #[test]
-fn latched_counter_gaps_lose_no_pulses() {
-    let mut cfg = Scenario::Maneuver.config(9);
-    cfg.duration_s = 30.0;
-    let e = run_merged(&cfg, estimator(cfgs(&cfg)), WARMUP_S, 0.01, 1);
-    report("1 % spans", &e);
-    for (a, x) in e.iter().enumerate() {
-        assert!(x.max < 3.0, "axis {a}: max {} pulses", x.max);
+fn lost_can_frames_keep_the_axes_valid_and_within_three_pulses() {
+    // issue 12 point 2: 1 % of the samples' frames lost in runs of 2-50
+    // (latched counters: the run arrives as one sample covering it)
+    for scen in [Scenario::Static, Scenario::Maneuver] {
+        let mut cfg = scen.config(9);
+        cfg.duration_s = 60.0;
+        cfg.counter_faults = gyro_sim::CounterFaults::lossy_can();
+        let e = run(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
+        let samples = Simulator::new(&cfg)
+            .expect("sim")
+            .filter(|(_, t)| t.t_s >= WARMUP_S)
+            .count() as f64;
+        report(&format!("{scen} 1 % lost"), &e);
+        for (a, x) in e.iter().enumerate() {
+            assert!(x.max <= 3.0, "{scen} axis {a}: max {:.2} pulses", x.max);
+            assert!(
+                x.invalid as f64 <= 0.01 * samples,
+                "{scen} axis {a}: {} of {samples} samples not valid",
+                x.invalid
+            );
+        }
     }
 }
 
