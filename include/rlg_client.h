@@ -124,8 +124,9 @@ enum RlgSeqKind
    */
   RLG_SEQ_KIND_RESET = 3,
   /**
-   * A message seen before, sent again (a restarted fusion may repeat the
-   * one it was publishing): not counted in the angle. Skip it.
+   * A message seen before, sent again (a restarted fusion republishes
+   * its predecessor's last samples, flag `RLG_RATE_FLAG_REPEAT`): not
+   * counted in the angle. Skip it.
    */
   RLG_SEQ_KIND_DUPLICATE = 4,
 };

@@ -47,6 +47,9 @@
 #define RLG_RATE_FLAG_GAP ((uint16_t)(1u << 2))
 /* A counter increment was ambiguous (CAN gap too long). */
 #define RLG_RATE_FLAG_AMBIGUOUS ((uint16_t)(1u << 3))
+/* Republished by a restarted fusion: this seq was published before, with the
+   same increments. Sum it only if this seq was never received. */
+#define RLG_RATE_FLAG_REPEAT ((uint16_t)(1u << 4))
 
 #ifdef __cplusplus
 extern "C" {

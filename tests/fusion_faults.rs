@@ -139,8 +139,9 @@ fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
 
 /// A fusion killed after publishing sample 15999 and restarted 0.1 s later
 /// (`resume_after`): it takes the samples it missed from the services'
-/// history (the last 2048 of each), publishes every one once, and its own
-/// integrity check starts anew and holds.
+/// history (the last 2048 of each), republishes its predecessor's last
+/// `REPUBLISH` unchanged (flagged `REPEAT`), publishes every later one once,
+/// and its own integrity check starts anew and holds.
 #[test]
 fn a_restarted_fusion_continues_from_the_history() {
     let cfg = Config::embedded_default();
@@ -157,6 +158,7 @@ fn a_restarted_fusion_continues_from_the_history() {
     let (mut sum, mut worst) = ([0.0; 3], [0.0f64; 3]);
     let mut truth = std::collections::VecDeque::new();
     let mut next = 0u64;
+    let (mut published, mut repeats) = (Vec::<rlg_ipc::StrippedRate>::new(), 0u64);
     for (s, t) in Simulator::new(&sc).expect("sim") {
         let now = s.seq * period_ns + 1_000_000_000;
         let raw = RawMsg::from_sample(&s, now);
@@ -188,6 +190,20 @@ fn a_restarted_fusion_continues_from_the_history() {
             }
         }
         while let Some(r) = fusion.pop(now) {
+            if r.flags & rate_flags::REPEAT != 0 {
+                // the predecessor's last samples again, as they were
+                let p = published[r.seq as usize];
+                assert!(r.seq <= last_published, "seq {} repeated", r.seq);
+                assert_eq!(
+                    (r.dtheta_rad, r.valid, r.span),
+                    (p.dtheta_rad, p.valid, p.span),
+                    "seq {}: a repeat is the sample published",
+                    r.seq
+                );
+                repeats += 1;
+                continue;
+            }
+            published.push(r);
             assert_eq!(r.seq, next, "every sample once, in order");
             assert_eq!(r.flags & rate_flags::GAP, 0);
             next += 1;
@@ -204,6 +220,11 @@ fn a_restarted_fusion_continues_from_the_history() {
         }
     }
     assert_eq!(next, 32_000);
+    assert_eq!(
+        repeats,
+        rlg_ipc::REPUBLISH,
+        "the predecessor's last samples again"
+    );
     let mut h = AxisHealth::default();
     let integrity: Vec<f64> = (0..3)
         .map(|a| {

@@ -300,18 +300,39 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     }
     // every sample period covered exactly once: seq advances by span
     assert_eq!(covered(&msgs), n, "the run's last sample arrived");
-    // a fusion killed in the middle of a publish has delivered its last
-    // sample to some subscribers only: its successor resumes after the
-    // supervisor's last one and may repeat it, unchanged (README)
+    // a killed fusion's samples this subscriber had not read yet vanish with
+    // its shared memory: its successor republishes the last REPUBLISH before
+    // the supervisor's last one, flagged REPEAT and otherwise unchanged
+    // (README); this subscriber keeps those it never received
     let mut deduped: Vec<StrippedRate> = Vec::with_capacity(msgs.len());
+    let mut repeats = 0;
     for m in msgs {
+        if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
+            assert_eq!(fault, Fault::KillFusion, "repeated seq {}", m.seq);
+            if repeats == 0 {
+                let had = deduped.last().map(|d| d.seq);
+                eprintln!("first repeat: seq {} (this subscriber had {had:?})", m.seq);
+            }
+            repeats += 1;
+        }
         match deduped.iter().rev().find(|d| d.seq == m.seq) {
             Some(d) => {
                 assert_eq!(fault, Fault::KillFusion, "repeated seq {}", m.seq);
-                assert_eq!(*d, m, "a repeated sample is the same sample");
+                let unflagged = StrippedRate {
+                    flags: m.flags & !rlg_ipc::rate_flags::REPEAT,
+                    ..m
+                };
+                assert_eq!(*d, unflagged, "a repeated sample is the same sample");
             }
             None => deduped.push(m),
         }
+    }
+    if fault == Fault::KillFusion {
+        eprintln!("{repeats} samples republished");
+        assert!(
+            repeats > 0,
+            "the successor republished its predecessor's last samples"
+        );
     }
     let msgs = deduped;
     let mut next = 0u64;

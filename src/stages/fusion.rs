@@ -70,6 +70,7 @@ pub struct Fusion {
     stand_in_samples: [u64; 3],
     raw_dropped: u64,
     floor: Option<u64>,
+    resumed: Option<u64>,
     last_seq: Option<u64>,
 }
 
@@ -96,16 +97,21 @@ impl Fusion {
             stand_in_samples: [0; 3],
             raw_dropped: 0,
             floor: None,
+            resumed: None,
             last_seq: None,
         }
     }
 
     /// Continues after sample `seq` (a restarted fusion: the last sample its
-    /// predecessor published): older raw samples (the services' history) are
-    /// skipped until the first newer one is published; if that is not
-    /// `seq + 1`, it is flagged `GAP` (the history did not reach back).
+    /// predecessor published), republishing the [`rlg_ipc::REPUBLISH`]
+    /// samples up to `seq` from the services' history, flagged `REPEAT`: a
+    /// subscriber that had not read them lost them with the dead publisher's
+    /// memory. Older raw samples are skipped; if the first one published
+    /// after `seq` is not `seq + 1`, it is flagged `GAP` (the history did
+    /// not reach back).
     pub fn resume_after(&mut self, seq: u64) {
-        self.floor = Some(seq);
+        self.floor = Some(seq.saturating_sub(rlg_ipc::REPUBLISH));
+        self.resumed = Some(seq);
     }
 
     /// Adds a raw sample (the driver's), received at `now_ns`.
@@ -241,15 +247,22 @@ impl Fusion {
             }
         }
         self.last_seq = Some(r.seq);
-        if let Some(f) = self.floor.take() {
-            if r.seq != f + 1 {
-                tracing::warn!(
-                    stage = "fusion",
-                    after = f,
-                    first = r.seq,
-                    "resumed: the samples between are not in the history (pulses lost)"
-                );
-                out.flags |= rate_flags::GAP;
+        let first = self.floor.take().is_some();
+        if let Some(last) = self.resumed {
+            if r.seq <= last {
+                out.flags |= rate_flags::REPEAT;
+            } else {
+                self.resumed = None;
+                // (a later first: the check of `last_seq` above has seen it)
+                if first && r.seq.saturating_sub(u64::from(r.span.max(1))) > last {
+                    tracing::warn!(
+                        stage = "fusion",
+                        after = last,
+                        first = r.seq,
+                        "resumed: the samples between are not in the history (pulses lost)"
+                    );
+                    out.flags |= rate_flags::GAP;
+                }
             }
         }
         if r.flags & sample_flags::COUNTER_AMBIGUITY != 0 {
@@ -395,6 +408,53 @@ impl HealthState {
 /// Health period, ms (~10 Hz).
 pub const HEALTH_MS: u64 = 100;
 
+/// Paces publishing after an outage: a token bucket that refills at
+/// `CATCH_UP` times the sample rate and holds `BURST` samples.
+///
+/// A restarted fusion (or one whose input stalled) has a backlog of a few
+/// hundred samples: sent at once they overflow a subscriber's 256-sample
+/// buffer unless it happens to run within that millisecond. Paced, a
+/// subscriber receives at most `BURST + CATCH_UP * rate * D` samples in any
+/// `D` seconds, so one that drains every 30 ms loses nothing, and the
+/// backlog `B` drains in `B / ((CATCH_UP - 1) * rate)` (~60 ms for 300 at 2
+/// kHz). In steady state (one sample a period) the bucket stays full and
+/// never delays a sample.
+#[derive(Debug, Clone)]
+pub struct Pacer {
+    tokens: f64,
+    per_ns: f64,
+    last_ns: u64,
+}
+
+impl Pacer {
+    /// Samples sent back to back at most.
+    pub const BURST: f64 = 32.0;
+    /// Catch-up speed, in multiples of the sample rate.
+    pub const CATCH_UP: f64 = 3.0;
+
+    /// A full bucket at `now_ns` for samples at `rate_hz`.
+    pub fn new(rate_hz: f64, now_ns: u64) -> Self {
+        Self {
+            tokens: Self::BURST,
+            per_ns: Self::CATCH_UP * rate_hz * 1e-9,
+            last_ns: now_ns,
+        }
+    }
+
+    /// Whether a sample may go out at `now_ns` (the bucket refilled first).
+    pub fn ready(&mut self, now_ns: u64) -> bool {
+        let dt = now_ns.saturating_sub(self.last_ns) as f64;
+        self.last_ns = self.last_ns.max(now_ns);
+        self.tokens = (self.tokens + dt * self.per_ns).min(Self::BURST);
+        self.tokens >= 1.0
+    }
+
+    /// One sample went out.
+    pub fn spend(&mut self) {
+        self.tokens -= 1.0;
+    }
+}
+
 /// Runs fusion until SIGINT/SIGTERM: in a WaitSet woken by the workers'
 /// output, or busy-polling with `[realtime.fusion] spin = true`.
 ///
@@ -423,6 +483,7 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
         tracing::info!(stage = "fusion", after = seq, "resuming");
         fusion.resume_after(seq);
     }
+    let mut pacer = Pacer::new(cfg.rate_hz, monotonic_ns());
     // one pass: raw first (an axis message never arrives before its raw
     // sample), the axes, the source counters; publish what is complete or
     // late (ICD §7: notify after every publish), health every HEALTH_MS;
@@ -444,7 +505,9 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
             source = s;
         }
         let now = monotonic_ns();
-        while let Some(msg) = fusion.pop(now) {
+        while pacer.ready(now) {
+            let Some(msg) = fusion.pop(now) else { break };
+            pacer.spend();
             rate.send(msg)?;
             health.published(&msg, monotonic_ns());
         }
@@ -653,18 +716,27 @@ mod tests {
 
     #[test]
     fn a_resumed_fusion_continues_after_its_predecessor() {
-        let mut sut = Fusion::new(&cfgs(), 16, None);
-        sut.resume_after(5);
-        for seq in 4..8 {
-            sut.push_raw(raw(seq), 1000);
-            for a in 0..3 {
-                sut.push(m(a, seq));
+        // the predecessor's last REPUBLISH samples again, flagged, then on
+        let last = 300;
+        let first = last - rlg_ipc::REPUBLISH + 1;
+        for from in [40, 250] {
+            let mut sut = Fusion::new(&cfgs(), 512, None);
+            sut.resume_after(last);
+            for seq in from..last + 3 {
+                sut.push_raw(raw(seq), 1000);
+                for a in 0..3 {
+                    sut.push(m(a, seq));
+                }
             }
+            for seq in from.max(first)..=last {
+                let r = sut.pop(1000).expect("a repeat");
+                assert_eq!((r.seq, r.flags), (seq, rate_flags::REPEAT), "from {from}");
+            }
+            let r = sut.pop(1000).expect("the next");
+            assert_eq!((r.seq, r.flags), (last + 1, 0));
+            assert_eq!(sut.pop(1000).expect("and on").seq, last + 2);
+            assert!(sut.pop(1000).is_none());
         }
-        let r = sut.pop(1000).expect("6");
-        assert_eq!((r.seq, r.flags), (6, 0));
-        assert_eq!(sut.pop(1000).expect("7").seq, 7);
-        assert!(sut.pop(1000).is_none());
         // history that does not reach back: flagged
         let mut sut = Fusion::new(&cfgs(), 16, None);
         sut.resume_after(5);
@@ -674,6 +746,32 @@ mod tests {
         }
         let r = sut.pop(1000).expect("9");
         assert_ne!(r.flags & rate_flags::GAP, 0);
+    }
+
+    #[test]
+    fn the_pacer_lets_a_burst_through_then_three_times_the_sample_rate() {
+        let mut p = Pacer::new(2000.0, 0);
+        let mut sent = 0;
+        while p.ready(0) {
+            p.spend();
+            sent += 1;
+        }
+        assert_eq!(sent, Pacer::BURST as u32);
+        // 5 ms later: 30 more (6 kHz); after a pause, never more than a burst
+        for (now, n) in [(5_000_000, 30), (1_000_000_000, Pacer::BURST as u32)] {
+            let mut sent = 0;
+            while p.ready(now) {
+                p.spend();
+                sent += 1;
+            }
+            assert_eq!(sent, n);
+        }
+        // one sample a period never waits
+        let mut p = Pacer::new(2000.0, 0);
+        for k in 1..10_000u64 {
+            assert!(p.ready(k * 500_000));
+            p.spend();
+        }
     }
 
     #[test]

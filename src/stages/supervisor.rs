@@ -286,6 +286,10 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
         rate.wait(Duration::from_millis(10));
         while let Some(m) = rate.receive()? {
+            if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
+                // a restarted fusion's republished samples: seen before
+                continue;
+            }
             count += 1;
             last_seq = m.seq;
             valid = m.valid;
@@ -331,8 +335,10 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                 match s.name {
                     "fusion" => {
                         while let Some(m) = rate.receive()? {
-                            count += 1;
-                            last_seq = m.seq;
+                            if m.flags & rlg_ipc::rate_flags::REPEAT == 0 {
+                                count += 1;
+                                last_seq = m.seq;
+                            }
                         }
                         if count > 0 {
                             s.resume = vec!["--resume-after".into(), last_seq.to_string()];

@@ -36,6 +36,7 @@ __all__ = [
     "FLAG_STAND_IN",
     "FLAG_GAP",
     "FLAG_AMBIGUOUS",
+    "FLAG_REPEAT",
     "DTYPE",
     "StrippedRate",
     "Event",
@@ -60,7 +61,7 @@ MAX_BUFFER = 256
 VALID_X, VALID_Y, VALID_Z = 1, 2, 4
 VALID_ALL = 7
 #: ``flags`` bits (ICD §7 bit 0, the rest rlgd's, see the README).
-FLAG_RESTARTED, FLAG_STAND_IN, FLAG_GAP, FLAG_AMBIGUOUS = 1, 2, 4, 8
+FLAG_RESTARTED, FLAG_STAND_IN, FLAG_GAP, FLAG_AMBIGUOUS, FLAG_REPEAT = 1, 2, 4, 8, 16
 
 #: Environment variables rlgd reads (see ``rlg_ipc::iox2_config``).
 CONFIG_ENV = "RLGD_IOX2_CONFIG"
@@ -189,7 +190,7 @@ class SeqTracker:
         last = self.last_seq
         if last is None:
             event = Event.FIRST
-        elif seq <= last and not flags & FLAG_GAP:
+        elif seq <= last and (flags & FLAG_REPEAT or not flags & FLAG_GAP):
             self.duplicates += 1
             return Event.DUPLICATE, 0
         elif seq <= last:

@@ -14,6 +14,7 @@ from rlg_client import (
     DTYPE,
     Event,
     FLAG_GAP,
+    FLAG_REPEAT,
     NoDaemon,
     RateClient,
     RlgError,
@@ -49,9 +50,10 @@ def test_tracker_reports_gaps_resets_and_duplicates():
     assert t.observe(14, 3, 0, d) == (Event.IN_ORDER, 0), "upstream loss covered by span"
     assert t.observe(17, 1, 0, d) == (Event.GAP, 2)
     assert t.observe(17, 1, 0, d) == (Event.DUPLICATE, 0)
+    assert t.observe(16, 1, FLAG_GAP | FLAG_REPEAT, d) == (Event.DUPLICATE, 0), "republished"
     assert t.observe(3, 1, FLAG_GAP, d) == (Event.RESET, 0)
     assert t.observe(4, 0, 0, d) == (Event.IN_ORDER, 0), "span 0 is read as 1"
-    assert (t.messages, t.gaps, t.missing_periods, t.resets, t.duplicates) == (6, 1, 2, 1, 1)
+    assert (t.messages, t.gaps, t.missing_periods, t.resets, t.duplicates) == (6, 1, 2, 1, 2)
     assert t.periods == 8 and t.last_seq == 4
     assert list(t.angle_rad) == [6.0, -6.0, 12.0]
 

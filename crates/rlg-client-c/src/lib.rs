@@ -92,8 +92,9 @@ pub enum RlgSeqKind {
     /// `seq` went back and the message says why (flag `GAP`: the source
     /// restarted): tracking continues from this message, which is counted.
     Reset = 3,
-    /// A message seen before, sent again (a restarted fusion may repeat the
-    /// one it was publishing): not counted in the angle. Skip it.
+    /// A message seen before, sent again (a restarted fusion republishes
+    /// its predecessor's last samples, flag `RLG_RATE_FLAG_REPEAT`): not
+    /// counted in the angle. Skip it.
     Duplicate = 4,
 }
 

@@ -86,6 +86,7 @@ fn flag_names(flags: u16) -> String {
         (rate_flags::STAND_IN, "STAND_IN"),
         (rate_flags::GAP, "GAP"),
         (rate_flags::AMBIGUOUS, "AMBIGUOUS"),
+        (rate_flags::REPEAT, "REPEAT"),
     ];
     let v: Vec<&str> = names
         .iter()

@@ -507,9 +507,10 @@ pub enum SeqEvent {
         /// This message's `seq`.
         to: u64,
     },
-    /// `seq` did not advance without a reason: a sample seen before, sent
-    /// again (a fusion restarted in the middle of a publish repeats it,
-    /// unchanged). Not summed; the tracker stays where it was.
+    /// `seq` did not advance without a reason, or the message is flagged
+    /// `REPEAT`: a sample seen before, sent again (a restarted fusion
+    /// republishes its predecessor's last samples). Not summed; the tracker
+    /// stays where it was.
     Duplicate {
         /// This message's `seq`.
         seq: u64,
@@ -548,7 +549,11 @@ impl SeqTracker {
         let span = u64::from(msg.span.max(1));
         let event = match self.last_seq {
             None => SeqEvent::First,
-            Some(last) if msg.seq <= last && msg.flags & rate_flags::GAP == 0 => {
+            Some(last)
+                if msg.seq <= last
+                    && (msg.flags & rate_flags::REPEAT != 0
+                        || msg.flags & rate_flags::GAP == 0) =>
+            {
                 self.duplicates += 1;
                 return SeqEvent::Duplicate { seq: msg.seq };
             }
@@ -663,6 +668,12 @@ mod tests {
         assert_eq!(t.observe(&msg(17, 1, 1.0)), SeqEvent::Gap { missing: 2 });
         // a repeat (no reason given): skipped, not summed
         assert_eq!(t.observe(&msg(17, 1, 1.0)), SeqEvent::Duplicate { seq: 17 });
+        // republished by a restarted fusion, GAP and all: still a repeat
+        let again = StrippedRate {
+            flags: rate_flags::GAP | rate_flags::REPEAT,
+            ..msg(16, 1, 1.0)
+        };
+        assert_eq!(t.observe(&again), SeqEvent::Duplicate { seq: 16 });
         let restart = StrippedRate {
             flags: rate_flags::GAP,
             ..msg(3, 1, 1.0)
@@ -677,7 +688,7 @@ mod tests {
             (t.messages(), t.gaps(), t.missing_periods(), t.resets()),
             (6, 1, 2, 1)
         );
-        assert_eq!(t.duplicates(), 1);
+        assert_eq!(t.duplicates(), 2);
         assert_eq!(t.periods(), 1 + 1 + 3 + 1 + 1 + 1);
         assert_eq!(t.last_seq(), Some(4));
         assert_eq!(t.angle_rad(), [6.0, -6.0, 12.0]);

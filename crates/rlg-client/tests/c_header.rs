@@ -36,6 +36,7 @@ int main(void) {
     printf("flag STAND_IN %u\n", (unsigned)RLG_RATE_FLAG_STAND_IN);
     printf("flag GAP %u\n", (unsigned)RLG_RATE_FLAG_GAP);
     printf("flag AMBIGUOUS %u\n", (unsigned)RLG_RATE_FLAG_AMBIGUOUS);
+    printf("flag REPEAT %u\n", (unsigned)RLG_RATE_FLAG_REPEAT);
     return 0;
 }
 "#;
@@ -141,6 +142,7 @@ fn rust_side() -> BTreeMap<String, String> {
     m.insert("flag STAND_IN".into(), rate_flags::STAND_IN.to_string());
     m.insert("flag GAP".into(), rate_flags::GAP.to_string());
     m.insert("flag AMBIGUOUS".into(), rate_flags::AMBIGUOUS.to_string());
+    m.insert("flag REPEAT".into(), rate_flags::REPEAT.to_string());
     m
 }
 

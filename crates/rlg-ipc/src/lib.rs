@@ -59,7 +59,23 @@ pub mod rate_flags {
     pub const GAP: u16 = 1 << 2;
     /// A counter increment was ambiguous (CAN gap too long).
     pub const AMBIGUOUS: u16 = 1 << 3;
+    /// Republished by a restarted fusion: this `seq` was published before,
+    /// with the same increments (the predecessor's last
+    /// [`REPUBLISH`](crate::REPUBLISH) samples, which a subscriber that had
+    /// not read them lost with the dead publisher's memory). Sum it only if
+    /// this `seq` was never received; never a reset.
+    pub const REPEAT: u16 = 1 << 4;
 }
+
+/// Samples a restarted fusion publishes again before its predecessor's last
+/// one (flag [`rate_flags::REPEAT`]): a killed publisher's samples that a
+/// subscriber had not read yet vanish from its buffer with the publisher's
+/// shared memory. 64 (32 ms at 2 kHz) covers a subscriber that lags the
+/// supervisor by up to that much, and leaves room in a 256-sample buffer for
+/// the backlog published with them (the periods while no fusion ran, ~100
+/// samples): all 256 again would overflow that buffer and lose what they
+/// were to save.
+pub const REPUBLISH: u64 = 64;
 
 /// A raw sample from the driver (internal, `rlg/raw`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
