@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
+use crate::common;
 use common::{watchdog, Guard};
 
 fn rlgd() -> Command {
@@ -154,8 +154,8 @@ fn raw_rlg_rms(raw: &Path, from: u64, to: u64, pulse_arcsec: [f64; 3], rate_hz: 
 
 #[test]
 fn c_and_cpp_clients_read_a_running_daemon() {
-    watchdog(Duration::from_secs(240));
-    let _serial = common::SERIAL.lock();
+    let _serial = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(240));
     let d = tempfile::tempdir().expect("tmp");
     let rec = d.path().join("rec");
     // a static gyro: 16 s (warm-up, then the 5 s the C program integrates)

@@ -23,22 +23,16 @@
 //! No run may panic: exit statuses are asserted and no stderr says
 //! "panicked".
 
-#![allow(clippy::needless_range_loop)]
-
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::sync::Mutex;
 use std::time::Duration;
 
 use common::{collect_with, prefix, watchdog, Guard};
 use rlg_ipc::{rate_flags, HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
 use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, FrameKind, FrameLayout, SourceStats};
-
-/// The daemon runs one at a time (2 cores).
-static SERIAL: Mutex<()> = Mutex::new(());
 
 const BIN: &str = env!("CARGO_BIN_EXE_rlgd");
 /// Recording length, s, at 2 kHz.
@@ -289,19 +283,21 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
 /// simulated recording (`rec`) and its config.
 struct Start {
     _serial: std::sync::MutexGuard<'static, ()>,
+    _watchdog: common::Watchdog,
     dir: tempfile::TempDir,
     rec: PathBuf,
     cfg: PathBuf,
 }
 
 fn start() -> Start {
-    let serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(150));
+    let serial = common::serial();
+    let watchdog = watchdog(Duration::from_secs(150));
     let dir = tempfile::tempdir().expect("tmp");
     let rec = simulate(dir.path());
     let cfg = rec.join("config.toml");
     Start {
         _serial: serial,
+        _watchdog: watchdog,
         dir,
         rec,
         cfg,

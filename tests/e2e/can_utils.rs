@@ -15,6 +15,7 @@
 //! (the reason says so); `.ci/run` installs can-utils and runs it with
 //! `--ignored`, where a missing tool fails loudly.
 
+use crate::common;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
@@ -76,6 +77,7 @@ fn micros(t_s: &str) -> i64 {
 #[test]
 #[ignore = "needs can-utils (apt-get install can-utils); .ci/run installs it and runs this with --ignored"]
 fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
+    let _serial = common::serial();
     let d = tempfile::tempdir().expect("tmp");
     let rec = d.path().join("rec");
     // motion and dither on all axes, 4 s at 2 kHz: 16000 frames

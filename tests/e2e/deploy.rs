@@ -28,13 +28,10 @@ use std::os::unix::net::UnixDatagram;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::mpsc;
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-mod common;
+use crate::common;
 use common::{child_pids, watchdog, Guard};
-
-static SERIAL: Mutex<()> = Mutex::new(());
 
 const RLGD: &str = env!("CARGO_BIN_EXE_rlgd");
 
@@ -151,8 +148,8 @@ fn spawn_notified(p: &str, secs: f64, sock: &Path, watchdog_usec: Option<u64>) -
 
 #[test]
 fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(120));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let mut sd = FakeSystemd::bind(d.path());
     // WatchdogSec=1s: pings every 0.5 s
@@ -235,8 +232,8 @@ fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
 
 #[test]
 fn notify_without_watchdog_usec_sends_no_watchdog() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(90));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(90));
     let d = tempfile::tempdir().expect("tmp");
     let mut sd = FakeSystemd::bind(d.path());
     let mut g = spawn_notified(&prefix("w"), 3.0, &sd.path, None);
@@ -334,7 +331,7 @@ fn helper(exe: &Path, user: &str, role: &str, env: &[(&str, &str)]) -> Vec<Strin
     let mut c = as_user(user, exe.to_str().expect("utf-8"));
     c.args([
         "--exact",
-        "helper_role",
+        "deploy::helper_role",
         "--nocapture",
         "--test-threads",
         "1",
@@ -415,14 +412,14 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 
 #[test]
 fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _s = common::serial();
     if let Some(why) = skip_unless_root_with(&["useradd", "groupadd", "userdel", "setpriv"]) {
         return skipped(
             "outsider_is_refused_and_cannot_write_the_pipelines_memory",
             &why,
         );
     }
-    watchdog(Duration::from_secs(180));
+    let _watchdog = watchdog(Duration::from_secs(180));
     let _users = Users::create();
     // the installed layout in miniature: iceoryx2's root path in a
     // directory of the service account and the subscriber group, 0750
@@ -604,7 +601,7 @@ fn parse_journal(d: &[u8]) -> BTreeMap<String, String> {
 
 #[test]
 fn journald_gets_structured_entries_under_systemd() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    let _s = common::serial();
     if let Some(why) = skip_unless_root_with(&["unshare", "mount"]) {
         return skipped("journald_gets_structured_entries_under_systemd", &why);
     }
@@ -614,7 +611,7 @@ fn journald_gets_structured_entries_under_systemd() {
             "no /run/systemd to mount over",
         );
     }
-    watchdog(Duration::from_secs(120));
+    let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let jsock = d.path().join("journal.sock");
     let journal = UnixDatagram::bind(&jsock).expect("bind journal socket");
@@ -699,8 +696,8 @@ fn journald_gets_structured_entries_under_systemd() {
 
 #[test]
 fn install_is_idempotent_and_uninstalls() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(120));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let dest = d.path().join("root");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("deploy/install.sh");

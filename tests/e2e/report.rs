@@ -7,8 +7,7 @@
 //! * `scenario_*`: `--scenario` in memory gives the recording's numbers;
 //! * `without_truth_*`, `bad_*`: the reference without truth, bad input.
 
-#![allow(clippy::needless_range_loop)]
-
+use crate::common;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -228,6 +227,7 @@ fn rlg_arcsec(rec: &Path) -> [f64; 3] {
 
 #[test]
 fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -368,6 +368,7 @@ fn png_stats(p: &Path) -> (u32, u32, usize, f64) {
 
 #[test]
 fn figures_are_nontrivial_pngs_of_their_size() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -399,6 +400,7 @@ fn figures_are_nontrivial_pngs_of_their_size() {
 
 #[test]
 fn scenario_in_memory_gives_the_numbers_of_its_recording() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let from_files = dir.path().join("files");
@@ -437,6 +439,7 @@ fn scenario_in_memory_gives_the_numbers_of_its_recording() {
 
 #[test]
 fn without_truth_errors_are_against_trapping_and_the_oracle_is_left_out() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -462,6 +465,7 @@ fn without_truth_errors_are_against_trapping_and_the_oracle_is_left_out() {
 
 #[test]
 fn bad_truth_names_the_file_and_fails() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     // drop truth rows 1000.. : the recording outruns its truth

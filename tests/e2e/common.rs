@@ -2,7 +2,6 @@
 //! stops a child (SIGTERM, then SIGKILL), a watchdog for anything that can
 //! hang, per-test iceoryx2 prefixes, `rlgd run` on the simulator, the
 //! children of a process and collecting `rlg/rate`.
-#![allow(dead_code)] // each test binary uses its own subset
 
 use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
@@ -10,8 +9,18 @@ use std::time::{Duration, Instant};
 
 use rlg_ipc::{Inbox, StrippedRate};
 
-/// Serialises the process tests of one test binary (2 cores, shared).
+/// Serialises the tests that start processes or use iceoryx2 (they set
+/// `RLGD_IOX2_PREFIX` for this process, and share 2 cores). Take it before
+/// the watchdog.
 pub static SERIAL: Mutex<()> = Mutex::new(());
+
+/// This test's turn: [`SERIAL`] held, and `RLGD_IOX2_PREFIX` unset (an
+/// earlier test of this process may have set it).
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    let turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
+    std::env::remove_var("RLGD_IOX2_PREFIX");
+    turn
+}
 
 /// A child process, stopped when dropped: SIGTERM, SIGKILL after 5 s.
 pub struct Guard(pub Child);
@@ -32,18 +41,30 @@ impl Drop for Guard {
     }
 }
 
-/// Aborts the test process if it is still running after `limit`.
-pub fn watchdog(limit: Duration) {
+/// Aborts the test process if the test holding the returned guard is still
+/// running after `limit` (the guard disarms it when dropped: one binary runs
+/// many tests).
+#[must_use = "the watchdog is disarmed when the guard is dropped"]
+pub fn watchdog(limit: Duration) -> Watchdog {
+    let (tx, rx) = std::sync::mpsc::channel::<()>();
     std::thread::spawn(move || {
-        std::thread::sleep(limit);
-        eprintln!("watchdog: test hung for {limit:?}, aborting");
-        std::process::abort();
+        if let Err(std::sync::mpsc::RecvTimeoutError::Timeout) = rx.recv_timeout(limit) {
+            eprintln!("watchdog: test hung for {limit:?}, aborting");
+            std::process::abort();
+        }
     });
+    Watchdog(tx)
 }
 
-/// An iceoryx2 prefix of this test process and `tag`.
+/// See [`watchdog`].
+pub struct Watchdog(#[allow(dead_code)] std::sync::mpsc::Sender<()>);
+
+/// An iceoryx2 prefix of this test process and `tag`, new at every call
+/// (the tests of this binary share a process).
 pub fn prefix(tag: &str) -> String {
-    format!("rlgdt{}{tag}_", std::process::id())
+    static N: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
+    let n = N.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    format!("rlgdt{}n{n}{tag}_", std::process::id())
 }
 
 /// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.

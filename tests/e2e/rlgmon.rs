@@ -15,13 +15,13 @@
 //! Each test has its own iceoryx2 prefix and a watchdog; they run one at a
 //! time.
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{prefix, spawn_run, watchdog, Guard, SERIAL};
+use common::{prefix, spawn_run, watchdog, Guard};
 use gyro_sim::{nominal_config_toml, Scenario, Simulator};
 use rlg_ipc::{monotonic_ns, HealthMsg, IpcError, Qos, Subscription, HEALTH_SERVICE};
 use serde_json::Value;
@@ -72,8 +72,8 @@ fn once_until(
 
 #[test]
 fn no_daemon_then_healthy_then_gone() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(60));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("h");
     let (code, v) = once(&p, None);
     assert_eq!(code, 2, "{v:#}");
@@ -132,11 +132,11 @@ fn no_daemon_then_healthy_then_gone() {
 
 #[test]
 fn stopped_vf_is_degraded_with_its_axis_and_reason() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(60));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(60));
     // the embedded default's gyro, whose x V/F counter stops at 3.5 s
     let mut sc = Scenario::Demo.config(1);
-    // drifts as over the preset's whole run (as tests/pipeline.rs), 10 s of it
+    // drifts as over the preset's whole run (as pipeline.rs), 10 s of it
     sc.drift_horizon_s = Some(sc.duration_s);
     sc.duration_s = 10.0;
     sc.axes[0].vf_stop_s = Some(3.5);
@@ -236,8 +236,8 @@ fn stopped_vf_is_degraded_with_its_axis_and_reason() {
 
 #[test]
 fn stalled_fusion_is_stale_then_recovers() {
-    let _s = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    watchdog(Duration::from_secs(60));
+    let _s = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("s");
     let (_g, _d) = spawn_run(&p, 14.0, &default_config());
     let (code, v) = once_until(&p, None, Duration::from_secs(12), |c, v| {

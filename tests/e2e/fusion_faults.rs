@@ -5,8 +5,7 @@
 //! hand-over itself is measured (the process tests in `pipeline.rs` add the
 //! scheduling).
 
-#![allow(clippy::needless_range_loop)]
-
+use crate::common;
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, WarmStart};
 use rlg_ipc::{rate_flags, AxisHealth, RawMsg};
@@ -113,6 +112,7 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
 /// the V/F bias of these simulated gyros wanders at ~1e-3 counts/s.
 #[test]
 fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
+    let _serial = common::serial();
     let (none, n) = run(Fault::None, 1, 8.0);
     assert_eq!(n, 0);
     eprintln!("no fault: {none:?}");
@@ -144,6 +144,7 @@ fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
 /// and its own integrity check starts anew and holds.
 #[test]
 fn a_restarted_fusion_continues_from_the_history() {
+    let _serial = common::serial();
     let cfg = Config::embedded_default();
     let mut sc = Scenario::Demo.config(1);
     sc.drift_horizon_s = Some(sc.duration_s);

@@ -10,7 +10,7 @@ use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-mod common;
+use crate::common;
 use common::{spawn_run, watchdog};
 use rlg_client::{RateClient, SeqTracker};
 use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
@@ -71,7 +71,7 @@ fn consumer(role: &str, prefix: &str) -> (Kill, BufReader<std::process::ChildStd
     let mut child = Command::new(std::env::current_exe().expect("test binary"))
         .args([
             "--exact",
-            "consumer_role",
+            "consumers::consumer_role",
             "--nocapture",
             "--test-threads",
             "1",
@@ -101,8 +101,9 @@ fn wait_line(out: &mut BufReader<std::process::ChildStdout>, want: &str) -> Stri
 
 #[test]
 fn stuck_and_killed_consumers_do_not_block_the_daemon() {
-    watchdog(Duration::from_secs(120));
-    let prefix = format!("rlgdc{}_", std::process::id());
+    let _serial = common::serial();
+    let _watchdog = watchdog(Duration::from_secs(120));
+    let prefix = common::prefix("cons");
     std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
     let secs = 10.0;
     let n = (secs * 2000.0) as u64;
