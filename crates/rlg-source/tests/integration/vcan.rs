@@ -6,8 +6,10 @@
 //! sudo ip link set up vcan0
 //! ```
 //!
-//! Without it the bus test prints a loud `SKIPPED` line to stderr and
-//! returns; the error-path test always runs.
+//! The bus test is ignored by a plain `cargo test` (no `vcan` module on
+//! the CI machine): `cargo test --release -p rlg-source --test integration
+//! -- --ignored vcan::` runs it, and fails if `vcan0` is missing. The
+//! error-path test always runs.
 
 use std::path::Path;
 use std::sync::mpsc;
@@ -45,18 +47,12 @@ fn vf_counters(seq: u32) -> [u32; 3] {
 }
 
 #[test]
+#[ignore = "needs a vcan0 interface (modprobe vcan; ip link add dev vcan0 type vcan; ip link set up vcan0): run with --ignored"]
 fn live_vcan0_assembles_samples() {
-    if !Path::new("/sys/class/net").join(IFACE).exists() {
-        // written to fd 2 directly: libtest captures eprintln!, and a skip
-        // must be seen in the CI log
-        use std::io::Write;
-        let _ = std::io::stderr().write_all(
-            b"\n==================================================================\n\
-              SKIPPED: no vcan0 interface (modprobe vcan; ip link add dev vcan0 type vcan; ip link set up vcan0)\n\
-              ==================================================================\n",
-        );
-        return;
-    }
+    assert!(
+        Path::new("/sys/class/net").join(IFACE).exists(),
+        "no {IFACE} interface: modprobe vcan; ip link add dev {IFACE} type vcan; ip link set up {IFACE}"
+    );
     let layout = FrameLayout::default_layout();
     let cfg = AssemblerConfig::new(400);
     let mut src = SocketCanSource::open(IFACE, layout, cfg).expect("open vcan0");
