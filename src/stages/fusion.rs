@@ -342,8 +342,13 @@ impl HealthState {
         self.last[usize::from(m.axis.min(2))] = *m;
     }
 
-    /// Notes a published message at `now_ns`.
+    /// Notes a published message at `now_ns` (a `REPEAT` is not new: each
+    /// `seq` counts once, in the process that published it first).
     pub fn published(&mut self, r: &StrippedRate, now_ns: u64) {
+        if r.flags & rate_flags::REPEAT != 0 {
+            // republished after a restart: the predecessor counted it
+            return;
+        }
         self.published += 1;
         self.period_published += 1;
         self.last_seq = r.seq;
