@@ -168,7 +168,8 @@ fn main() {
     // settings variants
     let cfg = preset(Scenario::Maneuver, 5, 25.0);
     let ss = samples(&cfg, |_| false);
-    let variants: [(&str, fn(&mut EstimatorSettings)); 5] = [
+    type Variant = (&'static str, fn(&mut EstimatorSettings));
+    let variants: [Variant; 5] = [
         ("exponential window", |s| s.window = WindowKind::Exponential),
         ("no ramp", |s| s.ramp = false),
         ("fixed frequency", |s| s.track_frequency = false),

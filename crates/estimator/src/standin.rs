@@ -4,7 +4,8 @@
 
 use crate::baselines::{AxisStripper, Trapping};
 use crate::config::EstimatorConfig;
-use crate::estimator::{advance_increments, phase_taps, predict, AxisInput, WarmStart};
+use crate::estimator::recon::Recon;
+use crate::estimator::{AxisInput, WarmStart};
 
 /// Strips one axis with frozen parameters (`K`, phase lag, frequency and
 /// the bias trajectory), the reconstruction of [`crate::AxisEstimator`]
@@ -26,9 +27,14 @@ use crate::estimator::{advance_increments, phase_taps, predict, AxisInput, WarmS
 /// `dtheta_k = rlg_k - (R_k - R_{k-1})`, `R_k = K Theta_k + u delta_k + v delta_{k-1} + c`,
 ///
 /// with `Theta_k` the sum of `delta` since the take-over, `(u, v)` the phase
-/// taps of `G = K e^{j phi}` ([`phase_taps`]) and `c` the segment constants
-/// of lost periods (the increments across them predicted by the sinusoid
-/// recursion, as the estimator does). Invariant: the sum of the outputs
+/// taps of `G = K e^{j phi}` ([`crate::phase_taps`]) and `c` the segment
+/// constants of lost periods (the increments across them predicted by the
+/// sinusoid recursion, as the estimator does): the estimator's
+/// reconstruction type (`estimator::recon::Recon`), in its un-anchored form
+/// `Recon::angle` (no warm-up start offset: `Theta` starts at the take-over,
+/// `R_{j-1}` is the worker's phase term), predicting across at most 4 s of
+/// lost periods (the estimator: a window) and without the estimator's
+/// backward refinement of a gap's prediction. Invariant: the sum of the outputs
 /// since the take-over is `sum rlg - (R_k - R_{j-1})`, with
 /// `R_{j-1} = u delta_{j-1} + v delta_{j-2}` the worker's own phase term at the hand-over, so the
 /// integrated angle continues the worker's without a step; it departs from
@@ -41,17 +47,11 @@ pub struct FrozenStrip {
     rate_hz: f64,
     omega0: f64,
     params: WarmStart,
-    k: f64,
     b: f64,
     beta: f64,
-    u: f64,
-    v: f64,
     cw: f64,
-    d_prev: f64,
-    d_last: f64,
-    theta: f64,
-    corr: f64,
-    r_prev: f64,
+    /// `K`, the taps, `Theta`, the last two increments, `c`, `R_{k-1}`.
+    recon: Recon,
     active: bool,
     // the worker's effective bias
     period: u64,
@@ -79,17 +79,10 @@ impl FrozenStrip {
                 freq_hz: cfg.settings.dither_hz,
                 phase_rad: 0.0,
             },
-            k: cfg.k_nominal,
             b: 0.0,
             beta: 0.0,
-            u: 0.0,
-            v: 0.0,
             cw: cfg.omega0.cos(),
-            d_prev: 0.0,
-            d_last: 0.0,
-            theta: 0.0,
-            corr: 0.0,
-            r_prev: 0.0,
+            recon: Recon::new(cfg.k_nominal),
             active: false,
             period: 0,
             v_sum: 0.0,
@@ -120,9 +113,9 @@ impl FrozenStrip {
         };
         let (cw, sw) = (omega.cos(), omega.sin());
         let g = (p.k_gain * p.phase_rad.cos(), p.k_gain * p.phase_rad.sin());
-        (self.u, self.v) = phase_taps(g, p.k_gain, (cw, sw));
+        self.recon.set_taps(g, p.k_gain, Some((cw, sw)));
         self.cw = cw;
-        self.k = p.k_gain;
+        self.recon.k = p.k_gain;
         self.b = p.bias_counts;
         self.params = p;
     }
@@ -148,20 +141,14 @@ impl FrozenStrip {
     fn advance(&mut self, s: &AxisInput) -> f64 {
         let span = s.span.max(1);
         if s.missing > 0 {
-            if self.active {
-                // close the segment and open one with predicted increments
-                self.corr += self.u * self.d_last + self.v * self.d_prev;
-            }
-            let (p1, p2) = if u64::from(s.missing) <= 4 * self.rate_hz as u64 {
-                predict(self.d_prev, self.d_last, u64::from(s.missing), self.cw)
-            } else {
-                (0.0, 0.0)
-            };
-            if self.active {
-                self.corr -= self.u * p1 + self.v * p2;
-            }
-            self.d_last = p1;
-            self.d_prev = p2;
+            // standing in: close the segment and open one with predicted
+            // increments; following: the increments only
+            self.recon.open_segment(
+                u64::from(s.missing),
+                4 * self.rate_hz as u64,
+                self.cw,
+                self.active,
+            );
         }
         let m = span as f64;
         // the bias over this sample's periods: level plus drift at their middle
@@ -174,8 +161,7 @@ impl FrozenStrip {
             self.b
         };
         let delta = s.vf as f64 - b * m;
-        (self.d_prev, self.d_last) =
-            advance_increments(self.d_prev, self.d_last, delta, span, self.cw);
+        self.recon.advance(delta, span, self.cw);
         delta
     }
 
@@ -189,7 +175,7 @@ impl FrozenStrip {
         self.period = s.seq;
         self.v_sum += s.vf as f64;
         self.r_worker += s.rlg as f64 - worker_dtheta_counts;
-        self.hist[self.head] = (s.seq, self.v_sum - self.r_worker / self.k);
+        self.hist[self.head] = (s.seq, self.v_sum - self.r_worker / self.recon.k);
         self.head += 1;
         if self.head == self.hist.len() {
             self.head = 0;
@@ -240,9 +226,9 @@ impl FrozenStrip {
         }
         (self.b, self.beta) = self.fit_bias().unwrap_or((self.params.bias_counts, 0.0));
         self.active = true;
-        self.theta = 0.0;
-        self.corr = 0.0;
-        self.r_prev = self.u * self.d_last + self.v * self.d_prev;
+        self.recon.theta = 0.0;
+        self.recon.corr = 0.0;
+        self.recon.r_prev = self.recon.phase_term();
     }
 
     /// Hands the axis back to the worker (its next sample is the worker's):
@@ -264,11 +250,9 @@ impl FrozenStrip {
     pub fn strip(&mut self, s: AxisInput) -> f64 {
         self.take_over();
         let delta = self.advance(&s);
-        self.theta += delta;
-        let r = self.k * self.theta + self.u * self.d_last + self.v * self.d_prev + self.corr;
-        let out = s.rlg as f64 - (r - self.r_prev);
-        self.r_prev = r;
-        out
+        self.recon.theta += delta;
+        let r = self.recon.angle();
+        self.recon.strip(s.rlg as f64, r)
     }
 }
 

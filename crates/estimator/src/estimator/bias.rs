@@ -1,0 +1,183 @@
+//! The V/F bias that enters `Theta`: the window's estimate smoothed without
+//! lag, and the long average held across CSV gaps.
+
+use super::smooth::ZeroLag;
+use super::warmup::Entry;
+use crate::fit::Fitted;
+use crate::lse::VF;
+
+/// The bias path of the reconstruction, after the warm-up.
+///
+/// Live, the bias summed over a sample's `m` periods is
+///
+/// ```text
+/// b_sum = b_s m + tau_rel x4,   b_s = 2 e1 - e2 (ZeroLag of x3, gain alpha)
+/// ```
+///
+/// with `x3`, `x4` the rectangular window's bias and ramp at its newest
+/// period (no causal lag of a drifting bias) and `tau_rel` the ramp summed
+/// back over the sample's periods. The zero-lag smoothing (`alpha = 1 /
+/// (0.02 rate)`) has unit DC gain and zero group delay at DC (a ramp passes
+/// without lag, so the integrated angle keeps its telescoping bound), while
+/// the estimate's jitter near the dither frequency (AM leakage) is
+/// attenuated ~25x before it reaches the output.
+///
+/// For `hold` samples after missing periods (a CSV gap: the window has a
+/// hole) the bias is instead [`LongBias::hold`], extrapolated along its
+/// slope. Invariant: `now` is the bias the output reports.
+#[derive(Debug, Clone)]
+pub(crate) struct Bias {
+    /// The zero-lag smoother of the per-period bias (`None` until seeded).
+    smooth: Option<ZeroLag>,
+    /// Its gain per sample.
+    pub alpha: f64,
+    /// Zero-lag 1 s average of the smoothed bias, the bias held across CSV
+    /// gaps.
+    pub long: LongBias,
+    /// Samples still to strip with the held bias `long` (a CSV gap less
+    /// than a window ago: the window has a hole).
+    pub hold: usize,
+    /// The bias at the newest period, counts per period (the output's).
+    pub now: f64,
+}
+
+impl Bias {
+    pub fn new(rate_hz: f64) -> Self {
+        Self {
+            smooth: None,
+            alpha: 1.0 / (0.02 * rate_hz),
+            long: LongBias::new(rate_hz),
+            hold: 0,
+            now: 0.0,
+        }
+    }
+
+    /// Forgets everything but the gains; the bias reported is `now`.
+    pub fn reset(&mut self, now: f64) {
+        self.smooth = None;
+        self.long.reset();
+        self.hold = 0;
+        self.now = now;
+    }
+
+    /// Continues the smoother from `z` (the replayed warm-up's state).
+    pub fn continue_from(&mut self, z: ZeroLag) {
+        self.smooth = Some(z);
+    }
+
+    /// The hold after a gap: a window plus three smoother time constants.
+    #[inline]
+    pub fn hold_len(&self, n: usize) -> usize {
+        n + (3.0 / self.alpha) as usize
+    }
+
+    /// One step of the zero-lag smoother of the per-period bias: returns
+    /// the smoothed bias (also `now`).
+    #[inline]
+    fn smooth(&mut self, x3: f64) -> f64 {
+        let a = self.alpha;
+        let b = self.smooth.get_or_insert(ZeroLag::at(x3)).step(x3, a);
+        self.now = b;
+        b
+    }
+
+    /// The bias summed over a sample's `m` periods (live, after the
+    /// warm-up), `tau_rel` its ramp sum; `periods` the sample's periods
+    /// and the missing ones before it, `gap` whether any were missing.
+    #[inline]
+    pub fn live_sum(&mut self, f: &Fitted, m: f64, tau_rel: f64, periods: u64, gap: bool) -> f64 {
+        let b = self.smooth(f.x[VF][2]);
+        if self.hold > 0 || gap {
+            self.long.hold(periods) * m
+        } else {
+            self.long.push(b);
+            b * m + tau_rel * f.x[VF][3]
+        }
+    }
+
+    /// The holds after each gap of the replayed warm-up buffer, as live:
+    /// the long average leaves out the first window's (left-edge) estimates
+    /// and is a plain mean until it spans a second. Leaves `hold` as live
+    /// would have it after the buffer.
+    pub fn replay_holds(&mut self, entries: &mut [Entry], n: usize) {
+        let mut hold = 0usize;
+        self.long.reset();
+        for (i, e) in entries.iter_mut().enumerate() {
+            let m = e.span.max(1) as f64;
+            if e.missing > 0 && self.long.seeded() {
+                hold = self.hold_len(n);
+            }
+            if hold > 0 {
+                e.bias = self.long.hold(e.missing as u64 + e.span as u64) * m;
+                hold -= 1;
+            } else if i >= n {
+                self.long.push(e.bias / m);
+            }
+        }
+        self.hold = hold;
+    }
+}
+
+/// A zero-lag average of the per-period bias over a second, `b = 2 e1 -
+/// e2` with `e1 = EMA(b)`, `e2 = EMA(e1)` ([`ZeroLag`]; a plain mean while
+/// fewer samples than the horizon were seen), and its slope `(e1 - e2) /
+/// tau`: the value the bias is held at, extrapolated along the slope, while
+/// a CSV gap's hole is in the window. Holding a long average instead of the
+/// window's estimates keeps the dither out of the bias there: the window's
+/// own estimate would leak the missing rows' unknown dither (up to its
+/// amplitude modulation, ~20 counts per gap) into the angle for good; the
+/// hold costs `n` times the average's error (measured: ~0.1 pulse a gap,
+/// `examples/gaps_trace.rs`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LongBias {
+    z: ZeroLag,
+    seen: f64,
+    tau: f64,
+    inv_tau: f64,
+    /// Periods held since the last `push`.
+    held: u64,
+}
+
+impl LongBias {
+    pub fn new(rate_hz: f64) -> Self {
+        Self {
+            z: ZeroLag::default(),
+            seen: 0.0,
+            tau: rate_hz.max(1.0),
+            inv_tau: 1.0 / rate_hz.max(1.0),
+            held: 0,
+        }
+    }
+
+    pub fn reset(&mut self) {
+        *self = Self::new(self.tau);
+    }
+
+    pub fn seeded(&self) -> bool {
+        self.seen > 0.0
+    }
+
+    #[inline]
+    pub fn push(&mut self, b: f64) {
+        let a = if self.seen < self.tau {
+            self.seen += 1.0;
+            1.0 / self.seen
+        } else {
+            self.inv_tau
+        };
+        self.z.step(b, a);
+        self.held = 0;
+    }
+
+    /// The held bias `periods` further on.
+    #[inline]
+    pub fn hold(&mut self, periods: u64) -> f64 {
+        self.held += periods;
+        let slope = if self.seen >= self.tau {
+            self.z.slope(self.tau)
+        } else {
+            0.0
+        };
+        self.z.value() + slope * self.held as f64
+    }
+}

@@ -1,0 +1,131 @@
+//! The frequency-locked loop: the model oscillator follows the dither.
+
+use num_complex::Complex64;
+
+use crate::config::EstimatorConfig;
+use crate::osc::Osc;
+
+/// A type-2 (PI) frequency-locked loop on the rotation of consecutive
+/// windows' V/F phasors:
+///
+/// ```text
+/// e   = arg(c_k c_{k-1}*) / m                 (rad per period, m periods)
+/// rho <- rho + nu e m                          (integrator, rad per period^2)
+/// Omega <- clamp(Omega + mu e + rho m, Omega_lo, Omega_hi)
+/// ```
+///
+/// with `mu = 1 / (freq_tau_s rate)` and `nu = w_n^2 / rate^2`,
+/// `w_n = 1 / (2 zeta freq_tau_s)`, `zeta = 0.7`: a drift of the dither
+/// frequency is followed without lag. `arg` is `y/x` for a small rotation
+/// (`x > 0`, `|y| < 0.05 x`), `atan2` beyond.
+///
+/// Invariants: `Omega` stays in `[Omega_lo, Omega_hi]` (the nominal plus or
+/// minus `max_freq_offset_hz`); anti-windup: at a limit the integrator only
+/// moves back inwards. After any hold (gate closed, degraded, a replay)
+/// the discriminator starts anew from the next phasor ([`Self::hold`]):
+/// the rotation over the hold is not one sample's.
+#[derive(Debug, Clone)]
+pub(crate) struct FreqLoop {
+    /// Frequency tracking on (`track_frequency`).
+    pub track: bool,
+    /// The previous window's V/F phasor.
+    prev_c: Option<Complex64>,
+    mu: f64,
+    nu: f64,
+    rho: f64,
+    /// Lower limit of `Omega`, rad per period.
+    pub lo: f64,
+    /// Upper limit of `Omega`, rad per period.
+    pub hi: f64,
+    /// The frequency error smoothed over 50 ms, rad per period (infinite:
+    /// reseed from the next error).
+    ef_smooth: f64,
+    /// Its gain per sample.
+    ef_alpha: f64,
+}
+
+impl FreqLoop {
+    pub fn new(cfg: &EstimatorConfig) -> Self {
+        let s = &cfg.settings;
+        Self {
+            track: s.track_frequency,
+            prev_c: None,
+            mu: 1.0 / (s.freq_tau_s * s.rate_hz),
+            nu: {
+                let wn = 1.0 / (2.0 * 0.7 * s.freq_tau_s);
+                wn * wn / (s.rate_hz * s.rate_hz)
+            },
+            rho: 0.0,
+            lo: cfg.omega0 * (1.0 - s.max_freq_offset_hz / s.dither_hz),
+            hi: cfg.omega0 * (1.0 + s.max_freq_offset_hz / s.dither_hz),
+            ef_smooth: 0.0,
+            ef_alpha: 1.0 / (0.05 * s.rate_hz),
+        }
+    }
+
+    /// A restart: no previous phasor, integrator and error zero.
+    pub fn reset(&mut self) {
+        self.prev_c = None;
+        self.rho = 0.0;
+        self.ef_smooth = 0.0;
+    }
+
+    /// The discriminator starts anew from the next phasor.
+    #[inline]
+    pub fn hold(&mut self) {
+        self.prev_c = None;
+    }
+
+    /// The smoothed error reseeds from the next error (no dither yet).
+    pub fn forget_error(&mut self) {
+        self.ef_smooth = f64::INFINITY;
+    }
+
+    /// `|smoothed error|`, rad per period.
+    pub fn error(&self) -> f64 {
+        self.ef_smooth.abs()
+    }
+
+    /// `Omega` at or beyond a limit (tracking on).
+    #[inline]
+    pub fn at_limit(&self, omega: f64) -> bool {
+        self.track && (omega <= self.lo || omega >= self.hi)
+    }
+
+    /// One step on the window's V/F phasor `cv` over `periods`, steering
+    /// `osc`.
+    #[inline]
+    pub fn step(&mut self, osc: &mut Osc, cv: Complex64, periods: f64) {
+        if !self.track {
+            return;
+        }
+        if let Some(pc) = self.prev_c {
+            let r = cv * pc.conj();
+            // rotation per sample is tiny once acquired: atan(y/x) ~ y/x
+            let e = if r.re > 0.0 && r.im.abs() < 0.05 * r.re {
+                r.im / r.re
+            } else {
+                r.im.atan2(r.re)
+            } / periods;
+            // type-2 loop (PI on the frequency error): a drift of
+            // the dither frequency is followed without lag;
+            // 2 zeta w_n = 1/freq_tau_s, zeta = 0.7
+            // anti-windup: at a limit the integrator only moves
+            // back inwards
+            let w0 = osc.omega();
+            let rho = self.rho + self.nu * e * periods;
+            let w_free = w0 + self.mu * e + rho * periods;
+            let w = w_free.clamp(self.lo, self.hi);
+            if w == w_free || (w_free > w) != (rho > self.rho) {
+                self.rho = rho;
+            }
+            osc.set_omega(w);
+            let a = self.ef_alpha;
+            if !self.ef_smooth.is_finite() {
+                self.ef_smooth = e;
+            }
+            self.ef_smooth += a * (e - self.ef_smooth);
+        }
+        self.prev_c = Some(cv);
+    }
+}

@@ -1,0 +1,854 @@
+//! The per-axis estimator: recursive windowed LSE on both channels, gain and
+//! phase on a long horizon, frequency-locked loop, causal stripping.
+//!
+//! [`AxisEstimator`] orchestrates named parts, each in its own module with
+//! the equation it implements and the invariant it keeps:
+//!
+//! * the sliding fits ([`crate::fit`], [`crate::lse`]) and the model
+//!   oscillator ([`crate::osc`]);
+//! * `recon`: the reconstruction `R_k` of the dither angle in RLG counts and
+//!   the stripped output `dtheta_k = rlg_k - (R_k - R_{k-1})` (shared with
+//!   [`crate::FrozenStrip`]);
+//! * `bias`: the V/F bias that enters `Theta` (zero-lag smoothed, held
+//!   across CSV gaps); `smooth`: the one zero-lag smoother;
+//! * `gain`: the complex gain `G` (`K = |G|`, the phase lag), its gate and
+//!   reseed;
+//! * `freq`: the frequency-locked loop;
+//! * `warmup`: the warm-up buffer and its replay at convergence;
+//! * `span`: the span splitter and the model's prediction;
+//! * `health`: the dither floor and reference, the state machine and its
+//!   reasons.
+//!
+//! # Bias without lag or jitter build-up
+//!
+//! `b_k` is the fitted V/F bias at the newest period (ramp column: no causal
+//! lag of a drifting bias), re-estimated every sample so that its jitter
+//! telescopes in `Theta`. During warm-up, samples are buffered; at
+//! convergence `Theta` is recomputed by replaying the buffer through a
+//! rectangular fit at the acquired frequency (first window: left-edge
+//! estimates, then causal ones), so warm-up errors do not stay in the angle.
+
+mod bias;
+mod freq;
+mod gain;
+mod health;
+pub(crate) mod recon;
+mod smooth;
+mod span;
+mod warmup;
+
+use num_complex::Complex64;
+
+use crate::config::{EstimatorConfig, WindowKind};
+use crate::fit::{Fit, Fitted, Row4};
+use crate::lse::{RLG, VF};
+use crate::osc::Osc;
+use bias::Bias;
+use freq::FreqLoop;
+use gain::{GainTracker, Gate, GateView, GAIN_EVERY};
+use health::{Health, Seen};
+pub use recon::phase_taps;
+pub(crate) use recon::predict;
+use recon::Recon;
+use span::SpanState;
+use warmup::{Entry, Warmup};
+
+/// One axis' raw sample.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct AxisInput {
+    /// Sample index at the end of the interval (unwrapped).
+    pub seq: u64,
+    /// Periods covered by the increments (>= 1).
+    pub span: u32,
+    /// Periods before this sample whose pulses are lost (CSV gap).
+    pub missing: u32,
+    /// RLG pulse increment.
+    pub rlg: i32,
+    /// V/F pulse increment.
+    pub vf: i32,
+    /// The RLG count cannot be trusted (an increment beyond the physical
+    /// maximum: a corrupted or reset counter; `RawSample::untrusted`): the
+    /// model's prediction of its periods stands in for it.
+    pub rlg_implausible: bool,
+    /// The V/F count cannot be trusted: the model's prediction stands in
+    /// for it in the fit and in the dither angle.
+    pub vf_implausible: bool,
+}
+
+impl AxisInput {
+    /// Axis `axis` (0, 1, 2) of a raw sample (ICD §3).
+    #[inline]
+    pub fn from_sample(s: &rlg_wire::RawSample, axis: usize) -> Self {
+        Self {
+            seq: s.seq,
+            span: s.span,
+            missing: s.missing,
+            rlg: s.rlg[axis],
+            vf: s.vf[axis],
+            rlg_implausible: s.untrusted(axis).0,
+            vf_implausible: s.untrusted(axis).1,
+        }
+    }
+}
+
+/// Estimator state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// Not yet converged since (re)start.
+    Warming,
+    /// Converged and healthy: output valid.
+    Converged,
+    /// Was converged, now unhealthy; stripping continues with frozen gain,
+    /// phase and frequency.
+    Degraded,
+}
+
+/// Why the state is what it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reason {
+    /// Healthy.
+    Ok,
+    /// Fewer rows than the window.
+    WindowFilling,
+    /// Frequency loop and gain average settling.
+    Settling,
+    /// Both channels lost their dither (dither stopped: lock-in risk).
+    DitherLost,
+    /// V/F channel lost its dither while the RLG still has it (V/F failed).
+    VfLost,
+    /// `K` out of the accepted range around nominal.
+    GainOutOfRange,
+    /// Dither frequency at the tracking limit.
+    FrequencyAtLimit,
+    /// Window not solvable (singular normal matrix).
+    IllConditioned,
+    /// Samples were missing (CSV gap) less than a window ago: the window has
+    /// a hole, its bias filter is not time-invariant and the integrated
+    /// angle may pick up some of the dither's leakage (see ARCHITECTURE.md);
+    /// or a latched sample covered more than [`SPAN_VALID_MAX`] periods
+    /// less than two windows ago: the window holds model rows for them and
+    /// the integrated angle carries a transient of a few pulses until they
+    /// have left it (no pulse is lost).
+    Gap,
+}
+
+impl Reason {
+    /// Every reason, in the order of their wire [`code`](Reason::code)s.
+    pub const ALL: [Reason; 9] = [
+        Reason::Ok,
+        Reason::WindowFilling,
+        Reason::Settling,
+        Reason::DitherLost,
+        Reason::VfLost,
+        Reason::GainOutOfRange,
+        Reason::FrequencyAtLimit,
+        Reason::IllConditioned,
+        Reason::Gap,
+    ];
+
+    /// The reason of a wire code (`None` for a code this version does not know).
+    pub fn from_code(code: u8) -> Option<Reason> {
+        Reason::ALL.get(usize::from(code)).copied()
+    }
+
+    /// Stable code of the reason on the wire (`rlg/axis/*`, `rlg/health`):
+    /// 0 ok, 1 window-filling, 2 settling, 3 dither-lost, 4 vf-lost,
+    /// 5 gain-out-of-range, 6 frequency-at-limit, 7 ill-conditioned, 8 gap.
+    pub fn code(&self) -> u8 {
+        match self {
+            Reason::Ok => 0,
+            Reason::WindowFilling => 1,
+            Reason::Settling => 2,
+            Reason::DitherLost => 3,
+            Reason::VfLost => 4,
+            Reason::GainOutOfRange => 5,
+            Reason::FrequencyAtLimit => 6,
+            Reason::IllConditioned => 7,
+            Reason::Gap => 8,
+        }
+    }
+
+    /// Short lower-case name.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Reason::Ok => "ok",
+            Reason::WindowFilling => "window-filling",
+            Reason::Settling => "settling",
+            Reason::DitherLost => "dither-lost",
+            Reason::VfLost => "vf-lost",
+            Reason::GainOutOfRange => "gain-out-of-range",
+            Reason::FrequencyAtLimit => "frequency-at-limit",
+            Reason::IllConditioned => "ill-conditioned",
+            Reason::Gap => "gap",
+        }
+    }
+}
+
+/// Parameters to warm-start from (a restarted worker).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    /// Gain, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias, counts per period.
+    pub bias_counts: f64,
+    /// Dither frequency, Hz.
+    pub freq_hz: f64,
+    /// V/F phase lag at the dither frequency, rad.
+    pub phase_rad: f64,
+}
+
+/// Per-sample result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisOutput {
+    /// Stripped angle increment, rad.
+    pub dtheta_rad: f64,
+    /// Stripped increment, RLG counts.
+    pub dtheta_counts: f64,
+    /// Converged and healthy.
+    pub valid: bool,
+    /// First sample after a (re)start.
+    pub restarted: bool,
+    /// State.
+    pub state: State,
+    /// Reason for the state.
+    pub reason: Reason,
+    /// Gain `K`, RLG counts per V/F count.
+    pub k_gain: f64,
+    /// V/F bias at the newest period, counts per period.
+    pub bias_counts: f64,
+    /// Tracked dither frequency, Hz.
+    pub freq_hz: f64,
+    /// Estimated V/F phase lag, rad.
+    pub phase_rad: f64,
+    /// RMS residual of the V/F fit, counts.
+    pub residual_counts: f64,
+    /// V/F dither amplitude (per-sample increment), counts.
+    pub amp_vf_counts: f64,
+    /// RLG dither amplitude (per-sample increment), counts.
+    pub amp_rlg_counts: f64,
+}
+
+/// A sample as processed internally (increments as reals: split samples
+/// carry fractional shares).
+#[derive(Debug, Clone, Copy)]
+struct In {
+    seq: u64,
+    span: u32,
+    missing: u32,
+    /// A period of a split or predicted sample: the model's increments
+    /// (plus a share of the observed totals), not a measurement of the
+    /// dither, so the gain, phase and frequency do not learn from it.
+    synthetic: bool,
+    /// The RLG count is not data: the output is this case increment
+    /// (RLG counts) instead, the rate of the sample before (`rlg` still
+    /// feeds the fit).
+    hold_case: Option<f64>,
+    rlg: f64,
+    vf: f64,
+}
+
+/// The per-axis estimator. Allocates only in [`AxisEstimator::new`]; `update`
+/// never fails and never allocates.
+#[derive(Debug, Clone)]
+pub struct AxisEstimator {
+    cfg: EstimatorConfig,
+    /// The live fit (gain, phase, frequency; and the bias, rectangular).
+    fit: Fit,
+    /// The rectangular fit of the warm-up's replay, and of the bias beside
+    /// an exponential live fit.
+    replay_fit: Fit,
+    /// The model oscillator, `e^{j p_k}`.
+    osc: Osc,
+    /// The complex gain `G`, `K` and the phase.
+    gain: GainTracker,
+    /// The frequency-locked loop.
+    freq: FreqLoop,
+    /// The reconstruction `R_k`: `K`, taps, `Theta`, segment constants.
+    recon: Recon,
+    /// The bias that enters `Theta`.
+    bias: Bias,
+    /// The warm-up buffer.
+    warmup: Warmup,
+    /// The span splitter's state.
+    split: SpanState,
+    /// State, reason, dither references, output holds.
+    health: Health,
+    started: bool,
+    period: u64,
+    start_period: u64,
+    restarted: bool,
+    warm: Option<WarmStart>,
+    /// The last solved full window (the model).
+    last: Fitted,
+    /// The window's amplitudes `(|c_vf|, |c_rlg|)`, counts.
+    amp: (f64, f64),
+}
+
+/// A sample covering up to this many periods (latched counters after lost
+/// frames or a driver restart) is split into one-period samples (see
+/// `update_split`: about 0.1 us a period, so 2^21 periods, 17 min at 2 kHz,
+/// cost 0.2 s once); a longer one is stripped whole with the bias held,
+/// left out of the fit.
+pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
+
+/// A latched sample covering more periods than this leaves the axis not
+/// valid (reason [`Reason::Gap`]) for two windows: the transient after a
+/// span grows with its length (the dither's motion inside it is not
+/// observable; measured on the static preset against the same run without
+/// the span, worst axis: 0.4 pulse at 10 periods, 0.7 at 30, 1.8 at 50;
+/// `examples/span_cost.rs`, `tests/longspan.rs`). Up to this many (a run
+/// of up to 50 lost samples and the one that ends it), lost CAN frames keep
+/// the axis valid.
+pub const SPAN_VALID_MAX: u32 = 51;
+
+/// The window of one sample: the live and the bias fits' solutions.
+#[derive(Debug, Clone, Copy)]
+struct Window {
+    /// The live fit's solution (more than four rows).
+    sol: Option<Fitted>,
+    /// The solution the bias comes from (rectangular).
+    bias_sol: Option<Fitted>,
+    /// The live fit holds a full window.
+    full: bool,
+    /// The row's periods.
+    m: f64,
+    /// The row's ramp sum (zero for a row left out of the fit).
+    tau_rel: f64,
+}
+
+/// Builds the row of a sample: advances the oscillator over the missing
+/// periods and the covered ones, summing the covered phasors.
+#[inline]
+fn build_row(osc: &mut Osc, n: usize, end: u64, s: &Entry, rlg: f64) -> Row4 {
+    osc.skip(s.missing as u64);
+    let (mut hc, mut hs) = (0.0, 0.0);
+    for _ in 0..s.span {
+        osc.step();
+        hc += osc.re;
+        hs += osc.im;
+    }
+    let m = s.span as f64;
+    Row4 {
+        h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / n as f64],
+        end,
+        z: [s.vf, rlg],
+    }
+}
+
+/// A window's phasor `c = x1 - j x2` of channel `c`.
+#[inline]
+fn phasor(f: &Fitted, c: usize) -> Complex64 {
+    let (re, im) = f.phasor(c);
+    Complex64::new(re, im)
+}
+
+impl AxisEstimator {
+    /// A cold-started estimator.
+    pub fn new(cfg: EstimatorConfig) -> Self {
+        let s = &cfg.settings;
+        let n = cfg.n_window;
+        // the warm-up buffer holds ~10 s at the defaults: a dither building
+        // up over seconds and a frequency loop acquiring from its limit
+        let wcap =
+            ((2.0 * s.converge_s + 4.0 * s.window_s + 6.0) * s.rate_hz).ceil() as usize + 2 * n;
+        let mut me = Self {
+            fit: Fit::new(s.window, n, s.ramp),
+            replay_fit: Fit::new(WindowKind::Rectangular, n, s.ramp),
+            osc: Osc::new(cfg.omega0),
+            gain: GainTracker::new(cfg.dt_s, s.gain_tau_s),
+            freq: FreqLoop::new(&cfg),
+            recon: Recon::new(cfg.k_nominal),
+            bias: Bias::new(s.rate_hz),
+            warmup: Warmup::new(wcap),
+            split: SpanState::default(),
+            health: Health::new(&cfg),
+            started: false,
+            period: 0,
+            start_period: 0,
+            restarted: true,
+            warm: None,
+            last: Fitted::default(),
+            amp: (0.0, 0.0),
+            cfg,
+        };
+        me.restart(None);
+        me
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.cfg
+    }
+
+    /// Restarts the estimator, cold (`None`) or from given parameters. The
+    /// next output has `restarted` set; the integrated angle stays continuous.
+    pub fn restart(&mut self, warm: Option<WarmStart>) {
+        let s = &self.cfg.settings;
+        self.warm = warm;
+        let omega = match warm {
+            Some(w) if w.freq_hz.is_finite() => 2.0 * std::f64::consts::PI * w.freq_hz / s.rate_hz,
+            _ => self.cfg.omega0,
+        };
+        self.osc = Osc::new(omega.clamp(self.freq.lo, self.freq.hi));
+        self.fit.reset(self.period);
+        self.replay_fit.reset(self.period);
+        self.warmup.reset();
+        self.gain.reset();
+        self.freq.reset();
+        self.recon = Recon::new(match warm {
+            Some(w) if w.k_gain.is_finite() && w.k_gain > 0.0 => w.k_gain,
+            _ => self.cfg.k_nominal,
+        });
+        self.bias.reset(
+            warm.map(|w| w.bias_counts)
+                .filter(|b| b.is_finite())
+                .unwrap_or(0.0),
+        );
+        self.health.reset();
+        self.started = false;
+        self.restarted = true;
+    }
+
+    /// The reconstructed dither angle `R_k`, RLG counts: `sum dtheta_counts =
+    /// sum rlg - R_k` since the last (re)start.
+    pub fn reconstruction_counts(&self) -> f64 {
+        self.recon.r_prev
+    }
+
+    /// Current state.
+    pub fn state(&self) -> State {
+        self.health.state
+    }
+
+    /// Updates with one sample and returns the stripped increment.
+    ///
+    /// Never fails and never panics; an input with `span == 0` is treated
+    /// as `span == 1`. Once the window holds a solved fit (the model):
+    ///
+    /// * an [`implausible`](AxisInput::implausible) sample is replaced by
+    ///   the model's prediction of its periods (fit, `Theta` and output
+    ///   alike): its counts are not data;
+    /// * after missing periods (a CSV gap: their pulses are gone), the
+    ///   dither angle is stripped with the bias held for a window (see
+    ///   `bias_hold`);
+    /// * a latched sample covering `span > 1` periods is split into
+    ///   one-period samples (`update_split`).
+    ///
+    /// Before that (the first window of a warm-up), an implausible sample
+    /// is skipped (its periods count as missing for the next one), and
+    /// spans enter the fit as they are.
+    pub fn update(&mut self, input: AxisInput) -> AxisOutput {
+        let span = input.span.max(1);
+        let modelled = self.started && self.fit.is_full() && self.last.rows > 0;
+        let implausible = input.rlg_implausible || input.vf_implausible;
+        if implausible && !modelled {
+            return self.output_skipped();
+        }
+        if modelled && (implausible || span > 1) && span <= MAX_SPLIT_PERIODS {
+            return self.update_split(input);
+        }
+        self.update_one(In {
+            seq: input.seq,
+            span,
+            missing: input.missing,
+            synthetic: false,
+            hold_case: None,
+            rlg: input.rlg as f64,
+            vf: input.vf as f64,
+        })
+    }
+
+    /// The output for a sample that was not processed (an implausible one
+    /// before the first window: nothing to predict it from): no increment,
+    /// not valid, state and parameters as they are. The next sample's `seq`
+    /// shows its periods as missing.
+    fn output_skipped(&mut self) -> AxisOutput {
+        let s = &self.cfg.settings;
+        AxisOutput {
+            dtheta_rad: 0.0,
+            dtheta_counts: 0.0,
+            valid: false,
+            restarted: std::mem::take(&mut self.restarted),
+            state: self.health.state,
+            reason: self.health.reason,
+            k_gain: self.recon.k,
+            bias_counts: self.bias.now,
+            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            phase_rad: self.gain.phase(self.warm),
+            residual_counts: 0.0,
+            amp_vf_counts: self.amp.0,
+            amp_rlg_counts: self.amp.1,
+        }
+    }
+
+    /// One sample of one or more periods: fit, bias, `Theta`, gain and
+    /// frequency, state, output.
+    fn update_one(&mut self, input: In) -> AxisOutput {
+        let span = input.span.max(1);
+        let missing = self.advance_period(&input, span);
+        let mut entry = Entry {
+            vf: input.vf,
+            rlg: input.rlg,
+            span,
+            missing: missing.min(u32::MAX as u64) as u32,
+            bias: 0.0,
+        };
+        let w = self.push_row(&entry, span);
+        let b_sum = self.bias_sum(&w, &entry, missing);
+        let delta = entry.vf - b_sum;
+        self.push_increment(delta, span, missing);
+        if self.health.state == State::Warming {
+            entry.bias = b_sum;
+            self.warmup
+                .push(entry, (self.recon.u, self.recon.v), self.osc.cs().0);
+        }
+        if let (Some(f), true) = (w.sol, w.full) {
+            self.learn(&f, &input, (missing + span as u64) as f64);
+        }
+        self.step_state(w.sol.is_some(), w.full);
+        self.output(&input, span)
+    }
+
+    /// Advances the period count to the sample's end; returns the periods
+    /// since the last sample whose pulses are not in the data.
+    #[inline]
+    fn advance_period(&mut self, input: &In, span: u32) -> u64 {
+        if !self.started {
+            self.started = true;
+            self.period = input.seq.saturating_sub(span as u64 + input.missing as u64);
+            self.start_period = self.period;
+            self.warmup.start = self.period;
+            self.fit.reset(self.period);
+        }
+        let mut missing = input.missing as u64;
+        let expect = self.period + missing + span as u64;
+        if input.seq > expect {
+            missing += input.seq - expect;
+        }
+        self.period += missing + span as u64;
+        missing
+    }
+
+    /// The sample's row into the fits and their solutions. A row covering
+    /// more than a quarter window is left out (it holds the bias:
+    /// extrapolating the ramp over a long span multiplies its noise by the
+    /// span).
+    #[inline]
+    fn push_row(&mut self, entry: &Entry, span: u32) -> Window {
+        let n = self.cfg.n_window;
+        let row = build_row(&mut self.osc, n, self.period, entry, entry.rlg);
+        let m = row.h[2];
+        let in_fit = (span as usize) <= (n / 4).max(1);
+        // a row in the fit sums the ramp back from its own end (the solution
+        // below includes it); a row left out holds the bias: extrapolating
+        // the ramp over a long span multiplies its noise by the span
+        let tau_rel = if in_fit { row.h[3] } else { 0.0 };
+        if in_fit {
+            self.fit.push(row);
+        }
+        let sol = if self.fit.len() > 4 {
+            self.fit.solve().ok()
+        } else {
+            None
+        };
+        let full = self.fit.is_full();
+        // The bias that enters Theta always comes from a rectangular window:
+        // with exponential forgetting the live fit (gain, phase, frequency)
+        // is exponential, and the rectangular replay window keeps sliding
+        // beside it for the bias (see `WindowKind::Exponential`).
+        let bias_sol = if self.cfg.settings.window == WindowKind::Exponential
+            && self.health.state != State::Warming
+        {
+            if in_fit {
+                self.replay_fit.push(row);
+            }
+            if self.replay_fit.is_full() {
+                self.replay_fit.solve().ok()
+            } else {
+                None
+            }
+        } else {
+            sol
+        };
+        if let (Some(f), true) = (sol, full) {
+            self.last = f;
+            self.bias.now = f.x[VF][2];
+        }
+        if let (Some(f), true) = (bias_sol, full) {
+            self.bias.now = f.x[VF][2];
+        }
+        Window {
+            sol,
+            bias_sol,
+            full,
+            m,
+            tau_rel,
+        }
+    }
+
+    /// The bias summed over the sample's periods, `b_i` of `delta = vf -
+    /// b_i`: live after the warm-up (smoothed, held across gaps), the
+    /// window's own while warming; before a cold start's first fit nothing
+    /// is known of the bias or the dither: the increments count as bias
+    /// (the replay recomputes them); a warm start has its bias.
+    #[inline]
+    fn bias_sum(&mut self, w: &Window, entry: &Entry, missing: u64) -> f64 {
+        match (w.bias_sol, w.full) {
+            (Some(f), true) if self.health.state != State::Warming => {
+                self.bias
+                    .live_sum(&f, w.m, w.tau_rel, missing + entry.span as u64, missing > 0)
+            }
+            (Some(f), true) => f.bias_sum(VF, w.m, w.tau_rel),
+            _ if self.last.rows == 0 && self.warm.is_none() => entry.vf,
+            _ => self.bias.now * w.m,
+        }
+    }
+
+    /// Adds the bias-corrected increment `delta` to the reconstruction:
+    /// after the warm-up, a gap's prediction is refined by this sample, and
+    /// missing periods close the segment and open a new one with predicted
+    /// increments (the window has a hole for the next n samples: they are
+    /// stripped with the bias held; a hole longer than the fit takes rows
+    /// (n/4) also leaves the axis not valid). Then the centre of `Theta -
+    /// M` every GAIN_EVERY periods.
+    #[inline]
+    fn push_increment(&mut self, delta: f64, span: u32, missing: u64) {
+        let n = self.cfg.n_window;
+        let (cw, _) = self.osc.cs();
+        if self.health.state != State::Warming {
+            self.recon.refine(delta, cw, span == 1 && missing == 0);
+            if missing > 0 {
+                self.bias.hold = self.bias.hold_len(n);
+                if missing as usize > (n / 4).max(1) {
+                    self.health.gap_hold = n;
+                }
+                self.recon.refine = Some(self.recon.open_segment(missing, n as u64, cw, true));
+            }
+        }
+        self.recon.push(delta, span, cw);
+        if self.health.state != State::Warming
+            && self.last.rows > 0
+            && self.period.is_multiple_of(u64::from(GAIN_EVERY))
+        {
+            self.split
+                .track_centre(self.recon.theta, &self.last, &self.osc, n);
+        }
+    }
+
+    /// Gain, phase and frequency from a full solved window over `periods`:
+    /// learned only from a measured (not synthetic) window with the gate
+    /// open and the dither there, and not while frozen; the frequency
+    /// discriminator compares consecutive windows, so after a hold the next
+    /// phasor starts it anew (the rotation over the hold is not one
+    /// sample's).
+    #[inline]
+    fn learn(&mut self, f: &Fitted, input: &In, periods: f64) {
+        let cv = phasor(f, VF);
+        let cr = phasor(f, RLG);
+        self.amp = (cv.norm_sqr().sqrt(), cr.norm_sqr().sqrt());
+        let vf_sound = !input.synthetic && self.gain_gate(cv, cr);
+        // no dither (yet): nothing to learn K, the phase or the
+        // frequency from (a loop running on noise winds up at its limit
+        // and takes seconds to come back once the dither is there), and
+        // a warm-up starts only once it is there
+        let dither = self.health.dither(self.amp.1);
+        if !dither && self.health.state == State::Warming {
+            self.start_period = self.period;
+            self.gain.forget();
+            self.freq.forget_error();
+        }
+        let vf_sound = vf_sound && dither;
+        if !self.health.frozen() && vf_sound {
+            let s = &self.cfg.settings;
+            let lam = self
+                .gain
+                .accumulate(cv, cr, periods, self.warm, (s.gain_tau_s, s.rate_hz));
+            self.freq.step(&mut self.osc, cv, periods);
+            if let Some(g) = self.gain.refresh(lam) {
+                self.set_gain(g);
+            }
+        } else {
+            self.freq.hold();
+        }
+    }
+
+    /// The gain gate ([`GainTracker::gate`]); a reseed sets its gain.
+    fn gain_gate(&mut self, cv: Complex64, cr: Complex64) -> bool {
+        let view = GateView {
+            frozen: self.health.frozen(),
+            warming: self.health.state == State::Warming,
+            amp: self.amp,
+            k: self.recon.k,
+            rlg_ref: self.health.rlg_ref,
+            n: self.cfg.n_window,
+        };
+        match self.gain.gate(view, cv, cr) {
+            Gate::Open => true,
+            Gate::Closed => false,
+            Gate::Reseeded(g) => {
+                self.set_gain(g);
+                true
+            }
+        }
+    }
+
+    /// Sets `K = |G|` and the two taps `u + v e^{-j Omega} = (G - K)/(1 - e^{-j Omega})`.
+    fn set_gain(&mut self, g: Complex64) {
+        let k = g.norm_sqr().sqrt();
+        if !(k.is_finite() && k > 0.0) {
+            return;
+        }
+        self.recon.k = k;
+        let cs = self.cfg.settings.phase_compensation.then(|| self.osc.cs());
+        self.recon.set_taps((g.re, g.im), k, cs);
+    }
+
+    /// The output of a processed sample: `R_k`, the stripped increment (or
+    /// the held case increment of an implausible RLG count), the holds
+    /// counted down.
+    #[inline]
+    fn output(&mut self, input: &In, span: u32) -> AxisOutput {
+        let r = if self.health.state == State::Warming {
+            self.recon.angle_warming()
+        } else {
+            self.recon.angle_anchored()
+        };
+        let stripped = self.recon.strip(input.rlg, r);
+        let dcounts = input.hold_case.unwrap_or(stripped);
+        self.split.record(dcounts, span);
+        let restarted = std::mem::take(&mut self.restarted);
+        self.bias.hold = self.bias.hold.saturating_sub(1);
+        let (valid, reason) = self.health.output();
+        let s = &self.cfg.settings;
+        let rows = self.last.rows.max(1) as f64;
+        AxisOutput {
+            dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
+            dtheta_counts: dcounts,
+            valid,
+            restarted,
+            state: self.health.state,
+            reason,
+            k_gain: self.recon.k,
+            bias_counts: self.bias.now,
+            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            phase_rad: self.gain.phase(self.warm),
+            residual_counts: (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
+            amp_vf_counts: self.amp.0,
+            amp_rlg_counts: self.amp.1,
+        }
+    }
+
+    /// The state machine: warming until the window is full, solved, the
+    /// dither there and (cold) the frequency settled, then
+    /// [`Self::converge`]; converged and degraded judged by
+    /// [`Health::step`].
+    fn step_state(&mut self, solved: bool, full: bool) {
+        let s = &self.cfg.settings;
+        let n = self.cfg.n_window;
+        if self.health.state != State::Warming {
+            let seen = Seen {
+                solved,
+                amp: self.amp,
+                k: self.recon.k,
+                at_limit: self.freq.at_limit(self.osc.omega()),
+            };
+            if self.health.step(seen, &self.cfg) {
+                self.freq.hold();
+            }
+            return;
+        }
+        if !full {
+            self.health.reason = Reason::WindowFilling;
+            return;
+        }
+        let elapsed = (self.period - self.start_period) as f64 / s.rate_hz;
+        let ef_hz = self.freq.error() * s.rate_hz / std::f64::consts::TAU;
+        // no convergence on a dither that is not there (yet): the
+        // RLG's amplitude above the floor from the configured peak
+        let dither = self.health.dither(self.amp.1);
+        let ready = if self.warm.is_some() {
+            solved && dither
+        } else {
+            solved
+                && self.warmup.buf.len() >= 2 * n
+                && elapsed >= s.converge_s
+                && dither
+                && (!s.track_frequency || ef_hz < 0.01)
+        };
+        if !ready {
+            self.health.reason = Reason::Settling;
+            return;
+        }
+        self.converge();
+    }
+
+    /// Declares convergence: recomputes `Theta` over the warm-up (cold
+    /// start), anchors the segment start and fixes the start constants.
+    ///
+    /// With `a_k` the absolute V/F dither angle (zero mean, V/F counts),
+    /// `Theta_k = a_k - a_0` and the RLG dither angle since the start is
+    /// `K_k a_k - K_0 a_0`, so `R_k = K_k (Theta_k + a_0) - K_0 a_0`: a gain that
+    /// drifts after the start does not scale the start offset. `a_0 = -mean
+    /// Theta` over the warm-up (the dither angle averages to zero over cycles).
+    fn converge(&mut self) {
+        let n = self.cfg.n_window;
+        let (cw, _) = self.osc.cs();
+        if self.warm.is_none() {
+            // replay at the acquired frequency: left-edge bias for
+            // the first window's rows, causal bias for the rest
+            let (osc, z) =
+                self.warmup
+                    .replay(&mut self.replay_fit, self.osc.omega(), n, self.bias.alpha);
+            // continue live from the replayed window (same bias estimator on
+            // both sides of the junction, no rows from before the frequency
+            // was acquired), in the replay's phase reference
+            if self.replay_fit.is_full() {
+                self.fit
+                    .copy_from(&self.replay_fit, self.cfg.settings.window);
+                self.osc = osc;
+                self.freq.hold();
+            }
+            // the same zero-lag smoothing as live, in sample order; the live
+            // smoother continues from this state
+            if let Some(z) = z {
+                self.bias.continue_from(z);
+            }
+            // the bias hold after each gap, as live (see `Bias::hold`)
+            self.bias.replay_holds(&mut self.warmup.buf, n);
+        }
+        // Theta in order, its mean, the segment constants, with the taps of now
+        let rb = self.warmup.rebuild((self.recon.u, self.recon.v), cw, n);
+        if self.warm.is_none() {
+            self.recon.theta = rb.theta;
+            self.recon.d_last = rb.d_last;
+            self.recon.d_prev = rb.d_prev;
+        }
+        self.recon.a0 = rb.a0;
+        self.recon.k0a0 = self.recon.k * self.recon.a0;
+        self.recon.corr = rb.corr;
+        self.recon.refine = None;
+        self.warmup.reset();
+        // the model the next span or gap is predicted from: the live fit
+        // now holds the replayed window in the replay's phase reference
+        if let Ok(f) = self.fit.solve() {
+            self.last = f;
+        }
+        // this sample carries the warm-up's correction of the angle (the
+        // replayed Theta): it is not valid, the next one is
+        self.health.converged();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Reason;
+
+    #[test]
+    fn reason_codes_round_trip() {
+        for (k, r) in Reason::ALL.iter().enumerate() {
+            assert_eq!(usize::from(r.code()), k);
+            assert_eq!(Reason::from_code(r.code()), Some(*r));
+        }
+        assert_eq!(Reason::from_code(9), None);
+    }
+}

@@ -1,0 +1,69 @@
+//! The zero-lag smoother: one type for every `2 e1 - e2` of the crate.
+
+/// Zero-lag double exponential smoothing (Brown's DEMA):
+///
+/// ```text
+/// e1 <- e1 + a (x - e1),   e2 <- e2 + a (e1 - e2),   y = 2 e1 - e2
+/// ```
+///
+/// Unit DC gain and zero group delay at DC: a ramp `x_k = c + s k` passes
+/// without lag once settled (`e1 - e2 -> s (1 - a) / a`, so `y -> x`), while
+/// noise near the dither frequency is attenuated like a second-order
+/// low-pass. Its slope estimate is `(e1 - e2) / tau` for `a = 1 / tau`.
+///
+/// Invariant: the update is exactly the two assignments above, in that
+/// order (the bias that enters `Theta` is replayed through the same
+/// operations at convergence, so live and replayed values agree bit for
+/// bit).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct ZeroLag {
+    /// First stage, `EMA(x)`.
+    pub e1: f64,
+    /// Second stage, `EMA(e1)`.
+    pub e2: f64,
+}
+
+impl ZeroLag {
+    /// Both stages at `x` (settled on a constant).
+    #[inline]
+    pub fn at(x: f64) -> Self {
+        Self { e1: x, e2: x }
+    }
+
+    /// One step with gain `a`; returns the smoothed value `2 e1 - e2`.
+    #[inline]
+    pub fn step(&mut self, x: f64, a: f64) -> f64 {
+        self.e1 += a * (x - self.e1);
+        self.e2 += a * (self.e1 - self.e2);
+        self.value()
+    }
+
+    /// The smoothed value `2 e1 - e2`.
+    #[inline]
+    pub fn value(&self) -> f64 {
+        2.0 * self.e1 - self.e2
+    }
+
+    /// The slope per step, `(e1 - e2) / tau` (for `a = 1 / tau`).
+    #[inline]
+    pub fn slope(&self, tau: f64) -> f64 {
+        (self.e1 - self.e2) / tau
+    }
+}
+
+/// Zero-lag smoothing of per-period values `(m, &mut sum over m periods)` in
+/// order, in place (each sum becomes `m` times the smoothed value), the
+/// first seeding both stages; returns the final state.
+pub(crate) fn zero_lag_in_order<'a>(
+    items: impl Iterator<Item = (f64, &'a mut f64)>,
+    a: f64,
+) -> Option<ZeroLag> {
+    let mut st: Option<ZeroLag> = None;
+    for (m, v) in items {
+        let b = *v / m;
+        let mut z = st.unwrap_or(ZeroLag::at(b));
+        *v = z.step(b, a) * m;
+        st = Some(z);
+    }
+    st
+}
