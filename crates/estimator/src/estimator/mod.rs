@@ -425,7 +425,8 @@ impl AxisEstimator {
     /// Never fails and never panics; an input with `span == 0` is treated
     /// as `span == 1`. Once the window holds a solved fit (the model):
     ///
-    /// * an [`implausible`](AxisInput::implausible) sample is replaced by
+    /// * an implausible sample ([`AxisInput::rlg_implausible`],
+    ///   [`AxisInput::vf_implausible`]) is replaced by
     ///   the model's prediction of its periods (fit, `Theta` and output
     ///   alike): its counts are not data;
     /// * after missing periods (a CSV gap: their pulses are gone), the
