@@ -1,6 +1,7 @@
 //! The axis' health: the dither floor and reference, the state machine and
 //! the reasons it gives.
 
+use super::freq::FreqLoop;
 use crate::config::EstimatorConfig;
 use crate::estimator::{Reason, State};
 
@@ -49,15 +50,15 @@ pub(crate) struct Health {
 
 /// What the health check sees of the estimator.
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Seen {
+pub(crate) struct Seen<'a> {
     /// The window solved.
     pub solved: bool,
     /// The window's amplitudes `(|c_vf|, |c_rlg|)`, counts.
     pub amp: (f64, f64),
     /// `K`.
     pub k: f64,
-    /// The frequency at its tracking limit.
-    pub at_limit: bool,
+    /// The frequency loop (its limits) and the frequency, rad per period.
+    pub freq: (&'a FreqLoop, f64),
 }
 
 impl Health {
@@ -126,7 +127,8 @@ impl Health {
     /// f |c_rlg|`: V/F lost); `K` out of range; the frequency at its limit;
     /// `K` not describing the window (`| |c_rlg| / (K |c_vf|) - 1 | >
     /// GAIN_AGREEMENT`: the gain average still settling after a change).
-    fn check(&self, x: Seen, cfg: &EstimatorConfig) -> Reason {
+    #[inline]
+    fn check(&self, x: Seen<'_>, cfg: &EstimatorConfig) -> Reason {
         let s = &cfg.settings;
         if !x.solved {
             return Reason::IllConditioned;
@@ -153,7 +155,7 @@ impl Health {
         if !((1.0 - s.max_gain_error) * kn..=(1.0 + s.max_gain_error) * kn).contains(&x.k) {
             return Reason::GainOutOfRange;
         }
-        if x.at_limit {
+        if x.freq.0.at_limit(x.freq.1) {
             return Reason::FrequencyAtLimit;
         }
         // |ar / (av K) - 1| > GAIN_AGREEMENT, without a division
@@ -165,7 +167,8 @@ impl Health {
 
     /// One step of a converged or degraded axis; true when it recovered
     /// (degraded to converged).
-    pub fn step(&mut self, x: Seen, cfg: &EstimatorConfig) -> bool {
+    #[inline]
+    pub fn step(&mut self, x: Seen<'_>, cfg: &EstimatorConfig) -> bool {
         let s = &cfg.settings;
         let n = cfg.n_window;
         match self.state {

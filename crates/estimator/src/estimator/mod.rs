@@ -751,7 +751,7 @@ impl AxisEstimator {
                 solved,
                 amp: self.amp,
                 k: self.recon.k,
-                at_limit: self.freq.at_limit(self.osc.omega()),
+                freq: (&self.freq, self.osc.omega()),
             };
             if self.health.step(seen, &self.cfg) {
                 self.freq.hold();

@@ -84,6 +84,7 @@ impl Warmup {
     /// two frozen increments are kept for the replay's start. `Theta` is
     /// the live sum over all of them and is not touched: each pulse counts
     /// once. `taps` are the current `(u, v)`, `cw = cos Omega`.
+    #[inline]
     pub fn push(&mut self, e: Entry, taps: (f64, f64), cw: f64) {
         // the capacity given at construction (a clone's Vec may have less)
         if self.buf.len() >= self.cap {
