@@ -431,7 +431,7 @@ impl AxisEstimator {
     ///   alike): its counts are not data;
     /// * after missing periods (a CSV gap: their pulses are gone), the
     ///   dither angle is stripped with the bias held for a window (see
-    ///   `bias_hold`);
+    ///   `bias::Bias::hold`);
     /// * a latched sample covering `span > 1` periods is split into
     ///   one-period samples (`update_split`).
     ///
