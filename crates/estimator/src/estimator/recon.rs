@@ -236,3 +236,54 @@ pub(crate) fn predict(d_prev: f64, d_last: f64, steps: u64, cw: f64) -> (f64, f6
     }
     (b, a)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_outputs_telescope_and_a_segment_does_not_step_r() {
+        let omega: f64 = 0.9;
+        let (cw, sw) = (omega.cos(), omega.sin());
+        let mut r = Recon::new(0.8);
+        let g = (0.8 * 0.02f64.cos(), 0.8 * 0.02f64.sin());
+        r.set_taps(g, 0.8, Some((cw, sw)));
+        let (mut sum_out, mut sum_rlg) = (0.0, 0.0);
+        for k in 0..400u32 {
+            let p = omega * k as f64;
+            let delta = 90.0 * p.sin() + 0.3;
+            if k == 200 {
+                // closing and reopening a segment moves no pulse
+                let before = r.angle();
+                r.open_segment(3, 100, cw, true);
+                assert!((r.angle() - before).abs() < 1e-9);
+            }
+            r.push(delta, 1, cw);
+            let rlg = (0.8 * delta + 5.0).round();
+            let a = r.angle();
+            sum_out += r.strip(rlg, a);
+            sum_rlg += rlg;
+        }
+        assert!((sum_out - (sum_rlg - r.r_prev)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn the_taps_turn_the_v_f_angle_into_g_times_it() {
+        // K a_k + u delta_k + v delta_{k-1} = Re(G A e^{j p_k}) for a = Re(A e^{j p})
+        let omega: f64 = 1.1;
+        let (k, phi) = (0.8, 0.03f64);
+        let (u, v) = phase_taps(
+            (k * phi.cos(), k * phi.sin()),
+            k,
+            (omega.cos(), omega.sin()),
+        );
+        let a = |p: f64| 50.0 * p.cos();
+        for j in 2..20 {
+            let p = omega * j as f64;
+            let (d0, d1) = (a(p) - a(p - omega), a(p - omega) - a(p - 2.0 * omega));
+            let got = k * a(p) + u * d0 + v * d1;
+            let want = k * 50.0 * (p + phi).cos();
+            assert!((got - want).abs() < 1e-9, "{got} against {want}");
+        }
+    }
+}

@@ -67,3 +67,36 @@ pub(crate) fn zero_lag_in_order<'a>(
     }
     st
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_ramp_passes_without_lag_and_the_replay_matches_live() {
+        let a = 0.05;
+        let mut z = ZeroLag::at(3.0);
+        let mut y = 0.0;
+        let x = |k: usize| 3.0 + 0.25 * k as f64;
+        for k in 0..2000 {
+            y = z.step(x(k), a);
+        }
+        assert!((y - x(1999)).abs() < 1e-9, "{y} against {}", x(1999));
+        assert!((z.slope(1.0 / a) - 0.25 * (1.0 - a)).abs() < 1e-9);
+        // the in-order replay is the live smoother, bit for bit
+        let mut vals: Vec<(f64, f64)> = (0..50).map(|k| (1.0 + (k % 3) as f64, x(k))).collect();
+        let mut live: Option<ZeroLag> = None;
+        let want: Vec<f64> = vals
+            .iter()
+            .map(|&(m, v)| {
+                let b = v / m;
+                live.get_or_insert(ZeroLag::at(b)).step(b, a) * m
+            })
+            .collect();
+        let st = zero_lag_in_order(vals.iter_mut().map(|(m, v)| (*m, v)), a);
+        assert_eq!(st, live);
+        for (got, want) in vals.iter().zip(want) {
+            assert_eq!(got.1.to_bits(), want.to_bits());
+        }
+    }
+}
