@@ -3,6 +3,7 @@
 
 use num_complex::Complex64;
 
+use super::smooth::ZeroLag;
 use crate::estimator::WarmStart;
 
 /// K, phase and frequency are updated only while the V/F dither amplitude
@@ -23,8 +24,10 @@ pub(crate) const GAIN_EVERY: u32 = 4;
 /// with `c = x1 - j x2` the window's phasors (signal `Re(c e^{jp})`), `m`
 /// the sample's periods, `lam = exp(-dt / gain_tau_s)` and `a = 1 -
 /// lam^GAIN_EVERY`: `G1` is the `|c_vf|^2`-weighted average of the window
-/// ratios `c_rlg / c_vf`, and the second stage makes `G` zero-lag for a gain
-/// that drifts linearly (temperature) with the same noise horizon. `K = |G|`
+/// ratios `c_rlg / c_vf`, and the second stage (that of the crate's one
+/// zero-lag smoother, `ZeroLag::step_outer`, on complex numbers) makes `G`
+/// zero-lag for a gain that drifts linearly (temperature) with the same
+/// noise horizon. `K = |G|`
 /// and `arg G` is the V/F phase lag.
 ///
 /// Invariant: `G` (and with it `K` and the taps) is refreshed every
@@ -38,8 +41,9 @@ pub(crate) struct GainTracker {
     q: f64,
     /// Learning samples seen (wrapping), for the refresh every `GAIN_EVERY`.
     every: u32,
-    /// `G2`, the second stage.
-    g2: Complex64,
+    /// The zero-lag stages: `e1` the last `G1`, `e2` the second stage `G2`
+    /// (zero: empty, seeded from the next `G1`).
+    g2: ZeroLag<Complex64>,
     /// `G`.
     g: Complex64,
     /// `lam` per period.
@@ -87,7 +91,7 @@ impl GainTracker {
             p: Complex64::new(0.0, 0.0),
             q: 0.0,
             every: 0,
-            g2: Complex64::new(0.0, 0.0),
+            g2: ZeroLag::default(),
             g: Complex64::new(0.0, 0.0),
             lam: (-dt_s / gain_tau_s).exp(),
             gated: 0,
@@ -99,7 +103,7 @@ impl GainTracker {
     pub fn reset(&mut self) {
         self.p = Complex64::new(0.0, 0.0);
         self.q = 0.0;
-        self.g2 = Complex64::new(0.0, 0.0);
+        self.g2 = ZeroLag::default();
         self.g = Complex64::new(0.0, 0.0);
         self.gated = 0;
     }
@@ -108,7 +112,7 @@ impl GainTracker {
     pub fn forget(&mut self) {
         self.p = Complex64::new(0.0, 0.0);
         self.q = 0.0;
-        self.g2 = Complex64::new(0.0, 0.0);
+        self.g2 = ZeroLag::default();
     }
 
     /// Accumulates one window's phasors `(cv, cr)` over `periods`; a warm
@@ -155,7 +159,7 @@ impl GainTracker {
     pub fn refresh(&mut self, lam: f64) -> Option<Complex64> {
         self.every = self.every.wrapping_add(1);
         let zero = Complex64::new(0.0, 0.0);
-        if !(self.q > 0.0 && (self.every.is_multiple_of(GAIN_EVERY) || self.g2 == zero)) {
+        if !(self.q > 0.0 && (self.every.is_multiple_of(GAIN_EVERY) || self.g2.e2 == zero)) {
             return None;
         }
         // G1 = P/Q (|c_vf|^2-weighted EMA of the complex gain);
@@ -164,11 +168,10 @@ impl GainTracker {
         let iq = 1.0 / self.q;
         let g1 = self.p * iq;
         let a = 1.0 - lam.powi(GAIN_EVERY as i32);
-        if self.g2.re == 0.0 && self.g2.im == 0.0 {
-            self.g2 = g1;
+        if self.g2.e2.re == 0.0 && self.g2.e2.im == 0.0 {
+            self.g2.e2 = g1;
         }
-        self.g2 += (g1 - self.g2) * a;
-        self.g = g1 * 2.0 - self.g2;
+        self.g = self.g2.step_outer(g1, a);
         Some(self.g)
     }
 
@@ -226,7 +229,7 @@ impl GainTracker {
         self.p = x * w;
         self.q = w * cv.norm_sqr();
         let g1 = self.p / self.q;
-        self.g2 = g1;
+        self.g2 = ZeroLag::at(g1);
         self.g = g1;
         g1
     }

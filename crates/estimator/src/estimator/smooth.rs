@@ -1,5 +1,20 @@
 //! The zero-lag smoother: one type for every `2 e1 - e2` of the crate.
 
+use std::ops::{Add, Mul, Sub};
+
+use num_complex::Complex64;
+
+/// What [`ZeroLag`] smooths: reals (the bias) and complex numbers (the
+/// gain). The operations are the componentwise ones, so a complex lane
+/// rounds exactly as two real ones.
+pub(crate) trait Lane:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<f64, Output = Self>
+{
+}
+
+impl Lane for f64 {}
+impl Lane for Complex64 {}
+
 /// Zero-lag double exponential smoothing (Brown's DEMA):
 ///
 /// ```text
@@ -11,39 +26,53 @@
 /// noise near the dither frequency is attenuated like a second-order
 /// low-pass. Its slope estimate is `(e1 - e2) / tau` for `a = 1 / tau`.
 ///
+/// The first stage may also be an average formed elsewhere
+/// ([`ZeroLag::step_outer`]: the gain's `G1 = P / Q`, whose weights are the
+/// V/F amplitudes), the second stage and the output being the same.
+///
 /// Invariant: the update is exactly the two assignments above, in that
 /// order (the bias that enters `Theta` is replayed through the same
 /// operations at convergence, so live and replayed values agree bit for
 /// bit).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct ZeroLag {
+pub(crate) struct ZeroLag<T = f64> {
     /// First stage, `EMA(x)`.
-    pub e1: f64,
+    pub e1: T,
     /// Second stage, `EMA(e1)`.
-    pub e2: f64,
+    pub e2: T,
 }
 
-impl ZeroLag {
+impl<T: Lane> ZeroLag<T> {
     /// Both stages at `x` (settled on a constant).
     #[inline]
-    pub fn at(x: f64) -> Self {
+    pub fn at(x: T) -> Self {
         Self { e1: x, e2: x }
     }
 
     /// One step with gain `a`; returns the smoothed value `2 e1 - e2`.
     #[inline]
-    pub fn step(&mut self, x: f64, a: f64) -> f64 {
-        self.e1 += a * (x - self.e1);
-        self.e2 += a * (self.e1 - self.e2);
+    pub fn step(&mut self, x: T, a: f64) -> T {
+        self.e1 = self.e1 + (x - self.e1) * a;
+        self.step_outer(self.e1, a)
+    }
+
+    /// One step of the second stage on a first stage `e1` formed elsewhere;
+    /// returns `2 e1 - e2`.
+    #[inline]
+    pub fn step_outer(&mut self, e1: T, a: f64) -> T {
+        self.e1 = e1;
+        self.e2 = self.e2 + (self.e1 - self.e2) * a;
         self.value()
     }
 
     /// The smoothed value `2 e1 - e2`.
     #[inline]
-    pub fn value(&self) -> f64 {
-        2.0 * self.e1 - self.e2
+    pub fn value(&self) -> T {
+        self.e1 * 2.0 - self.e2
     }
+}
 
+impl ZeroLag<f64> {
     /// The slope per step, `(e1 - e2) / tau` (for `a = 1 / tau`).
     #[inline]
     pub fn slope(&self, tau: f64) -> f64 {
@@ -57,8 +86,8 @@ impl ZeroLag {
 pub(crate) fn zero_lag_in_order<'a>(
     items: impl Iterator<Item = (f64, &'a mut f64)>,
     a: f64,
-) -> Option<ZeroLag> {
-    let mut st: Option<ZeroLag> = None;
+) -> Option<ZeroLag<f64>> {
+    let mut st: Option<ZeroLag<f64>> = None;
     for (m, v) in items {
         let b = *v / m;
         let mut z = st.unwrap_or(ZeroLag::at(b));
