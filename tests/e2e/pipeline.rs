@@ -412,7 +412,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // the model, pulses kept. How the dither moved inside the gap is not
     // observable, so for two windows (2 x 0.25 s) after it the error moves
     // by up to ~12 pulses and returns (crates/estimator `update_split`,
-    // tests/longspan.rs); outside that stretch the usual bound holds, and
+    // tests/integration/longspan.rs); outside that stretch the usual bound holds, and
     // the run ends where a run without the gap would
     let window = rlgd::config::Config::embedded_default().estimators[0].n_window as u64;
     let transient = merged.first().map(|&(seq, _)| seq..=seq + 2 * window);
@@ -451,7 +451,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         assert!(last[a].abs() < 3.0, "axis {a}: ends {} pulses off", last[a]);
         // the dither's motion inside a latched span is not observable: for
         // two windows after it the integrated error moves (by up to 12.1
-        // pulses for 0.2-1 s spans in rlg-estimator's tests/longspan.rs,
+        // pulses for 0.2-1 s spans in rlg-estimator's tests/integration/longspan.rs,
         // whose seeds pin it; here the restart's span and the dither's
         // wander vary from run to run: 2.4-17.4 pulses measured over 7
         // runs), and heals. What a consumer relies on is the valid bit: no

@@ -25,7 +25,7 @@ use crate::config::WindowKind;
 
 /// The rectangular window's sums are recomputed from the ring every
 /// `REFRESH_WINDOWS * n` rows (amortised O(1); the drift between refreshes
-/// stays below 1e-9 relative, `tests/oracle.rs`).
+/// stays below 1e-9 relative, `tests/integration/oracle.rs`).
 pub const REFRESH_WINDOWS: usize = 4;
 
 /// Number of right-hand sides: V/F and RLG.

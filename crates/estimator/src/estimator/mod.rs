@@ -125,7 +125,7 @@ pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 /// span grows with its length (the dither's motion inside it is not
 /// observable; measured on the static preset against the same run without
 /// the span, worst axis: 0.4 pulse at 10 periods, 0.7 at 30, 1.8 at 50;
-/// `examples/span_cost.rs`, `tests/longspan.rs`). Up to this many (a run
+/// `examples/span_cost.rs`, `tests/integration/longspan.rs`). Up to this many (a run
 /// of up to 50 lost samples and the one that ends it), lost CAN frames keep
 /// the axis valid.
 pub const SPAN_VALID_MAX: u32 = 51;

@@ -160,7 +160,7 @@ impl AxisEstimator {
     /// is minus the dither's deviation from the model's sinusoid, which
     /// averages out over its cycles; spread evenly, `c_j` would carry a ramp
     /// to the deviation at the span's end, whose mean (half of it) does not
-    /// (measured: 3-4 pulses of transient for 50 periods, `tests/longspan.rs`).
+    /// (measured: 3-4 pulses of transient for 50 periods, `tests/integration/longspan.rs`).
     pub(super) fn update_split(&mut self, input: AxisInput) -> AxisOutput {
         let m = input.span.max(1) as usize;
         // a short span (lost frames) is predicted from the current cycle
@@ -168,7 +168,7 @@ impl AxisEstimator {
         // restart: the window's worth and more) from the model alone,
         // with the remainder spread evenly, K and the frequency loop
         // running on: measured, this heals a long span's transient
-        // (`tests/longspan.rs`), the other shortens a short one's
+        // (`tests/integration/longspan.rs`), the other shortens a short one's
         let short = input.span <= SPAN_VALID_MAX;
         let mut pred0 = Predictor::new(self);
         if !short {

@@ -1,7 +1,7 @@
 //! Invariants of the estimator: no pulse lost (proptest), warm start,
 //! health states on a stopped V/F or dither.
 
-mod common;
+use crate::common;
 
 use common::*;
 use gyro_sim::{Scenario, Simulator};

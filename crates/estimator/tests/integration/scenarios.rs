@@ -2,9 +2,8 @@
 //! baselines shown to fail where DESIGN.md says they fail. Errors are in RLG
 //! pulses of the integrated angle after a 5 s warm-up; every test prints its
 //! table (`cargo test --release -- --nocapture`).
-#![allow(clippy::needless_range_loop)]
 
-mod common;
+use crate::common;
 
 use common::*;
 use gyro_sim::{Scenario, SimConfig, Simulator};

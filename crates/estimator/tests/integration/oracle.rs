@@ -1,5 +1,4 @@
 //! The recursive window against the paper's batch solve (eq. 11) with
-#![allow(clippy::needless_range_loop)]
 //! nalgebra, over long runs: rounding drift must stay bounded (1e-9 relative).
 
 use rand::{Rng, SeedableRng};

@@ -2,9 +2,8 @@
 //! (issue 12): a dither that rings down or sags, a cold start with the
 //! dither building up late, a corrupted counter value, an amplitude gate
 //! that reopens. Every figure is judged against the simulator's truth.
-#![allow(clippy::needless_range_loop)]
 
-mod common;
+use crate::common;
 
 use common::*;
 use gyro_sim::{BitFlip, FlipCounter, Scenario, SimConfig, Simulator};

@@ -9,7 +9,7 @@
 //! real-minus-model difference over the span's last window. The reconstruction
 //! depends on the last window of rows only, so after two windows of real rows
 //! the error is the fault-free run's again, for any span length.
-mod common;
+use crate::common;
 
 use common::est_config;
 use gyro_sim::{Scenario, Simulator};

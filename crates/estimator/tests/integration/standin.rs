@@ -2,7 +2,7 @@
 //! live stripped-vs-trapped integrity check ([`Integrity`]), on simulated
 //! gyros against their truth. Errors in RLG pulses.
 
-mod common;
+use crate::common;
 
 use common::*;
 use gyro_sim::{Scenario, Simulator};
