@@ -60,7 +60,7 @@ fn data() -> Data {
     let warm = (WARM_S * sim.rate_hz).round() as usize;
     let inputs = Simulator::new(&sim)
         .expect("valid simulator config")
-        .map(|(s, _)| AxisInput::from_sample(&s, AXIS))
+        .map(|(s, _)| AxisInput::from_sample(&s, rlg_types::Axis::ALL[AXIS]))
         .collect();
     Data {
         settings,

@@ -45,7 +45,7 @@ use rlg_estimator::osc::Osc;
 use rlg_estimator::{
     AxisEstimator, AxisInput, AxisOutput, EstimatorConfig, EstimatorSettings, Reason, State,
 };
-use rlg_wire::RawSample;
+use rlg_types::RawSample;
 
 /// Axis of the simulated gyro (x).
 const AXIS: usize = 0;
@@ -101,7 +101,7 @@ fn data(samples: usize) -> Data {
 }
 
 fn input(s: &RawSample) -> AxisInput {
-    AxisInput::from_sample(s, AXIS)
+    AxisInput::from_sample(s, rlg_types::Axis::ALL[AXIS])
 }
 
 /// Samples of `WARM_S` s at the simulated rate, without simulating.

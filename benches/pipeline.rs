@@ -1124,7 +1124,7 @@ fn run_rlgd_with(
     if spin {
         let text = format!(
             "{}\n[realtime.driver]\nspin = true\n[realtime.estimator]\nspin = true\n[realtime.fusion]\nspin = true\n",
-            rlgd::config::EMBEDDED_DEFAULT
+            rlg_config::EMBEDDED_DEFAULT
         );
         std::fs::write(&spin_cfg, text).map_err(|e| format!("{}: {e}", spin_cfg.display()))?;
         cmd.arg("--config").arg(&spin_cfg);

@@ -9,7 +9,7 @@
 
 use std::time::Instant;
 
-use rlgd::config::Config;
+use rlg_config::Config;
 use rlgd::sim::{Scenario, SimOptions};
 use rlgd::strip::{Method, StripOptions};
 

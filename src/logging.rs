@@ -10,8 +10,7 @@ use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::EnvFilter;
 
-/// Level when neither `RUST_LOG` nor `[log] level` is given.
-pub const DEFAULT_LEVEL: &str = "warn";
+pub use rlg_config::{check_level, DEFAULT_LEVEL};
 
 /// Where the log goes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -99,34 +98,6 @@ pub fn init(config_level: Option<&str>) -> Sink {
         tracing::warn!("{c}");
     }
     sink
-}
-
-/// Checks a `[log] level` value: comma-separated directives, each a level
-/// (`off`, `error`, `warn`, `info`, `debug`, `trace`) or `target=level`,
-/// e.g. `info` or `warn,rlgd::stages::fusion=debug` (a bare word that is no
-/// level, which `EnvFilter` would take for a target, is refused: a typo
-/// must not silence the log).
-pub fn check_level(level: &str) -> Result<(), String> {
-    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
-    if level.trim().is_empty() {
-        return Err("is empty".into());
-    }
-    for d in level.split(',').map(str::trim) {
-        let lv = match d.rsplit_once('=') {
-            Some((target, lv)) if !target.is_empty() && !target.contains('=') => lv,
-            Some(_) => return Err(format!("`{d}` is not `target=level`")),
-            None => d,
-        };
-        if !LEVELS.contains(&lv.to_ascii_lowercase().as_str()) {
-            return Err(format!(
-                "`{lv}` is not a level (off, error, warn, info, debug, trace)"
-            ));
-        }
-    }
-    EnvFilter::builder()
-        .parse(level)
-        .map(|_| ())
-        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

@@ -5,10 +5,11 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
-use rlgd::config::Config;
-use rlgd::report::{ReportInput, ReportOptions};
+use rlg_config::Config;
+use rlg_report::{ReportInput, ReportOptions};
+use rlg_source::InputFormat;
 use rlgd::sim::SimOptions;
-use rlgd::strip::{InputFormat, Method, StripOptions};
+use rlgd::strip::{Method, StripOptions};
 
 /// rlgd turns the raw counters of a three-axis mechanically dithered ring
 /// laser gyro into dither-free angular increments.
@@ -129,7 +130,7 @@ enum Cmd {
     /// without truth it is trapping at whole dither cycles (so a constant
     /// offset cannot show) and the oracle is left out.
     ///
-    /// Example (the README's figures, ~12 s): rlgd report --scenario paper --out report/
+    /// Example (the figures of docs/validation.md, ~12 s): rlgd report --scenario paper --out report/
     ///
     /// Example: rlgd report --config rec/config.toml --input rec/raw.csv --truth rec/truth.csv --out rec/report/
     Report {
@@ -157,7 +158,7 @@ enum Cmd {
         #[arg(long, requires = "scenario")]
         duration: Option<f64>,
         /// Start of the error statistics, s from the start.
-        #[arg(long, default_value_t = rlgd::report::DEFAULT_WARMUP_S)]
+        #[arg(long, default_value_t = rlg_report::DEFAULT_WARMUP_S)]
         warmup: f64,
         /// Output folder (created).
         #[arg(long, value_name = "DIR")]
@@ -454,7 +455,7 @@ fn run(cli: Cli) -> Result<()> {
                 progress: !quiet,
                 command: command_line(),
             };
-            let s = rlgd::report::run(&o)?;
+            let s = rlg_report::run(&o)?;
             // the binary's one line: where the report is
             println!("{}", s.report_md.display());
             if !quiet {
@@ -483,7 +484,10 @@ fn run(cli: Cli) -> Result<()> {
                 ..
             } = source.source()?
             {
-                rlgd::strip::open_input(&cfg, &input, format, lenient)?;
+                rlg_source::open_recording(
+                    &input,
+                    &rlgd::strip::recording_options(&cfg, format, lenient),
+                )?;
             }
             let o = rlgd::stages::supervisor::RunOptions {
                 config: common.config.clone(),

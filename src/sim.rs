@@ -1,15 +1,14 @@
 //! `rlgd sim`: runs a simulator preset and writes what a recording of that
 //! gyro would hold (raw CSV, candump log), its truth and its rlgd config.
 
-use std::fmt::Write as _;
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 pub use gyro_sim::Scenario;
-use gyro_sim::{nominal_config_toml, SimConfig, Simulator, Truth};
-use rlg_wire::{CandumpWriter, FrameLayout, RawCsvWriter};
+use gyro_sim::{nominal_config_toml, SimConfig, Simulator};
+use rlg_wire::{truth_line, CandumpWriter, FrameLayout, RawCsvWriter, TRUTH_HEADER};
 
 /// Options of `rlgd sim`.
 #[derive(Debug, Clone)]
@@ -43,34 +42,8 @@ pub struct SimFiles {
     pub samples: u64,
 }
 
-/// Columns of `truth.csv`: case angle (rad, cumulative from t = 0, what the
-/// summed stripped output should reproduce), true gain K (RLG counts per V/F
-/// count), true V/F bias of the interval (V/F counts), true dither frequency
-/// (Hz) and V/F phase lag (rad), per axis.
-pub const TRUTH_HEADER: &str = "seq,t_s,theta_x,theta_y,theta_z,k_x,k_y,k_z,bias_x,bias_y,bias_z,\
-dither_hz_x,dither_hz_y,dither_hz_z,lag_x,lag_y,lag_z";
-
 /// Epoch of the candump timestamps (the log's t = 0), s.
 pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
-
-fn truth_row(buf: &mut String, t: &Truth) {
-    buf.clear();
-    let _ = write!(buf, "{},{}", t.seq, t.t_s);
-    // angles exact (shortest round trip, exponent form keeps them short);
-    // the slowly varying parameters to 10 significant digits
-    for v in &t.case_angle_rad {
-        let _ = write!(buf, ",{v:e}");
-    }
-    for v in
-        t.k.iter()
-            .chain(&t.vf_bias_counts)
-            .chain(&t.dither_hz)
-            .chain(&t.phase_lag_rad)
-    {
-        let _ = write!(buf, ",{v:.9e}");
-    }
-    buf.push('\n');
-}
 
 /// The preset's simulator configuration with the options applied.
 pub fn sim_config(o: &SimOptions) -> SimConfig {
@@ -128,7 +101,7 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
     let mut n = 0u64;
     for (s, t) in sim {
         raw.write_sample(&s)?;
-        truth_row(&mut buf, &t);
+        truth_line(&mut buf, &rlg_types::TruthRow::from(&t));
         truth.write_all(buf.as_bytes())?;
         if let Some(w) = &mut can {
             for a in 0..3 {
@@ -157,163 +130,4 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
         samples: n,
         ..files
     })
-}
-
-/// One row of `truth.csv` ([`TRUTH_HEADER`]), per axis x, y, z.
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct TruthRow {
-    /// Sample index.
-    pub seq: u64,
-    /// Latch time, s.
-    pub t_s: f64,
-    /// Case angle since t = 0, rad.
-    pub theta_rad: [f64; 3],
-    /// True gain K, RLG counts per V/F count.
-    pub k: [f64; 3],
-    /// True V/F bias of the interval, V/F counts.
-    pub bias_counts: [f64; 3],
-    /// True dither frequency, Hz.
-    pub dither_hz: [f64; 3],
-    /// True V/F phase lag, rad.
-    pub lag_rad: [f64; 3],
-}
-
-impl From<&Truth> for TruthRow {
-    fn from(t: &Truth) -> Self {
-        Self {
-            seq: t.seq,
-            t_s: t.t_s,
-            theta_rad: t.case_angle_rad,
-            k: t.k,
-            bias_counts: t.vf_bias_counts,
-            dither_hz: t.dither_hz,
-            lag_rad: t.phase_lag_rad,
-        }
-    }
-}
-
-/// Error reading a truth CSV: names the file and line.
-#[derive(Debug, thiserror::Error)]
-pub enum TruthError {
-    /// The file could not be opened.
-    #[error("{file}: cannot open: {source}")]
-    Open {
-        /// The file.
-        file: String,
-        /// The I/O error.
-        source: std::io::Error,
-    },
-    /// Malformed content.
-    #[error("{file}:{line}: {message}")]
-    Malformed {
-        /// The file.
-        file: String,
-        /// 1-based line.
-        line: u64,
-        /// What is wrong.
-        message: String,
-    },
-}
-
-/// Reads `truth.csv` as written by `rlgd sim` (columns found by header name).
-pub struct TruthReader<R: std::io::Read> {
-    rdr: csv::Reader<R>,
-    rec: csv::ByteRecord,
-    cols: [usize; 17],
-    file: String,
-}
-
-impl TruthReader<std::io::BufReader<File>> {
-    /// Opens `path`.
-    pub fn open(path: &Path) -> Result<Self, TruthError> {
-        let file = path.display().to_string();
-        let f = File::open(path).map_err(|source| TruthError::Open {
-            file: file.clone(),
-            source,
-        })?;
-        Self::new(std::io::BufReader::with_capacity(1 << 16, f), file)
-    }
-}
-
-impl<R: std::io::Read> TruthReader<R> {
-    /// Reads the header of `rdr` (`file` names it in errors).
-    pub fn new(rdr: R, file: String) -> Result<Self, TruthError> {
-        let mut rdr = csv::ReaderBuilder::new()
-            .has_headers(true)
-            .flexible(false)
-            .from_reader(rdr);
-        let malformed = |line: u64, message: String| TruthError::Malformed {
-            file: file.clone(),
-            line,
-            message,
-        };
-        let header = rdr
-            .byte_headers()
-            .map_err(|e| malformed(1, e.to_string()))?
-            .clone();
-        let mut cols = [0usize; 17];
-        for (c, name) in cols.iter_mut().zip(TRUTH_HEADER.split(',')) {
-            *c = header
-                .iter()
-                .position(|h| h == name.as_bytes())
-                .ok_or_else(|| malformed(1, format!("header has no column `{name}`")))?;
-        }
-        Ok(Self {
-            rdr,
-            rec: csv::ByteRecord::new(),
-            cols,
-            file,
-        })
-    }
-
-    /// The next row; `Ok(None)` at the end.
-    pub fn read_row(&mut self) -> Result<Option<TruthRow>, TruthError> {
-        let err = |line: u64, message: String| TruthError::Malformed {
-            file: self.file.clone(),
-            line,
-            message,
-        };
-        match self.rdr.read_byte_record(&mut self.rec) {
-            Ok(true) => {}
-            Ok(false) => return Ok(None),
-            Err(e) => {
-                let line = e.position().map_or(0, |p| p.line());
-                return Err(err(line, e.to_string()));
-            }
-        }
-        let line = self.rec.position().map_or(0, |p| p.line());
-        let mut v = [0.0f64; 17];
-        for (i, (x, &c)) in v.iter_mut().zip(&self.cols).enumerate() {
-            let field = self.rec.get(c).unwrap_or_default();
-            let parsed = std::str::from_utf8(field)
-                .ok()
-                .and_then(|s| s.trim().parse::<f64>().ok())
-                .filter(|x| x.is_finite());
-            *x = parsed.ok_or_else(|| {
-                let name = TRUTH_HEADER.split(',').nth(i).unwrap_or("?");
-                err(
-                    line,
-                    format!(
-                        "column `{name}`: not a finite number: `{}`",
-                        String::from_utf8_lossy(&field[..field.len().min(40)])
-                    ),
-                )
-            })?;
-        }
-        let seq = self.rec.get(self.cols[0]).unwrap_or_default();
-        let seq = std::str::from_utf8(seq)
-            .ok()
-            .and_then(|s| s.trim().parse::<u64>().ok())
-            .ok_or_else(|| err(line, "column `seq`: not an unsigned integer".into()))?;
-        let three = |i: usize| [v[i], v[i + 1], v[i + 2]];
-        Ok(Some(TruthRow {
-            seq,
-            t_s: v[1],
-            theta_rad: three(2),
-            k: three(5),
-            bias_counts: three(8),
-            dither_hz: three(11),
-            lag_rad: three(14),
-        }))
-    }
 }

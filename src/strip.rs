@@ -3,129 +3,17 @@
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context, Result};
-use rlg_estimator::baselines::{AxisStripper, Differentiation, PaperLse, StdRatio, Trapping};
-use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput};
-use rlg_source::{AssemblerConfig, CandumpSource, CsvSource, SampleSource, SourceStats};
-use rlg_wire::{sample_flags, RawSample, StrippedCsvWriter, StrippedRow};
+use anyhow::{Context, Result};
+use rlg_estimator::AxisOutput;
+pub use rlg_report::{Method, Strippers};
+use rlg_source::{open_recording, InputFormat, RecordingOptions, SampleSource, SourceStats};
+use rlg_types::{RawSample, StrippedRow};
+use rlg_wire::StrippedCsvWriter;
 
-use crate::config::Config;
-
-/// Input format of a recording.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum InputFormat {
-    /// Raw sample CSV (ICD §3).
-    Csv,
-    /// `candump -l` log of the CAN frames (ICD §6).
-    Candump,
-}
-
-impl InputFormat {
-    /// From the file extension: `.csv` or `.log`.
-    pub fn from_path(p: &Path) -> Option<Self> {
-        match p.extension().and_then(|e| e.to_str()) {
-            Some(e) if e.eq_ignore_ascii_case("csv") => Some(Self::Csv),
-            Some(e) if e.eq_ignore_ascii_case("log") => Some(Self::Candump),
-            _ => None,
-        }
-    }
-}
-
-/// Stripping method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Method {
-    /// rlgd's estimator (the daemon's).
-    Estimator,
-    /// The paper as published: fixed-frequency batch LSE, per-sample K.
-    Paper,
-    /// Eq. (1): STD-ratio gain over the first 30 s, no bias compensation.
-    StdRatio,
-    /// Reference [8]: differenced V/F, STD-ratio gain.
-    Differentiation,
-    /// RLG summed over whole dither cycles.
-    Trapping,
-}
-
-/// The three axes' strippers.
-pub enum Strippers {
-    /// The estimator, with its per-sample diagnostics.
-    Estimator(Box<[AxisEstimator; 3]>),
-    /// A baseline.
-    Baseline([Box<dyn AxisStripper>; 3]),
-}
-
-impl Strippers {
-    /// The method's strippers for `cfg`.
-    pub fn new(cfg: &Config, method: Method) -> Self {
-        let e = &cfg.estimators;
-        match method {
-            Method::Estimator => Strippers::Estimator(Box::new(e.clone().map(AxisEstimator::new))),
-            Method::Paper => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(PaperLse::new(&c)) as Box<dyn AxisStripper>),
-            ),
-            Method::StdRatio => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(StdRatio::new(&c, 30.0)) as Box<dyn AxisStripper>),
-            ),
-            Method::Differentiation => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(Differentiation::new(&c, 30.0)) as Box<dyn AxisStripper>),
-            ),
-            Method::Trapping => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(Trapping::new(&c)) as Box<dyn AxisStripper>),
-            ),
-        }
-    }
-
-    /// Strips one sample of all axes: the same per-sample step the daemon's
-    /// estimator stages run. Returns the row and (estimator only) the
-    /// per-axis outputs.
-    #[inline]
-    pub fn step(
-        &mut self,
-        s: &RawSample,
-        w_rlg_rad: &[f64; 3],
-    ) -> (StrippedRow, Option<[AxisOutput; 3]>) {
-        let mut row = StrippedRow {
-            seq: s.seq,
-            t_s: s.t_s,
-            dtheta_rad: [0.0; 3],
-            valid: 0,
-        };
-        let input = |a: usize| AxisInput::from_sample(s, a);
-        match self {
-            Strippers::Estimator(e) => {
-                let o = [
-                    e[0].update(input(0)),
-                    e[1].update(input(1)),
-                    e[2].update(input(2)),
-                ];
-                for a in 0..3 {
-                    row.dtheta_rad[a] = o[a].dtheta_rad;
-                    if o[a].valid && s.flags & sample_flags::COUNTER_AMBIGUITY == 0 {
-                        row.valid |= 1 << a;
-                    }
-                }
-                (row, Some(o))
-            }
-            Strippers::Baseline(b) => {
-                for a in 0..3 {
-                    let o = b[a].strip(input(a));
-                    row.dtheta_rad[a] = o.dtheta_counts * w_rlg_rad[a];
-                    if o.valid {
-                        row.valid |= 1 << a;
-                    }
-                }
-                (row, None)
-            }
-        }
-    }
-}
+use rlg_config::Config;
 
 /// What `rlgd strip` did.
 #[derive(Debug, Clone, Default)]
@@ -166,56 +54,34 @@ pub struct StripOptions {
     pub progress: bool,
 }
 
-/// The frame assembler's settings for `cfg`: the physical maximum rate
-/// (`[can] max_rate_dps`) bounds every counter increment, so a gap too long
-/// to unwrap and a counter jump beyond that rate are both flagged as a
-/// counter ambiguity.
-pub fn assembler_config(cfg: &Config) -> AssemblerConfig {
-    let mut ac = AssemblerConfig::new(cfg.max_counts_per_period());
-    ac.flag_implausible = true;
-    ac
-}
-
-/// Opens the recording of `o` (format from the extension or `o.format`).
-pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
-    open_input(cfg, &o.input, o.format, o.lenient)
-}
-
-/// Opens the recording `input` (format from the extension or `format`;
-/// `lenient`: count and skip malformed candump lines and CSV rows).
-pub fn open_input(
+/// How `rlgd` reads a recording configured by `cfg` (format from the
+/// extension or `format`; `lenient`: count and skip malformed candump lines
+/// and CSV rows).
+pub fn recording_options(
     cfg: &Config,
-    input: &Path,
     format: Option<InputFormat>,
     lenient: bool,
-) -> Result<Box<dyn SampleSource + Send>> {
-    let format = match format.or_else(|| InputFormat::from_path(input)) {
-        Some(f) => f,
-        None => bail!(
-            "{}: cannot tell the format from the extension (use .csv or .log, or --format csv|candump)",
-            input.display()
-        ),
-    };
-    Ok(match format {
-        InputFormat::Csv => Box::new(
-            CsvSource::open(input, lenient)?.with_plausibility(cfg.max_counts_per_period()),
-        ),
-        InputFormat::Candump => Box::new(CandumpSource::open(
-            input,
-            cfg.can.layout,
-            assembler_config(cfg),
-            lenient,
-        )?),
-    })
+) -> RecordingOptions {
+    RecordingOptions {
+        format,
+        layout: cfg.can.layout,
+        max_counts_per_period: cfg.max_counts_per_period(),
+        lenient,
+    }
 }
 
-/// State code of the diagnostics column: 0 warming, 1 converged, 2 degraded.
+/// Opens the recording of `o`.
+pub fn open_source(cfg: &Config, o: &StripOptions) -> Result<Box<dyn SampleSource + Send>> {
+    Ok(open_recording(
+        &o.input,
+        &recording_options(cfg, o.format, o.lenient),
+    )?)
+}
+
+/// State code of the diagnostics column: the wire code (0 warming,
+/// 1 converged, 2 degraded).
 fn state_code(o: &AxisOutput) -> f64 {
-    match o.state {
-        rlg_estimator::State::Warming => 0.0,
-        rlg_estimator::State::Converged => 1.0,
-        rlg_estimator::State::Degraded => 2.0,
-    }
+    f64::from(o.state.code())
 }
 
 /// Samples per batch between the threads.

@@ -13,8 +13,8 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
+use rlg_fusion::{Fusion, HealthState};
 use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, SourceHealth, StrippedRate};
-use rlgd::stages::fusion::{Fusion, HealthState};
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
@@ -83,7 +83,7 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
     let mut health = Box::new(HealthState::new(0));
     // (allocations in publish calls, in everything else, publishes)
     let mut tally = (0u64, 0u64, 0u64);
-    let mut step = |k: usize, s: &rlg_wire::RawSample, tally: &mut (u64, u64, u64)| {
+    let mut step = |k: usize, s: &rlg_types::RawSample, tally: &mut (u64, u64, u64)| {
         let msg = RawMsg::from_sample(s, k as u64);
         tally.0 += count(|| raw_out.publish(msg).expect("publish raw"));
         let mut raw = None;
@@ -95,8 +95,8 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
         let raw = raw.expect("one raw");
         let mut m = AxisMsg::default();
         tally.1 += count(|| {
-            let o = est.update(AxisInput::from_sample(&raw.sample(), 0));
-            m = rlgd::stages::worker::axis_msg(0, &raw, &o);
+            let o = est.update(AxisInput::from_sample(&raw.sample(), rlg_types::Axis::X));
+            m = rlg_fusion::axis_msg(0, &raw, &o);
         });
         tally.0 += count(|| axis_out.publish(m).expect("publish axis"));
         let mut r = StrippedRate::default();

@@ -10,7 +10,8 @@ use std::sync::OnceLock;
 
 use libfuzzer_sys::fuzz_target;
 use rlg_source::{AssemblerConfig, CounterAssembler};
-use rlg_wire::{sample_flags, FrameKind, FrameLayout};
+use rlg_types::SampleFlags;
+use rlg_wire::{FrameKind, FrameLayout};
 
 /// The embedded DBC, parsed once (parsing it is most of an execution).
 static LAYOUT: OnceLock<FrameLayout> = OnceLock::new();
@@ -73,8 +74,8 @@ fuzz_target!(|data: &[u8]| {
     let st = sut.stats();
     assert_eq!(st.samples, out.len() as u64);
     let flagged = |f: u16| out.iter().filter(|s| s.flags & f != 0).count() as u64;
-    assert_eq!(st.ambiguous, flagged(sample_flags::COUNTER_AMBIGUITY));
+    assert_eq!(st.ambiguous, flagged(SampleFlags::COUNTER_AMBIGUITY));
     assert!(st.implausible <= st.ambiguous);
     assert_eq!(st.spans, out.iter().filter(|s| s.span > 1).count() as u64);
-    assert_eq!(st.gaps, flagged(sample_flags::GAP));
+    assert_eq!(st.gaps, flagged(SampleFlags::GAP));
 });

@@ -6,7 +6,7 @@
 
 use libfuzzer_sys::fuzz_target;
 use rlg_source::{CsvSource, SampleSource};
-use rlg_wire::sample_flags;
+use rlg_types::SampleFlags;
 
 fuzz_target!(|data: &[u8]| {
     for lenient in [false, true] {
@@ -29,7 +29,7 @@ fuzz_target!(|data: &[u8]| {
                 assert!(s.seq > p);
                 assert_eq!(u64::from(s.missing), s.seq - p - 1);
             }
-            assert_eq!(s.flags & sample_flags::GAP != 0, s.missing > 0);
+            assert_eq!(s.flags.intersects(SampleFlags::GAP), s.missing > 0);
             prev = Some(s.seq);
         }
         // strict: the first error ends the stream; lenient: only a read

@@ -20,11 +20,11 @@ use rlg_ipc::{
     SOURCE_SERVICE,
 };
 use rlg_source::SourceStats;
-use rlg_wire::RawSample;
+use rlg_types::RawSample;
 
 use super::{monotonic_ns, wait_until_ns};
-use crate::config::Config;
-use crate::strip::InputFormat;
+use rlg_config::Config;
+use rlg_source::InputFormat;
 
 /// Samples the fast replay may run ahead of `rlg/rate`.
 pub const MAX_IN_FLIGHT: u64 = 256;
@@ -128,7 +128,7 @@ pub struct Resume {
 /// restart; the gap is flagged downstream).
 pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> {
     let stop = super::stop_flag()?;
-    let rt = &cfg.realtime[crate::config::StageKind::Driver as usize];
+    let rt = &cfg.realtime[rlg_config::StageKind::Driver as usize];
     super::apply_realtime("driver", rt);
     let spin = rt.spin;
     let node = rlg_ipc::node("rlgd-driver")?;
@@ -199,7 +199,7 @@ pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> 
             stats.finish(&sim_stats)?;
         }
         Source::Can { iface } => {
-            let ac = crate::strip::assembler_config(cfg);
+            let ac = rlg_source::checked_assembler(cfg.max_counts_per_period());
             if let Some(r) = resume {
                 tracing::warn!(
                     stage = "driver",
@@ -228,8 +228,9 @@ pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> 
             fast,
             lenient,
         } => {
+            let o = crate::strip::recording_options(cfg, *format, *lenient);
             let mut src =
-                crate::strip::open_input(cfg, input, *format, *lenient).map_err(InputError)?;
+                rlg_source::open_recording(input, &o).map_err(|e| InputError(e.into()))?;
             let rate = if *fast {
                 Some(Inbox::<StrippedRate>::open(
                     &node,

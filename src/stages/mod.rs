@@ -119,7 +119,7 @@ pub fn spin_idle() {
 /// priority, CPU affinity, mlockall. Each one that the system refuses (no
 /// CAP_SYS_NICE, RLIMIT_MEMLOCK, ...) is logged as a warning and the stage
 /// goes on without it; returns what was applied.
-pub fn apply_realtime(stage: &str, rt: &crate::config::Realtime) -> Vec<&'static str> {
+pub fn apply_realtime(stage: &str, rt: &rlg_config::Realtime) -> Vec<&'static str> {
     let mut applied = Vec::new();
     if !rt.cpus.is_empty() {
         // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it for indices < CPU_SETSIZE.
@@ -169,14 +169,14 @@ mod tests {
 
     #[test]
     fn affinity_is_applied_and_refusals_do_not_fail() {
-        let rt = crate::config::Realtime {
+        let rt = rlg_config::Realtime {
             priority: None,
             cpus: vec![0],
             ..Default::default()
         };
         assert_eq!(apply_realtime("test", &rt), vec!["affinity"]);
         // an impossible CPU set is refused by the kernel: warning, no panic
-        let rt = crate::config::Realtime {
+        let rt = rlg_config::Realtime {
             priority: None,
             cpus: vec![1000],
             ..Default::default()

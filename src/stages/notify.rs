@@ -110,7 +110,7 @@ impl Plan {
         }
         if self.next_status.is_none_or(|t| now >= t) {
             self.next_status = Some(now + Duration::from_secs(1));
-            let valid = crate::config::valid_axes(p.valid);
+            let valid = rlg_config::valid_axes(p.valid);
             m.status = Some(format!(
                 "{}samples {} (seq {}), valid {valid}, restarts {}",
                 if self.starved { "NO SAMPLES; " } else { "" },

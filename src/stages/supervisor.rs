@@ -20,7 +20,7 @@ use rlg_ipc::{
 };
 
 use super::monotonic_ns;
-use crate::config::Config;
+use rlg_config::Config;
 
 /// Delay before the first restart of a crashed stage, ms (doubling per
 /// crash up to 5 s): short, because a dead driver's gap is stripped as one
@@ -273,7 +273,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let mut last_axis = [AxisMsg::default(); 3];
     // pulse weights and rate for the status line's deg/h, as rlgmon has them
-    let nominal = crate::monitor::nominal(cfg);
+    let nominal = rlgmon::Nominal::from_config(cfg);
     let (mut count, mut last_seq, mut valid) = (0u64, 0u64, 0u16);
     let mut lat_us: Vec<f64> = Vec::with_capacity(8192);
     let mut next_status = Instant::now() + Duration::from_secs(1);
@@ -412,7 +412,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                         .copied()
                         .unwrap_or(f64::NAN)
                 };
-                let v = crate::config::valid_axes(valid);
+                let v = rlg_config::valid_axes(valid);
                 let mut line = format!(
                     "t {:6.0} s  samples {:>9} (seq {}, {} Hz)  valid {v}  latency p50 {:.0} us max {:.0} us",
                     t0.elapsed().as_secs_f64(),

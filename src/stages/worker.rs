@@ -8,40 +8,14 @@ use std::time::Duration;
 use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
 use rlg_estimator::WarmStart;
-use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, State};
+use rlg_estimator::{AxisEstimator, AxisInput};
+use rlg_fusion::axis_msg;
 use rlg_ipc::{
     AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, Subscription, AXIS_SERVICES, HEALTH_SERVICE,
     RAW_SERVICE,
 };
 
-use crate::config::Config;
-
-/// The message of one estimator output.
-pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
-    AxisMsg {
-        seq: raw.seq,
-        t_ns: raw.t_ns,
-        dtheta_rad: o.dtheta_rad,
-        k_gain: o.k_gain,
-        bias_counts: o.bias_counts,
-        freq_hz: o.freq_hz,
-        phase_rad: o.phase_rad,
-        residual_counts: o.residual_counts,
-        amp_vf_counts: o.amp_vf_counts,
-        amp_rlg_counts: o.amp_rlg_counts,
-        span: raw.span,
-        axis: axis as u8,
-        state: match o.state {
-            State::Warming => 0,
-            State::Converged => 1,
-            State::Degraded => 2,
-        },
-        reason: o.reason.code(),
-        valid: u8::from(o.valid && raw.flags & rlg_wire::sample_flags::COUNTER_AMBIGUITY == 0),
-        restarted: u8::from(o.restarted),
-        pad: [0; 7],
-    }
-}
+use rlg_config::Config;
 
 /// The axis' parameters from the newest `rlg/health` message within ~300 ms,
 /// if the axis was valid then.
@@ -71,7 +45,7 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
 /// busy-polling with `[realtime.estimator] spin = true`.
 pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
-    let rt = &cfg.realtime[crate::config::StageKind::Estimator as usize];
+    let rt = &cfg.realtime[rlg_config::StageKind::Estimator as usize];
     super::apply_realtime("estimator", rt);
     let node = rlg_ipc::node(&format!("rlgd-estimator-{name}"))?;
     let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;
@@ -94,7 +68,10 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let mut drain = |sub: &Subscription<RawMsg>| -> Result<bool, rlg_ipc::IpcError> {
         let mut any = false;
         while let Some(raw) = sub.receive()? {
-            let o = est.update(AxisInput::from_sample(&raw.sample(), axis));
+            let o = est.update(AxisInput::from_sample(
+                &raw.sample(),
+                rlg_types::Axis::ALL[axis],
+            ));
             out.publish(axis_msg(axis, &raw, &o))?;
             any = true;
         }

@@ -32,7 +32,8 @@ use std::time::Duration;
 
 use common::{collect_with, prefix, watchdog, Guard};
 use rlg_ipc::{rate_flags, HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
-use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, FrameKind, FrameLayout, SourceStats};
+use rlg_types::SourceStats;
+use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, FrameKind, FrameLayout};
 
 const BIN: &str = env!("CARGO_BIN_EXE_rlgd");
 /// Recording length, s, at 2 kHz.

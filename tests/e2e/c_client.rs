@@ -118,7 +118,7 @@ fn wait_for_daemon(p: &str, limit: Duration) {
 
 /// The simulator's case angle (rad) at `seq`, from `truth.csv`.
 fn truth_at(truth: &Path, seqs: &[u64]) -> Vec<[f64; 3]> {
-    let mut r = rlgd::sim::TruthReader::open(truth).expect("truth.csv");
+    let mut r = rlg_wire::TruthReader::open(truth).expect("truth.csv");
     let mut out = vec![[f64::NAN; 3]; seqs.len()];
     while let Some(row) = r.read_row().expect("truth row") {
         for (k, s) in seqs.iter().enumerate() {
@@ -176,7 +176,7 @@ fn c_and_cpp_clients_read_a_running_daemon() {
         .status()
         .expect("rlgd sim");
     assert!(st.success());
-    let cfg = rlgd::config::Config::load(&rec.join("config.toml")).expect("config");
+    let cfg = rlg_config::Config::load(&rec.join("config.toml")).expect("config");
 
     let attitude = d.path().join("attitude");
     let attitude_so = d.path().join("attitude_shared");

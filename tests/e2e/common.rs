@@ -198,3 +198,16 @@ pub fn wait_exit(child: &mut Child, limit: Duration) -> Option<std::process::Exi
     }
     None
 }
+
+/// The `rlgmon` binary, built beside `rlgd` by `cargo test --workspace`
+/// (it is the `rlgmon` package's; cargo gives a test only its own
+/// package's binaries).
+pub fn rlgmon_bin() -> std::path::PathBuf {
+    let p = std::path::Path::new(env!("CARGO_BIN_EXE_rlgd")).with_file_name("rlgmon");
+    assert!(
+        p.exists(),
+        "{} is not built: run the tests with `cargo test --workspace --release` (or `cargo build --release -p rlgmon` first)",
+        p.display()
+    );
+    p
+}

@@ -114,7 +114,7 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
         secs,
         &format!(
             "{}\n[fusion]\nlate_ms = 2000\n",
-            rlgd::config::EMBEDDED_DEFAULT
+            rlg_config::EMBEDDED_DEFAULT
         ),
     );
     // this test's own subscriber, and rlg/health

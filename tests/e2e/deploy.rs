@@ -625,7 +625,7 @@ fn journald_gets_structured_entries_under_systemd() {
         &cfg,
         format!(
             "{}\n[log]\nlevel = \"info\"\n",
-            rlgd::config::EMBEDDED_DEFAULT
+            rlg_config::EMBEDDED_DEFAULT
         ),
     )
     .expect("config");

@@ -7,11 +7,10 @@
 
 use crate::common;
 use gyro_sim::{Scenario, Simulator};
+use rlg_config::Config;
 use rlg_estimator::{AxisEstimator, AxisInput, WarmStart};
+use rlg_fusion::{axis_msg, Fusion};
 use rlg_ipc::{rate_flags, AxisHealth, RawMsg};
-use rlgd::config::Config;
-use rlgd::stages::fusion::Fusion;
-use rlgd::stages::worker::axis_msg;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Fault {
@@ -73,10 +72,10 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
             }
             // a continued worker drains its backlog first
             while let Some(b) = (a == axis).then(|| backlog.pop_front()).flatten() {
-                let o = est[a].update(AxisInput::from_sample(&b.sample(), a));
+                let o = est[a].update(AxisInput::from_sample(&b.sample(), rlg_types::Axis::ALL[a]));
                 fusion.push(axis_msg(a, &b, &o));
             }
-            let o = est[a].update(AxisInput::from_sample(&s, a));
+            let o = est[a].update(AxisInput::from_sample(&s, rlg_types::Axis::ALL[a]));
             let m = axis_msg(a, &raw, &o);
             if a == axis && t.t_s < at - 0.1 && m.valid != 0 {
                 let h = AxisHealth::from(&m);
@@ -165,7 +164,7 @@ fn a_restarted_fusion_continues_from_the_history() {
         let raw = RawMsg::from_sample(&s, now);
         truth.push_back(t);
         let msgs: [rlg_ipc::AxisMsg; 3] = std::array::from_fn(|a| {
-            let o = est[a].update(AxisInput::from_sample(&s, a));
+            let o = est[a].update(AxisInput::from_sample(&s, rlg_types::Axis::ALL[a]));
             axis_msg(a, &raw, &o)
         });
         history.push_back((raw, msgs));

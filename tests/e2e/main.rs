@@ -18,6 +18,7 @@ mod cli;
 mod consumers;
 mod deploy;
 mod fusion_faults;
+mod golden;
 mod pipeline;
 mod report;
 mod rlgmon;

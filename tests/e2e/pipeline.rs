@@ -38,7 +38,7 @@ fn run_on_the_simulator_matches_truth() {
         secs,
         &format!(
             "{}\n[fusion]\nlate_ms = 2000\n",
-            rlgd::config::EMBEDDED_DEFAULT
+            rlg_config::EMBEDDED_DEFAULT
         ),
     );
     let n = (secs * 2000.0) as usize;
@@ -239,7 +239,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let secs = 16.0;
     // the default deadline (100 ms at 2 kHz: the backlog then released
     // fits this subscriber's 256-sample buffer)
-    let (mut g, _d) = spawn_run(&p, secs, rlgd::config::EMBEDDED_DEFAULT);
+    let (mut g, _d) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
     let sup = g.0.id();
     let n = (secs * 2000.0) as u64;
     let mut msgs: Vec<StrippedRate> = Vec::with_capacity(n as usize);
@@ -299,7 +299,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // a killed fusion's samples this subscriber had not read yet vanish with
     // its shared memory: its successor republishes the last REPUBLISH before
     // the supervisor's last one, flagged REPEAT and otherwise unchanged
-    // (README); this subscriber keeps those it never received
+    // (docs/icd.md, Extensions); this subscriber keeps those it never received
     let mut deduped: Vec<StrippedRate> = Vec::with_capacity(msgs.len());
     let mut repeats = 0;
     for m in msgs {
@@ -414,7 +414,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // by up to ~12 pulses and returns (crates/estimator `update_split`,
     // tests/integration/longspan.rs); outside that stretch the usual bound holds, and
     // the run ends where a run without the gap would
-    let window = rlgd::config::Config::embedded_default().estimators[0].n_window as u64;
+    let window = rlg_config::Config::embedded_default().estimators[0].n_window as u64;
     let transient = merged.first().map(|&(seq, _)| seq..=seq + 2 * window);
     let in_transient = |seq: u64| transient.as_ref().is_some_and(|r| r.contains(&seq));
     let mut sum = [0.0f64; 3];
@@ -563,7 +563,7 @@ fn busy_polling_stages_deliver_every_sample() {
         &format!(
             "{}\n[realtime.driver]\nspin = true\n[realtime.estimator]\nspin = true\n\
              [realtime.fusion]\nspin = true\n[fusion]\nlate_ms = 2000\n",
-            rlgd::config::EMBEDDED_DEFAULT
+            rlg_config::EMBEDDED_DEFAULT
         ),
     );
     let n = (secs * 2000.0) as usize;

@@ -301,7 +301,7 @@ fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
             "differentiation" => "differentiation [8]",
             _ => "trapping, held at INS rate",
         };
-        let cells = r.max.map(rlgd::report::fmt_num).join(" / ");
+        let cells = r.max.map(rlg_report::fmt_num).join(" / ");
         assert!(
             md.contains(&format!("| {label} | {cells} |")),
             "report.md has no row `| {label} | {cells} |`"

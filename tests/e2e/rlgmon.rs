@@ -31,13 +31,13 @@ use serde_json::Value;
 fn default_config() -> String {
     format!(
         "{}\n[fusion]\nlate_ms = 2000\n",
-        rlgd::config::EMBEDDED_DEFAULT
+        rlg_config::EMBEDDED_DEFAULT
     )
 }
 
 /// `rlgmon --once --json` on prefix `p`: its exit code and document.
 fn once(p: &str, config: Option<&Path>) -> (i32, Value) {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_rlgmon"));
+    let mut c = Command::new(common::rlgmon_bin());
     c.args(["--once", "--json"]).env("RLGD_IOX2_PREFIX", p);
     if let Some(f) = config {
         c.arg("--config").arg(f);
@@ -199,7 +199,7 @@ fn stopped_vf_is_degraded_with_its_axis_and_reason() {
     let node = rlg_ipc::node("test-rlgmon-v").expect("node");
     let sub = Subscription::<HealthMsg>::open_existing(&node, HEALTH_SERVICE, Qos::HEALTH, 64)
         .expect("rlg/health");
-    let nominal = rlgd::monitor::nominal(&rlgd::config::Config::load(&cfg).expect("config"));
+    let nominal = rlgmon::Nominal::from_config(&rlg_config::Config::load(&cfg).expect("config"));
     let mut mon = rlgmon::Monitor::new(nominal, 1.0);
     mon.on_open(monotonic_ns());
     let mut recorded = Vec::new();

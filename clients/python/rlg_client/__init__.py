@@ -60,7 +60,7 @@ MAX_BUFFER = 256
 #: ``valid`` bits: axis converged and healthy.
 VALID_X, VALID_Y, VALID_Z = 1, 2, 4
 VALID_ALL = 7
-#: ``flags`` bits (ICD §7 bit 0, the rest rlgd's, see the README).
+#: ``flags`` bits (ICD §7 bit 0, the rest rlgd's: docs/icd.md, Extensions).
 FLAG_RESTARTED, FLAG_STAND_IN, FLAG_GAP, FLAG_AMBIGUOUS, FLAG_REPEAT = 1, 2, 4, 8, 16
 
 #: Environment variables rlgd reads (see ``rlg_ipc::iox2_config``).

@@ -58,7 +58,7 @@ fn main() {
         }
         prev = Some(s.seq);
         for a in 0..3 {
-            let i = AxisInput::from_sample(&s, a);
+            let i = AxisInput::from_sample(&s, rlg_types::Axis::ALL[a]);
             se[a] += est[a].update(i).dtheta_counts;
             so[a] += orc[a]
                 .strip_with(

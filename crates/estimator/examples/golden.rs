@@ -82,9 +82,9 @@ fn cfgs(cfg: &SimConfig) -> [EstimatorConfig; 3] {
 
 /// The raw samples of `cfg`, with the periods of every sample for which
 /// `latch(seq)` holds latched onto the next one (a span).
-fn samples(cfg: &SimConfig, latch: impl Fn(u64) -> bool) -> Vec<rlg_wire::RawSample> {
+fn samples(cfg: &SimConfig, latch: impl Fn(u64) -> bool) -> Vec<rlg_types::RawSample> {
     let mut out = Vec::new();
-    let mut pending: Option<rlg_wire::RawSample> = None;
+    let mut pending: Option<rlg_types::RawSample> = None;
     for (s, _) in Simulator::new(cfg).expect("valid sim config") {
         let s = match pending.take() {
             Some(mut p) if s.missing == 0 => {
@@ -104,7 +104,11 @@ fn samples(cfg: &SimConfig, latch: impl Fn(u64) -> bool) -> Vec<rlg_wire::RawSam
 
 /// Runs the three axes' estimators over `ss`; `restart_at` (sample index,
 /// warm) restarts every axis there.
-fn run_est(c: [EstimatorConfig; 3], ss: &[rlg_wire::RawSample], restarts: &[(usize, bool)]) -> u64 {
+fn run_est(
+    c: [EstimatorConfig; 3],
+    ss: &[rlg_types::RawSample],
+    restarts: &[(usize, bool)],
+) -> u64 {
     let mut e = c.map(AxisEstimator::new);
     let mut h = Fnv::new();
     let mut last: [Option<AxisOutput>; 3] = [None; 3];
@@ -123,7 +127,7 @@ fn run_est(c: [EstimatorConfig; 3], ss: &[rlg_wire::RawSample], restarts: &[(usi
             }
         }
         for a in 0..3 {
-            let o = e[a].update(AxisInput::from_sample(s, a));
+            let o = e[a].update(AxisInput::from_sample(s, rlg_types::Axis::ALL[a]));
             h.est(&e[a], &o);
             last[a] = Some(o);
         }
@@ -288,12 +292,12 @@ fn main() {
             ];
             let max_counts = (2000.0 * 3600.0 / cfg.rate_hz).ceil() as u32;
             let mut ss = Vec::new();
-            let mut held: Option<rlg_wire::RawSample> = None;
+            let mut held: Option<rlg_types::RawSample> = None;
             for (mut s, _) in Simulator::new(&cfg).expect("sim") {
                 if let Some(mut h) = held.take() {
                     h.latch(&s);
-                    h.flags &= !(rlg_wire::sample_flags::COUNTER_AMBIGUITY
-                        | rlg_wire::sample_flags::IMPLAUSIBLE_ANY);
+                    h.flags &= !(rlg_types::SampleFlags::COUNTER_AMBIGUITY
+                        | rlg_types::SampleFlags::IMPLAUSIBLE_ANY);
                     h.flag_implausible(max_counts);
                     s = h;
                 } else if latched && s.clone().flag_implausible(max_counts) {
@@ -429,7 +433,7 @@ fn main() {
             let (t0, t1) = (12.0, 13.0);
             for (s, _) in Simulator::new(&cfg).expect("sim") {
                 for a in 0..3 {
-                    let i = AxisInput::from_sample(&s, a);
+                    let i = AxisInput::from_sample(&s, rlg_types::Axis::ALL[a]);
                     if a == 0 && s.t_s >= t0 && s.t_s < t1 {
                         if !death {
                             let o = est[a].update(i);

@@ -9,7 +9,7 @@
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
-use rlg_wire::RawSample;
+use rlg_types::RawSample;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let name = std::env::args().nth(1).unwrap_or_else(|| "static".into());
@@ -71,7 +71,7 @@ fn run(c: &[EstimatorConfig; 3], samples: &[RawSample], k0: u64, m: u64) -> [Vec
             *s
         };
         for a in 0..3 {
-            let o = est[a].update(AxisInput::from_sample(&s, a));
+            let o = est[a].update(AxisInput::from_sample(&s, rlg_types::Axis::ALL[a]));
             sum[a] += o.dtheta_counts;
             if s.seq >= 10_000 {
                 out[a].extend(std::iter::repeat_n(f64::NAN, held));

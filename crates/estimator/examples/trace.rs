@@ -52,7 +52,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut last_err = 0.0;
     let mut after = 0;
     for (smp, t) in Simulator::new(&cfg)? {
-        let o = e.update(AxisInput::from_sample(&smp, a));
+        let o = e.update(AxisInput::from_sample(&smp, rlg_types::Axis::ALL[a]));
         sum += o.dtheta_counts;
         bsum_est += o.bias_counts;
         bsum_true += t.vf_bias_counts[a];

@@ -114,7 +114,7 @@ fn steps(axis: usize) -> Vec<Step> {
     };
     let raw: Vec<AxisInput> = Simulator::new(&cfg)
         .expect("valid simulator config")
-        .map(|(s, _)| AxisInput::from_sample(&s, axis))
+        .map(|(s, _)| AxisInput::from_sample(&s, rlg_types::Axis::ALL[axis]))
         .collect();
     let at = |t: f64| (t * RATE_HZ) as u64;
     let mut out = Vec::with_capacity(raw.len() + 2);

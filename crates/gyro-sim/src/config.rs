@@ -632,7 +632,7 @@ impl MotionProfile {
 /// `q = p / (E[L] (1 - p))` at each kept row (never right after a burst,
 /// never at sample 0), so a fraction `p = drop_fraction` of the rows is
 /// missing. The next kept row has `missing = L` and
-/// [`rlg_wire::sample_flags::GAP`]; its increments cover only its own
+/// [`rlg_types::SampleFlags::GAP`]; its increments cover only its own
 /// interval (ICD §3: the pulses of missing rows are gone). Missing rows in
 /// runs of 1-60 (a logger dropping writes) are
 /// `drop_fraction = 0.01, drop_burst_max = 60`. Latched CAN frames lost
@@ -708,8 +708,8 @@ impl Default for BitFlip {
 /// emitted sample (never right after a run, never at sample 0), so a
 /// fraction `p = frame_loss_fraction` of the periods is lost. The latched
 /// counters keep their pulses: the next emitted sample carries them all,
-/// one merged [`rlg_wire::RawSample`] with `span = L + 1`,
-/// [`rlg_wire::sample_flags::SPAN`] set and the increments of the `L + 1`
+/// one merged [`rlg_types::RawSample`] with `span = L + 1`,
+/// [`rlg_types::SampleFlags::SPAN`] set and the increments of the `L + 1`
 /// periods summed (`RawSample::latch`); its truth is the last period's
 /// with the bias summed over the span. A run still open at the end of the
 /// run is never emitted. Real CAN buses under load lose 0.01-1 % of the

@@ -1,5 +1,5 @@
 //! Physics simulator of a three-axis mechanically dithered ring laser gyro
-//! (RLG) with a V/F pickoff chain, emitting [`rlg_wire::RawSample`]s together
+//! (RLG) with a V/F pickoff chain, emitting [`rlg_types::RawSample`]s together
 //! with their ground [`Truth`].
 //!
 //! A [`SimConfig`] (sample rate, duration, seed, a shared [`MotionProfile`] of

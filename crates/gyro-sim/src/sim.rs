@@ -3,7 +3,7 @@
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64;
-use rlg_wire::{sample_flags, RawSample};
+use rlg_types::{RawSample, SampleFlags};
 
 use crate::axis::{AxisModel, AxisStep, Latch};
 use crate::config::{FlipCounter, SimConfig};
@@ -54,6 +54,21 @@ pub struct Truth {
     pub phase_lag_rad: [f64; 3],
     /// Latch jitter `j_k` of this sample, s (common to all counters).
     pub latch_jitter_s: f64,
+}
+
+/// The columns of `truth.csv` (`rlg_wire::TRUTH_HEADER`) of a truth.
+impl From<&Truth> for rlg_types::TruthRow {
+    fn from(t: &Truth) -> Self {
+        Self {
+            seq: t.seq,
+            t_s: t.t_s,
+            theta_rad: t.case_angle_rad,
+            k: t.k,
+            bias_counts: t.vf_bias_counts,
+            dither_hz: t.dither_hz,
+            lag_rad: t.phase_lag_rad,
+        }
+    }
 }
 
 /// A corrupted counter value scheduled at period `seq`.
@@ -142,9 +157,9 @@ fn decode16(inc: i32, delta: i64) -> i32 {
 ///
 /// Samples have `span = 1`; after dropped rows (see
 /// [`crate::StreamFaults`]) the next sample has `missing > 0` and the
-/// [`sample_flags::GAP`] flag, and its increments cover only its own
+/// [`SampleFlags::GAP`] flag, and its increments cover only its own
 /// interval; after lost frames ([`crate::CounterFaults`]) the next sample
-/// has `span > 1`, [`sample_flags::SPAN`] and all the pulses.
+/// has `span > 1`, [`SampleFlags::SPAN`] and all the pulses.
 #[derive(Debug, Clone)]
 pub struct Simulator {
     rate_hz: f64,
@@ -380,7 +395,7 @@ impl Iterator for Simulator {
                 missing: 0,
                 rlg: steps.map(|s| s.d_rlg),
                 vf: steps.map(|s| s.d_vf),
-                flags: 0,
+                flags: SampleFlags::empty(),
             };
             let bias = steps.map(|s| s.bias_counts);
             if lost {
@@ -412,7 +427,7 @@ impl Iterator for Simulator {
             };
             if missing > 0 {
                 sample.missing = missing;
-                sample.flags |= sample_flags::GAP;
+                sample.flags |= SampleFlags::GAP;
             }
             self.apply_flips(&mut sample, &steps, random);
             let truth = Truth {

@@ -5,7 +5,7 @@ use gyro_sim::{
     nominal_config_toml, AxisPhysics, MotionProfile, Scenario, SimConfig, SimError, Simulator,
     StreamFaults, Truth, Turns, MAX_DITHER_FREQ_RATE_HZ_PER_S,
 };
-use rlg_wire::{sample_flags, RawSample};
+use rlg_types::{RawSample, SampleFlags};
 
 const ARCSEC: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
@@ -58,7 +58,7 @@ fn samples_follow_the_time_base() {
         assert_eq!(s.seq, k as u64);
         assert_eq!(s.span, 1);
         assert_eq!(s.missing, 0);
-        assert_eq!(s.flags, 0);
+        assert_eq!(s.flags, SampleFlags::empty());
         assert_eq!(s.t_s, (k + 1) as f64 / 2000.0);
         assert_eq!(t.t_s, s.t_s);
     }
@@ -253,7 +253,7 @@ fn dropped_rows_make_gaps_without_changing_physics() {
         assert_eq!(*t, full[k].1);
         let expect_missing = prev_seq.map_or(s.seq, |p| s.seq - p - 1);
         assert_eq!(u64::from(s.missing), expect_missing);
-        assert_eq!(s.flags & sample_flags::GAP != 0, s.missing > 0);
+        assert_eq!(s.flags.intersects(SampleFlags::GAP), s.missing > 0);
         assert!(s.missing <= 3);
         prev_seq = Some(s.seq);
     }
@@ -428,7 +428,7 @@ fn fingerprint(cfg: &SimConfig) -> u64 {
         eat(s.t_s.to_bits());
         eat(u64::from(s.span));
         eat(u64::from(s.missing));
-        eat(u64::from(s.flags));
+        eat(u64::from(s.flags.bits()));
         for i in 0..3 {
             eat(s.rlg[i] as u64);
             eat(s.vf[i] as u64);
@@ -723,7 +723,7 @@ fn lost_frames_merge_into_spans_that_carry_every_pulse() {
         let span = s.seq - first + 1;
         assert_eq!(u64::from(s.span), span, "seq {}", s.seq);
         assert_eq!(s.missing, 0);
-        assert_eq!(s.flags & sample_flags::SPAN != 0, span > 1);
+        assert_eq!(s.flags.intersects(SampleFlags::SPAN), span > 1);
         assert_eq!(s.t_s, full[s.seq as usize].0.t_s);
         let mut rlg = [0i32; 3];
         let mut vf = [0i32; 3];
@@ -810,7 +810,7 @@ fn a_latched_bit_flip_returns_to_the_truth_one_sample_later() {
             _ => assert_eq!((s.rlg, s.vf), (cs.rlg, cs.vf), "k {k}"),
         }
         if k == 1999 || k == 3999 {
-            assert_eq!(s.flags, 0, "the simulator flags nothing");
+            assert_eq!(s.flags, SampleFlags::empty(), "the simulator flags nothing");
         }
     }
     assert_eq!((bad[1999].0.vf[1] - clean[1999].0.vf[1]).abs(), 8);

@@ -96,7 +96,7 @@ pub struct RawMsg {
     pub rlg: [i32; 3],
     /// V/F increments.
     pub vf: [i32; 3],
-    /// `rlg_wire::sample_flags`.
+    /// `rlg_types::SampleFlags` bits.
     pub flags: u16,
     /// Padding (zero).
     pub pad: [u8; 6],
@@ -104,7 +104,7 @@ pub struct RawMsg {
 
 impl RawMsg {
     /// From a source sample and its monotonic latch time.
-    pub fn from_sample(s: &rlg_wire::RawSample, t_ns: u64) -> Self {
+    pub fn from_sample(s: &rlg_types::RawSample, t_ns: u64) -> Self {
         Self {
             seq: s.seq,
             t_ns,
@@ -113,21 +113,21 @@ impl RawMsg {
             missing: s.missing,
             rlg: s.rlg,
             vf: s.vf,
-            flags: s.flags,
+            flags: s.flags.bits(),
             pad: [0; 6],
         }
     }
 
     /// Back to a source sample.
-    pub fn sample(&self) -> rlg_wire::RawSample {
-        rlg_wire::RawSample {
+    pub fn sample(&self) -> rlg_types::RawSample {
+        rlg_types::RawSample {
             seq: self.seq,
             t_s: self.t_s,
             span: self.span,
             missing: self.missing,
             rlg: self.rlg,
             vf: self.vf,
-            flags: self.flags,
+            flags: rlg_types::SampleFlags::from_bits_retain(self.flags),
         }
     }
 }
@@ -281,7 +281,7 @@ pub struct SourceHealth {
     /// When it was made, CLOCK_MONOTONIC ns (0: no driver seen).
     pub t_ns: u64,
     /// The counters.
-    pub stats: rlg_wire::SourceStats,
+    pub stats: rlg_types::SourceStats,
 }
 
 /// One stage process in a [`StagesMsg`].

@@ -1,7 +1,8 @@
 //! [`CounterAssembler`]: pairs RLG and V/F counter frames into samples and
 //! turns latched counters into increments (ICD §6).
 
-use rlg_wire::{sample_flags, DecodedFrame, FrameError, FrameKind, FrameLayout, RawSample};
+use rlg_types::{RawSample, SampleFlags};
+use rlg_wire::{DecodedFrame, FrameError, FrameKind, FrameLayout};
 
 use crate::SourceStats;
 
@@ -17,7 +18,7 @@ pub struct AssemblerConfig {
     /// (e.g. max rate / pulse weight / sample rate, dither included). A
     /// sample whose `span * max_counts_per_period` could exceed the signed
     /// half-range of a counter (32767 for 16 bits) gets
-    /// [`sample_flags::COUNTER_AMBIGUITY`].
+    /// [`SampleFlags::COUNTER_AMBIGUITY`].
     pub max_counts_per_period: u32,
     /// How many sample periods a sample waits for a missing partner frame
     /// while newer samples complete (frames reordered within this window
@@ -36,7 +37,7 @@ pub struct AssemblerConfig {
     /// (one sample covering both periods, exactly as if the frame had
     /// been lost: latched counters keep every pulse). If the latched pair
     /// is still implausible (a counter that reset or jumped for good), it
-    /// is emitted with [`sample_flags::COUNTER_AMBIGUITY`] and the
+    /// is emitted with [`SampleFlags::COUNTER_AMBIGUITY`] and the
     /// per-counter implausible bits ([`RawSample::flag_implausible`]), counted in `ambiguous` too, and
     /// the estimator predicts those axes instead of trusting them.
     /// Off in [`new`](Self::new), for synthetic streams with arbitrary
@@ -118,12 +119,12 @@ struct Candidate {
 /// * The first complete sample only sets the counter baseline; each later
 ///   one emits increments `(now - prev) mod 2^bits` read as signed, with
 ///   `span` = `seq` distance to the previous complete sample (`span > 1`:
-///   [`sample_flags::SPAN`]; latched counters keep every pulse).
+///   [`SampleFlags::SPAN`]; latched counters keep every pulse).
 /// * Duplicated frames are counted and ignored; frames reordered within
 ///   the reorder window are paired; a frame whose partner never arrives is
 ///   counted in `lost_frames`; `seq` going back further than the resync
 ///   threshold starts a new baseline, and the next sample carries
-///   [`sample_flags::RESYNC`] | [`sample_flags::GAP`] with `missing` = the
+///   [`SampleFlags::RESYNC`] | [`SampleFlags::GAP`] with `missing` = the
 ///   periods whose pulses are unknown. The unwrapped `seq` stays monotonic
 ///   across a resync.
 ///
@@ -439,9 +440,9 @@ impl CounterAssembler {
         };
         let span64 = slot.seq.saturating_sub(prev.seq).max(1);
         let span = u32::try_from(span64).unwrap_or(u32::MAX);
-        let mut flags = 0u16;
+        let mut flags = SampleFlags::empty();
         if span64 > 1 {
-            flags |= sample_flags::SPAN;
+            flags |= SampleFlags::SPAN;
         }
         let mut min_bits = 32u8;
         let mut inc = |a: &Half, b: &Half| -> [i32; 3] {
@@ -464,7 +465,7 @@ impl CounterAssembler {
         };
         let held = self.held.take().is_some();
         if max_inc > half_range {
-            flags |= sample_flags::COUNTER_AMBIGUITY;
+            flags |= SampleFlags::COUNTER_AMBIGUITY;
             self.stats.ambiguous += 1;
         } else if self.cfg.flag_implausible
             && probe.flag_implausible(self.cfg.max_counts_per_period)
@@ -485,10 +486,10 @@ impl CounterAssembler {
         }
         let mut missing = 0u32;
         if let Some(m) = self.resync_missing.take() {
-            flags |= sample_flags::RESYNC;
+            flags |= SampleFlags::RESYNC;
             missing = u32::try_from(m).unwrap_or(u32::MAX);
             if missing > 0 {
-                flags |= sample_flags::GAP;
+                flags |= SampleFlags::GAP;
                 self.stats.gaps += 1;
                 self.stats.missing += u64::from(missing);
             }
@@ -583,22 +584,22 @@ mod tests {
         sample_pair(&mut sut, 8, [c + 5000 + 160, c + 160, c], [c, c, c]);
         sut.finish();
         let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
-        let flags: Vec<(u64, u16)> = out.iter().map(|s| (s.seq, s.flags)).collect();
+        let flags: Vec<(u64, SampleFlags)> = out.iter().map(|s| (s.seq, s.flags)).collect();
         // seq 3 is held for a returning counter; latched onto seq 4 it is
         // still 5180 counts in two periods: flagged, x only
         assert_eq!(
             flags,
             [
-                (1, 0),
-                (2, 0),
+                (1, SampleFlags::empty()),
+                (2, SampleFlags::empty()),
                 (
                     4,
-                    sample_flags::SPAN
-                        | sample_flags::COUNTER_AMBIGUITY
-                        | sample_flags::IMPLAUSIBLE_RLG_X
+                    SampleFlags::SPAN
+                        | SampleFlags::COUNTER_AMBIGUITY
+                        | SampleFlags::IMPLAUSIBLE_RLG_X
                 ),
-                (5, 0),
-                (8, sample_flags::SPAN)
+                (5, SampleFlags::empty()),
+                (8, SampleFlags::SPAN)
             ]
         );
         assert_eq!(out[2].rlg[0], 5180, "the increments are passed on");
@@ -611,7 +612,7 @@ mod tests {
             CounterAssembler::new(FrameLayout::default_layout(), AssemblerConfig::new(100));
         sample_pair(&mut sut, 0, [0; 3], [0; 3]);
         sample_pair(&mut sut, 1, [5000, 0, 0], [0; 3]);
-        assert_eq!(sut.pop().map(|s| s.flags), Some(0));
+        assert_eq!(sut.pop().map(|s| s.flags), Some(SampleFlags::empty()));
         assert_eq!(sut.stats().implausible, 0);
     }
 
@@ -629,18 +630,18 @@ mod tests {
         }
         sut.finish();
         let out: Vec<RawSample> = std::iter::from_fn(|| sut.pop()).collect();
-        let got: Vec<(u64, u32, u16, i32)> = out
+        let got: Vec<(u64, u32, SampleFlags, i32)> = out
             .iter()
             .map(|s| (s.seq, s.span, s.flags, s.vf[1]))
             .collect();
         assert_eq!(
             got,
             [
-                (1, 1, 0, 90),
-                (2, 1, 0, 90),
-                (4, 2, sample_flags::SPAN, 180),
-                (5, 1, 0, 90),
-                (6, 1, 0, 90)
+                (1, 1, SampleFlags::empty(), 90),
+                (2, 1, SampleFlags::empty(), 90),
+                (4, 2, SampleFlags::SPAN, 180),
+                (5, 1, SampleFlags::empty(), 90),
+                (6, 1, SampleFlags::empty(), 90)
             ]
         );
         let st = sut.stats();
@@ -660,7 +661,7 @@ mod tests {
         assert_eq!(out.len(), 2);
         assert_eq!(
             out[1].flags,
-            sample_flags::COUNTER_AMBIGUITY | sample_flags::IMPLAUSIBLE_VF_Z
+            SampleFlags::COUNTER_AMBIGUITY | SampleFlags::IMPLAUSIBLE_VF_Z
         );
         assert_eq!(out[1].vf[2], 8990);
     }
@@ -695,7 +696,7 @@ mod tests {
             a.seq + u64::from(b.missing) + u64::from(b.span),
             "{b:?}"
         );
-        assert_eq!(b.flags, sample_flags::RESYNC | sample_flags::GAP);
+        assert_eq!(b.flags, SampleFlags::RESYNC | SampleFlags::GAP);
         let st = sut.stats();
         assert_eq!(
             (st.resyncs, st.gaps, st.missing),

@@ -28,11 +28,13 @@
 #![forbid(unsafe_code)]
 
 mod assembler;
+mod recording;
 pub mod socketcan;
 mod sources;
 
 pub use assembler::{AssemblerConfig, CounterAssembler};
-pub use rlg_wire::{RawSample, SourceStats};
+pub use recording::{checked_assembler, open_recording, InputFormat, OpenError, RecordingOptions};
+pub use rlg_types::{RawSample, SourceStats};
 pub use socketcan::SocketCanSource;
 pub use sources::{CandumpSource, CsvSource};
 

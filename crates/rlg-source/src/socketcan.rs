@@ -26,7 +26,8 @@ use ::socketcan::{
     CanAnyFrame, CanFdSocket, CanSocket, CanTimestamps, EmbeddedFrame, Frame, Socket, SocketOptions,
 };
 use crossbeam_channel::{Receiver, RecvError, Sender, TrySendError};
-use rlg_wire::{FrameLayout, RawSample, CAN_EFF_FLAG};
+use rlg_types::RawSample;
+use rlg_wire::{FrameLayout, CAN_EFF_FLAG};
 
 use crate::{AssemblerConfig, CounterAssembler, SampleSource, SourceError, SourceStats};
 

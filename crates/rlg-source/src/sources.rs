@@ -4,7 +4,8 @@ use std::fs::File;
 use std::io::Read;
 use std::path::Path;
 
-use rlg_wire::{sample_flags, CandumpReader, FrameLayout, RawCsvReader, RawSample, RecordFrame};
+use rlg_types::{RawSample, SampleFlags};
+use rlg_wire::{CandumpReader, FrameLayout, RawCsvReader, RecordFrame};
 
 use crate::{AssemblerConfig, CounterAssembler, SampleSource, SourceError, SourceStats};
 
@@ -13,7 +14,7 @@ use crate::{AssemblerConfig, CounterAssembler, SampleSource, SourceError, Source
 /// A malformed row is an error naming the line (ending the stream) unless
 /// `lenient`, in which case it is counted in `malformed_lines` and skipped:
 /// the next good row then follows a `seq` jump and carries
-/// [`sample_flags::GAP`] (the skipped row's pulses are not in the
+/// [`SampleFlags::GAP`] (the skipped row's pulses are not in the
 /// recording, ICD §3). Header and read errors always end the stream.
 pub struct CsvSource<R: Read> {
     rdr: RawCsvReader<R>,
@@ -81,7 +82,7 @@ impl<R: Read> SampleSource for CsvSource<R> {
                             self.stats.ambiguous += 1;
                         }
                     }
-                    if s.flags & sample_flags::GAP != 0 {
+                    if s.flags.intersects(SampleFlags::GAP) {
                         self.stats.gaps += 1;
                         self.stats.missing += u64::from(s.missing);
                     }

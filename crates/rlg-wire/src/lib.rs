@@ -1,7 +1,6 @@
-//! rlgd interface types (ICD) and their codecs, with no logic beyond encoding.
+//! The codecs of rlgd's interface types (`rlg-types`): the files and frames
+//! they travel in, with no logic beyond encoding.
 //!
-//! * [`RawSample`] / [`StrippedRow`] ([`sample`]): the raw counter increments
-//!   every source produces and the stripped row every sink writes.
 //! * [`FrameLayout`] ([`dbc`]): the CAN frame layout of `RLG_COUNTERS` /
 //!   `VF_COUNTERS` read from a DBC file (default: embedded
 //!   `config/rlg.dbc`), decoding to [`DecodedFrame`] and encoding to
@@ -9,6 +8,8 @@
 //! * [`CandumpReader`] / [`CandumpWriter`] ([`candump`]): `candump -l` logs.
 //! * [`RawCsvReader`] / [`RawCsvWriter`] ([`raw_csv`], ICD §3) and
 //!   [`StrippedCsvWriter`] / [`StrippedCsvReader`] ([`stripped_csv`], ICD §4).
+//! * [`TruthReader`] / [`truth_line`] ([`truth_csv`]): a simulation's
+//!   `truth.csv`.
 //!
 //! Every reader reports malformed input as an error naming the line (and
 //! column or key) and never panics on input.
@@ -33,9 +34,8 @@ pub mod candump;
 mod csv_util;
 pub mod dbc;
 pub mod raw_csv;
-pub mod sample;
-pub mod stats;
 pub mod stripped_csv;
+pub mod truth_csv;
 
 pub use candump::{
     CandumpError, CandumpReader, CandumpRecord, CandumpWriteError, CandumpWriter, RecordFrame,
@@ -46,6 +46,5 @@ pub use dbc::{
     SignalLayout, SignalOrder, CAN_EFF_FLAG, DEFAULT_DBC,
 };
 pub use raw_csv::{RawCsvReader, RawCsvWriter, RAW_COLUMNS};
-pub use sample::{sample_flags, RawSample, StrippedRow};
-pub use stats::SourceStats;
 pub use stripped_csv::{StrippedCsvReader, StrippedCsvWriter, StrippedRecord, STRIPPED_COLUMNS};
+pub use truth_csv::{truth_line, TruthError, TruthReader, TRUTH_HEADER};

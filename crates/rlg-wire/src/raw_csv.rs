@@ -8,7 +8,7 @@ use crate::csv_util::{
     field_error, find_column, map_csv_error, parse_f64, parse_i32, parse_u64, push_display,
     push_i64, push_u64, CsvError, CsvWriteError, LineFilter,
 };
-use crate::sample::{sample_flags, RawSample};
+use rlg_types::{RawSample, SampleFlags};
 
 /// Column names of the raw CSV, in the order the writer emits them.
 pub const RAW_COLUMNS: [&str; 8] = [
@@ -22,7 +22,7 @@ pub const RAW_COLUMNS: [&str; 8] = [
 /// * Lines starting with `#` are comments; blank lines carry nothing and
 ///   are skipped.
 /// * Each row gets `span = 1`; after a `seq` jump `missing = jump - 1` and
-///   [`sample_flags::GAP`] (the pulses of the missing rows are not there).
+///   [`SampleFlags::GAP`] (the pulses of the missing rows are not there).
 /// * `seq` not increasing, a wrong number of fields, a bad integer, an
 ///   integer outside `i32`, a NaN/infinite `t_s` are [`CsvError`]s naming the
 ///   line and column. After such a line error the next call goes on with
@@ -129,21 +129,21 @@ impl<R: Read> RawCsvReader<R> {
         }
 
         let (missing, flags) = match self.prev_seq {
-            None => (0, 0),
+            None => (0, SampleFlags::empty()),
             Some(prev) if seq <= prev => {
                 return Err(CsvError::SeqNotIncreasing { line, seq, prev })
             }
             Some(prev) => {
                 let jump = seq - prev;
                 if jump == 1 {
-                    (0, 0)
+                    (0, SampleFlags::empty())
                 } else {
                     let missing = u32::try_from(jump - 1).map_err(|_| CsvError::SeqJump {
                         line,
                         seq,
                         prev,
                     })?;
-                    (missing, sample_flags::GAP)
+                    (missing, SampleFlags::GAP)
                 }
             }
         };
@@ -248,13 +248,13 @@ mod tests {
                 missing: 0,
                 rlg: [118, -37, 12],
                 vf: [117, -36, 12],
-                flags: 0
+                flags: SampleFlags::empty()
             }
         );
-        assert_eq!(v[1].flags, 0);
+        assert_eq!(v[1].flags, SampleFlags::empty());
         assert_eq!(v[2].missing, 2);
         assert_eq!(v[2].span, 1);
-        assert_eq!(v[2].flags, sample_flags::GAP);
+        assert_eq!(v[2].flags, SampleFlags::GAP);
     }
 
     #[test]
@@ -348,7 +348,7 @@ mod tests {
         let last = v[4].as_ref().unwrap();
         assert_eq!(
             (last.seq, last.missing, last.flags),
-            (3, 2, sample_flags::GAP)
+            (3, 2, SampleFlags::GAP)
         );
     }
 
@@ -362,7 +362,11 @@ mod tests {
                 missing: u32::from(i > 0),
                 rlg: [i as i32, -(i as i32), i32::MIN],
                 vf: [i32::MAX, 0, -7],
-                flags: if i > 0 { sample_flags::GAP } else { 0 },
+                flags: if i > 0 {
+                    SampleFlags::GAP
+                } else {
+                    SampleFlags::empty()
+                },
             })
             .collect();
         let mut w = RawCsvWriter::new(Vec::new()).unwrap();

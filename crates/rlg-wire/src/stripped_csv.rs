@@ -11,7 +11,7 @@ use crate::csv_util::{
     field_error, find_column, map_csv_error, parse_f64, parse_u64, push_display, push_u64,
     CsvError, CsvWriteError, LineFilter,
 };
-use crate::sample::StrippedRow;
+use rlg_types::StrippedRow;
 
 /// The ICD §4 columns, in order.
 pub const STRIPPED_COLUMNS: [&str; 6] = ["seq", "t_s", "dtheta_x", "dtheta_y", "dtheta_z", "valid"];

@@ -1,10 +1,8 @@
 //! Property tests: exact float round trip, no panics on arbitrary input.
 
 use proptest::prelude::*;
-use rlg_wire::{
-    CandumpReader, RawCsvReader, RawCsvWriter, RawSample, StrippedCsvReader, StrippedCsvWriter,
-    StrippedRow,
-};
+use rlg_types::{RawSample, StrippedRow};
+use rlg_wire::{CandumpReader, RawCsvReader, RawCsvWriter, StrippedCsvReader, StrippedCsvWriter};
 
 /// Bit-identical, or both NaN.
 fn same(a: f64, b: f64) -> bool {
@@ -35,7 +33,7 @@ proptest! {
     fn raw_round_trip(t in proptest::collection::vec((0.0f64..1e9, any::<[i32; 6]>()), 1..50)) {
         let mut w = RawCsvWriter::new(Vec::new()).unwrap();
         let samples: Vec<RawSample> = t.iter().enumerate().map(|(i, (t_s, c))| RawSample {
-            seq: i as u64, t_s: *t_s, span: 1, missing: 0, rlg: [c[0], c[1], c[2]], vf: [c[3], c[4], c[5]], flags: 0,
+            seq: i as u64, t_s: *t_s, span: 1, missing: 0, rlg: [c[0], c[1], c[2]], vf: [c[3], c[4], c[5]], flags: rlg_types::SampleFlags::empty(),
         }).collect();
         for s in &samples { w.write_sample(s).unwrap(); }
         let bytes = w.into_inner();

@@ -44,6 +44,7 @@
 pub mod app;
 pub mod feed;
 pub mod model;
+mod nominal;
 pub mod text;
 pub mod ui;
 

@@ -23,9 +23,9 @@
 
 use std::collections::VecDeque;
 
-use rlg_estimator::Reason;
 use rlg_ipc::{AxisHealth, HealthMsg, StagesMsg, INTEGRITY_ALARM_PULSES, STAGE_NAMES};
-use rlg_wire::SourceStats;
+use rlg_types::SourceStats;
+use rlg_types::{Reason, State};
 use serde::Serialize;
 
 /// Health older than this is stale (default of `--stale-s`), s.
@@ -484,12 +484,9 @@ fn secs(ns: u64) -> f64 {
 
 /// `warming`, `converged`, `degraded` for the wire's state code.
 pub fn state_name(code: u8) -> String {
-    match code {
-        0 => "warming".into(),
-        1 => "converged".into(),
-        2 => "degraded".into(),
-        c => format!("unknown-{c}"),
-    }
+    State::from_code(code)
+        .map(|s| s.as_str().to_string())
+        .unwrap_or_else(|| format!("unknown-{code}"))
 }
 
 /// The estimator reason's name for the wire's reason code.

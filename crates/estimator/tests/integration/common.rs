@@ -37,8 +37,8 @@ pub fn est_config(cfg: &SimConfig, axis: usize) -> EstimatorConfig {
     EstimatorConfig::new(settings(cfg, axis)).expect("valid settings")
 }
 
-pub fn input(s: &rlg_wire::RawSample, axis: usize) -> AxisInput {
-    AxisInput::from_sample(s, axis)
+pub fn input(s: &rlg_types::RawSample, axis: usize) -> AxisInput {
+    AxisInput::from_sample(s, rlg_types::Axis::ALL[axis])
 }
 
 /// A method under test: strips one axis' sample (truth for oracles only).
@@ -104,7 +104,7 @@ pub fn run_merged(
 ) -> [AxisErr; 3] {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let mut pending: Option<rlg_wire::RawSample> = None;
+    let mut pending: Option<rlg_types::RawSample> = None;
     let sim = Simulator::new(cfg)
         .expect("valid sim config")
         .filter_map(move |(s, t)| {

@@ -35,7 +35,7 @@ proptest! {
         let end_error = |lost: &[(u64, u64)]| -> [f64; 3] {
             let mut e = [0, 1, 2].map(|a| AxisEstimator::new(est_config(&cfg, a)));
             let mut sum = [0.0f64; 3];
-            let mut pending: Option<rlg_wire::RawSample> = None;
+            let mut pending: Option<rlg_types::RawSample> = None;
             let mut err = [0.0f64; 3];
             for (s, t) in Simulator::new(&cfg).expect("sim") {
                 let s = match pending.take() {

@@ -44,7 +44,7 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
     let mut est = c.map(rlg_estimator::AxisEstimator::new);
     let w: [f64; 3] =
         std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
-    let mut pending: Option<rlg_wire::RawSample> = None;
+    let mut pending: Option<rlg_types::RawSample> = None;
     let mut sum = [0.0f64; 3];
     let mut r = SpanRun::default();
     for (s, t) in Simulator::new(&cfg).expect("sim config") {

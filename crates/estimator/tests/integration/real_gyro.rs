@@ -221,12 +221,12 @@ fn flip_cost(scen: Scenario, counter: FlipCounter, bit: u32, latched: bool) -> [
         let mut e = [0, 1, 2].map(|a| AxisEstimator::new(est_config(cfg, a)));
         let mut sum = [0.0f64; 3];
         let mut out = Vec::new();
-        let mut held: Option<rlg_wire::RawSample> = None;
+        let mut held: Option<rlg_types::RawSample> = None;
         for (mut s, _) in Simulator::new(cfg).expect("sim") {
             if let Some(mut h) = held.take() {
                 h.latch(&s);
-                h.flags &= !(rlg_wire::sample_flags::COUNTER_AMBIGUITY
-                    | rlg_wire::sample_flags::IMPLAUSIBLE_ANY);
+                h.flags &= !(rlg_types::SampleFlags::COUNTER_AMBIGUITY
+                    | rlg_types::SampleFlags::IMPLAUSIBLE_ANY);
                 h.flag_implausible(max_counts);
                 s = h;
             } else if latched && s.clone().flag_implausible(max_counts) {

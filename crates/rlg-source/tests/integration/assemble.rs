@@ -4,7 +4,8 @@ use proptest::prelude::*;
 use rlg_source::{
     AssemblerConfig, CandumpSource, CounterAssembler, CsvSource, SampleSource, SourceError,
 };
-use rlg_wire::{sample_flags, CandumpWriter, FrameKind, FrameLayout, RawSample};
+use rlg_types::{RawSample, SampleFlags};
+use rlg_wire::{CandumpWriter, FrameKind, FrameLayout};
 
 const DT: f64 = 0.0005;
 
@@ -83,7 +84,11 @@ fn round_trip_with_counter_and_seq_wrap() {
     assert_eq!(out.len(), 300);
     for (k, s) in out.iter().enumerate() {
         assert_eq!(s.seq, 65_400 + k as u64 + 1);
-        assert_eq!((s.span, s.missing, s.flags), (1, 0, 0), "{s:?}");
+        assert_eq!(
+            (s.span, s.missing, s.flags),
+            (1, 0, SampleFlags::empty()),
+            "{s:?}"
+        );
         assert_eq!((s.rlg, s.vf), inc[k]);
         let t = 100.0 + (k + 1) as f64 * DT + 0.00002;
         assert!((s.t_s - t).abs() < 1e-6, "later frame's time");
@@ -106,7 +111,7 @@ fn lost_frame_gives_span_two_with_summed_pulses() {
     assert_eq!(out.len(), 19);
     let s = out.iter().find(|s| s.seq == 8).unwrap();
     assert_eq!(s.span, 2);
-    assert_eq!(s.flags, sample_flags::SPAN);
+    assert_eq!(s.flags, SampleFlags::SPAN);
     for k in 0..3 {
         assert_eq!(s.rlg[k], inc[6].0[k] + inc[7].0[k]);
         assert_eq!(s.vf[k], inc[6].1[k] + inc[7].1[k]);
@@ -229,17 +234,14 @@ fn ambiguity_and_resync() {
     cfg.resync_threshold = 10;
     let (out, st) = run(&write_frames(&f2), cfg);
     let s = out.iter().find(|s| s.span == 5).unwrap();
-    assert_eq!(
-        s.flags,
-        sample_flags::SPAN | sample_flags::COUNTER_AMBIGUITY
-    );
+    assert_eq!(s.flags, SampleFlags::SPAN | SampleFlags::COUNTER_AMBIGUITY);
     assert_eq!(s.rlg, [50; 3]);
     assert_eq!(st.resyncs, 1);
     let r = out
         .iter()
-        .find(|s| s.flags & sample_flags::RESYNC != 0)
+        .find(|s| s.flags.intersects(SampleFlags::RESYNC))
         .unwrap();
-    assert_eq!(r.flags, sample_flags::RESYNC | sample_flags::GAP);
+    assert_eq!(r.flags, SampleFlags::RESYNC | SampleFlags::GAP);
     assert_eq!(r.rlg, [7; 3]);
     // Invariant seq == prev.seq + missing + span holds across everything.
     for w in out.windows(2) {
@@ -282,7 +284,7 @@ fn lenient_csv_source_counts_and_skips_malformed_rows() {
         .unwrap();
     let seqs: Vec<(u64, u32)> = v.iter().map(|s| (s.seq, s.missing)).collect();
     assert_eq!(seqs, [(0, 0), (3, 2), (4, 0)]);
-    assert_eq!(v[1].flags, rlg_wire::sample_flags::GAP);
+    assert_eq!(v[1].flags, rlg_types::SampleFlags::GAP);
     let st = src.stats();
     assert_eq!(
         (st.samples, st.malformed_lines, st.gaps, st.missing),

@@ -16,7 +16,8 @@ use std::sync::mpsc;
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use rlg_source::{AssemblerConfig, SampleSource, SocketCanSource, SourceError, SourceStats};
-use rlg_wire::{sample_flags, FrameKind, FrameLayout, RawSample, CAN_EFF_FLAG};
+use rlg_types::{RawSample, SampleFlags};
+use rlg_wire::{FrameKind, FrameLayout, CAN_EFF_FLAG};
 use socketcan::{CanDataFrame, CanSocket, EmbeddedFrame, ExtendedId, Socket, StandardId};
 
 const IFACE: &str = "vcan0";
@@ -103,7 +104,11 @@ fn live_vcan0_assembles_samples() {
     for s in &got {
         let span = if s.seq == 6 { 2 } else { 1 };
         assert_eq!(s.span, span, "seq {}", s.seq);
-        let expect_flags = if span > 1 { sample_flags::SPAN } else { 0 };
+        let expect_flags = if span > 1 {
+            SampleFlags::SPAN
+        } else {
+            SampleFlags::empty()
+        };
         assert_eq!(s.flags, expect_flags, "seq {}", s.seq);
         assert_eq!(s.missing, 0);
         let k = span as i32;

@@ -16,7 +16,7 @@ use iceoryx2::prelude::ZeroCopySend;
 pub struct SourceStats {
     /// Samples delivered.
     pub samples: u64,
-    /// Samples flagged [`crate::sample_flags::GAP`] (pulses missing before them).
+    /// Samples flagged [`SampleFlags::GAP`](crate::SampleFlags::GAP) (pulses missing before them).
     pub gaps: u64,
     /// Sample periods whose pulses are missing (sum of `missing`).
     pub missing: u64,
@@ -38,7 +38,7 @@ pub struct SourceStats {
     pub duplicates: u64,
     /// Frames that arrived after a frame of a newer sample (still paired).
     pub reordered: u64,
-    /// Samples flagged [`crate::sample_flags::COUNTER_AMBIGUITY`] (a gap
+    /// Samples flagged [`SampleFlags::COUNTER_AMBIGUITY`](crate::SampleFlags::COUNTER_AMBIGUITY) (a gap
     /// too long to unwrap the counters, or an implausible increment).
     pub ambiguous: u64,
     /// Resynchronisations (sender restarted, `seq` went back).

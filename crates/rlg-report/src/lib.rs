@@ -7,29 +7,117 @@
 //! * [`metrics`]: the accumulators behind each number (equations on each).
 //! * [`plots`]: the PNGs.
 //!
+//! * [`Strippers`] ([`Method`]): the three axes' strippers of one method,
+//!   the same per-sample step as `rlgd strip` and the daemon.
+//!
 //! [`run`] feeds a run (a simulator preset in memory, or a recording with
 //! an optional truth CSV) through an [`Analyzer`] on a second thread, draws
 //! the figures and writes `report.md` and `metrics.csv` into the output
 //! folder.
 
+// Textbook index loops over the three axes read closer to the equations.
+#![allow(clippy::needless_range_loop)]
+
 pub mod analysis;
 pub mod metrics;
 pub mod plots;
+mod strippers;
 
 use std::fmt::Write as _;
 use std::io::IsTerminal;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{anyhow, Context, Result};
-use gyro_sim::{nominal_config_toml, Scenario, Simulator};
-use rlg_wire::RawSample;
+use gyro_sim::{nominal_config_toml, Scenario, SimError, Simulator};
+use rlg_config::{Config, ConfigError};
+use rlg_source::{InputFormat, OpenError, RecordingOptions, SourceError};
+use rlg_types::{RawSample, TruthRow};
+use rlg_wire::{TruthError, TruthReader};
 
 pub use analysis::{Analyzer, ErrorSummary, MethodId, MethodRow, RunResult};
+pub use plots::PlotError;
+pub use strippers::{Method, Strippers};
 
-use crate::config::Config;
-use crate::sim::{TruthReader, TruthRow};
-use crate::strip::InputFormat;
+/// Why `rlgd report` failed; each message names the file or the run.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// `--warmup` is not a finite number >= 0.
+    #[error("--warmup: must be a finite number >= 0, got {0}")]
+    Warmup(f64),
+    /// The output folder could not be created.
+    #[error("{}: cannot create folder", .path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// An output file could not be written.
+    #[error("{}: cannot write", .path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// A preset's simulator refused its configuration.
+    #[error("scenario {scenario}")]
+    Sim {
+        /// The preset.
+        scenario: String,
+        /// Why.
+        source: SimError,
+    },
+    /// A preset's nominal configuration did not parse (a bug of the preset).
+    #[error("scenario {scenario}: nominal configuration")]
+    NominalConfig {
+        /// The preset.
+        scenario: String,
+        /// The configuration error.
+        source: ConfigError,
+    },
+    /// The recording's configuration.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// The recording could not be opened.
+    #[error(transparent)]
+    Open(#[from] OpenError),
+    /// The recording is malformed.
+    #[error(transparent)]
+    Source(#[from] SourceError),
+    /// The truth CSV is malformed.
+    #[error(transparent)]
+    Truth(#[from] TruthError),
+    /// The truth CSV ends before the recording.
+    #[error("{file}: ends before seq {seq}")]
+    TruthEnds {
+        /// The truth CSV.
+        file: String,
+        /// The recording's sample without a truth row.
+        seq: u64,
+    },
+    /// The truth CSV has no row for a sample of the recording.
+    #[error("{file}: no row for seq {seq} of the recording (next is {next})")]
+    TruthMissing {
+        /// The truth CSV.
+        file: String,
+        /// The recording's sample.
+        seq: u64,
+        /// The truth's next row.
+        next: u64,
+    },
+    /// The reader thread panicked (a bug).
+    #[error("reader thread panicked")]
+    ReaderPanicked,
+    /// The recording holds no sample.
+    #[error("the recording holds no sample")]
+    Empty,
+    /// A figure could not be drawn or written.
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+type Result<T, E = ReportError> = std::result::Result<T, E>;
 
 /// Default warm-up excluded from the errors, s (the estimator tests' value).
 pub const DEFAULT_WARMUP_S: f64 = 5.0;
@@ -165,7 +253,10 @@ impl Joined {
                 None => match tr.read_row() {
                     Ok(Some(r)) => r,
                     Ok(None) => {
-                        return Some(Err(anyhow!("{file}: ends before seq {}", s.seq)));
+                        return Some(Err(ReportError::TruthEnds {
+                            file: file.clone(),
+                            seq: s.seq,
+                        }));
                     }
                     Err(e) => return Some(Err(e.into())),
                 },
@@ -175,11 +266,11 @@ impl Joined {
                 continue;
             }
             if row.seq > s.seq {
-                return Some(Err(anyhow!(
-                    "{file}: no row for seq {} of the recording (next is {})",
-                    s.seq,
-                    row.seq
-                )));
+                return Some(Err(ReportError::TruthMissing {
+                    file: file.clone(),
+                    seq: s.seq,
+                    next: row.seq,
+                }));
             }
             // a candump recording starts one sample late: its first sample's
             // interval starts at the previous truth row
@@ -246,12 +337,12 @@ fn analyze(
                 b.inc(n);
             }
         }
-        reader
-            .join()
-            .map_err(|_| anyhow!("reader thread panicked"))?;
+        reader.join().map_err(|_| ReportError::ReaderPanicked)?;
         failure.map_or(Ok(()), Err)
     })?;
-    anyhow::ensure!(an.samples() > 0, "the recording holds no sample");
+    if an.samples() == 0 {
+        return Err(ReportError::Empty);
+    }
     Ok(an.finish())
 }
 
@@ -278,13 +369,13 @@ fn progress_bar(enabled: bool, len: Option<u64>) -> Option<indicatif::ProgressBa
 /// Runs `rlgd report`.
 pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
     let t0 = Instant::now();
-    anyhow::ensure!(
-        o.warmup_s.is_finite() && o.warmup_s >= 0.0,
-        "--warmup: must be a finite number >= 0, got {}",
-        o.warmup_s
-    );
-    std::fs::create_dir_all(&o.out)
-        .with_context(|| format!("{}: cannot create folder", o.out.display()))?;
+    if !(o.warmup_s.is_finite() && o.warmup_s >= 0.0) {
+        return Err(ReportError::Warmup(o.warmup_s));
+    }
+    std::fs::create_dir_all(&o.out).map_err(|source| ReportError::CreateDir {
+        path: o.out.clone(),
+        source,
+    })?;
     let mut runs = Vec::new();
     match &o.input {
         ReportInput::Scenario {
@@ -299,19 +390,28 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
                 if let Some(d) = duration_s {
                     sc.duration_s = *d;
                 }
-                let sim = Simulator::new(&sc).with_context(|| format!("scenario {s}"))?;
+                let sim = Simulator::new(&sc).map_err(|source| ReportError::Sim {
+                    scenario: s.to_string(),
+                    source,
+                })?;
                 cfgs.push((*s, sc, sim.len()));
             }
             let total = cfgs.iter().map(|c| c.2).sum();
             let bar = progress_bar(o.progress, Some(total));
             for (s, sc, _) in cfgs {
                 let cfg = Config::parse(&nominal_config_toml(&sc), &format!("<scenario {s}>"))
-                    .with_context(|| format!("scenario {s}: nominal configuration"))?;
+                    .map_err(|source| ReportError::NominalConfig {
+                        scenario: s.to_string(),
+                        source,
+                    })?;
                 if let Some(b) = &bar {
                     b.set_message(s.name());
                 }
                 let t1 = Instant::now();
-                let mut sim = Simulator::new(&sc).with_context(|| format!("scenario {s}"))?;
+                let mut sim = Simulator::new(&sc).map_err(|source| ReportError::Sim {
+                    scenario: s.to_string(),
+                    source,
+                })?;
                 let produce = move || sim.next().map(|(x, t)| Ok((x, Some(TruthRow::from(&t)))));
                 let result = analyze(&cfg, true, o.warmup_s, produce, bar.as_ref())?;
                 runs.push(ReportRun {
@@ -337,7 +437,15 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
             truth,
         } => {
             let cfg = Config::load(config)?;
-            let src = crate::strip::open_input(&cfg, input, *format, false)?;
+            let src = rlg_source::open_recording(
+                input,
+                &RecordingOptions {
+                    format: *format,
+                    layout: cfg.can.layout,
+                    max_counts_per_period: cfg.max_counts_per_period(),
+                    lenient: false,
+                },
+            )?;
             let truth_reader = match truth {
                 Some(p) => Some((TruthReader::open(p)?, p.display().to_string())),
                 None => None,
@@ -398,11 +506,15 @@ pub fn run(o: &ReportOptions) -> Result<ReportSummary> {
         r.figures = plots::draw_all(&r.result, &o.out, &r.name, &r.title)?;
     }
     let report_md = o.out.join("report.md");
-    std::fs::write(&report_md, markdown(o, &runs))
-        .with_context(|| format!("{}: cannot write", report_md.display()))?;
+    std::fs::write(&report_md, markdown(o, &runs)).map_err(|source| ReportError::Write {
+        path: report_md.clone(),
+        source,
+    })?;
     let metrics_csv = o.out.join("metrics.csv");
-    std::fs::write(&metrics_csv, metrics_csv_text(&runs))
-        .with_context(|| format!("{}: cannot write", metrics_csv.display()))?;
+    std::fs::write(&metrics_csv, metrics_csv_text(&runs)).map_err(|source| ReportError::Write {
+        path: metrics_csv.clone(),
+        source,
+    })?;
     tracing::info!(
         runs = runs.len(),
         seconds = t0.elapsed().as_secs_f64(),

@@ -1,7 +1,8 @@
 //! `rlgmon`: the health monitor of a running rlgd (live dashboard,
 //! `--once --json` for monitoring systems, `--watch` for logs). A thin CLI
-//! over the `rlgmon` crate; the configuration is read here, with rlgd's own
-//! parser, so the derived figures use exactly what the daemon uses.
+//! over the `rlgmon` library; the configuration is read with rlgd's own
+//! parser (`rlg-config`), so the derived figures use exactly what the daemon
+//! uses.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -9,7 +10,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Parser};
-use rlgd::config::Config;
+use rlg_config::Config;
 use rlgmon::app;
 
 /// Exit code when rlgmon itself fails (bad arguments or config, terminal,
@@ -69,7 +70,7 @@ fn run(cli: Cli) -> Result<u8> {
         None => Config::embedded_default(),
     };
     let o = app::Options {
-        nominal: rlgd::monitor::nominal(&cfg),
+        nominal: rlgmon::Nominal::from_config(&cfg),
         stale_s: cli.stale_s,
         node_name: "rlgmon".into(),
     };

@@ -159,7 +159,7 @@ pub struct Config {
     /// released then fits a 256-sample subscriber buffer).
     pub fusion_late_ms: Option<f64>,
     /// `[log] level`: a `tracing` filter (`RUST_LOG` overrides it); `None`:
-    /// [`crate::logging::DEFAULT_LEVEL`].
+    /// [`DEFAULT_LEVEL`].
     pub log_level: Option<String>,
 }
 
@@ -193,7 +193,7 @@ pub enum StageKind {
 
 /// The configuration `rlgd run` uses without `--config`: the built-in
 /// simulated gyro at 2 kHz.
-pub const EMBEDDED_DEFAULT: &str = include_str!("../config/default.toml");
+pub const EMBEDDED_DEFAULT: &str = include_str!("../../../config/default.toml");
 
 /// Axis names in order.
 pub const AXES: [&str; 3] = ["x", "y", "z"];
@@ -545,8 +545,7 @@ impl Config {
         };
         let log_level = match raw.log.as_ref().and_then(|l| l.get_ref().level.as_ref()) {
             Some(v) => {
-                crate::logging::check_level(v.get_ref())
-                    .map_err(|m| err(v.span(), "log.level", m))?;
+                check_level(v.get_ref()).map_err(|m| err(v.span(), "log.level", m))?;
                 Some(v.get_ref().trim().to_string())
             }
             None => None,
@@ -659,9 +658,7 @@ impl Config {
         };
         s += &format!(
             "\n[log]\n# RUST_LOG, when set, overrides this\nlevel = \"{}\"\n",
-            self.log_level
-                .as_deref()
-                .unwrap_or(crate::logging::DEFAULT_LEVEL)
+            self.log_level.as_deref().unwrap_or(DEFAULT_LEVEL)
         );
         s += &format!(
             "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
@@ -674,6 +671,37 @@ impl Config {
         );
         s
     }
+}
+
+/// Level when neither `RUST_LOG` nor `[log] level` is given.
+pub const DEFAULT_LEVEL: &str = "warn";
+
+/// Checks a `[log] level` value: comma-separated directives, each a level
+/// (`off`, `error`, `warn`, `info`, `debug`, `trace`) or `target=level`,
+/// e.g. `info` or `warn,rlgd::stages::fusion=debug` (a bare word that is no
+/// level, which `EnvFilter` would take for a target, is refused: a typo
+/// must not silence the log).
+pub fn check_level(level: &str) -> Result<(), String> {
+    const LEVELS: [&str; 6] = ["off", "error", "warn", "info", "debug", "trace"];
+    if level.trim().is_empty() {
+        return Err("is empty".into());
+    }
+    for d in level.split(',').map(str::trim) {
+        let lv = match d.rsplit_once('=') {
+            Some((target, lv)) if !target.is_empty() && !target.contains('=') => lv,
+            Some(_) => return Err(format!("`{d}` is not `target=level`")),
+            None => d,
+        };
+        if !LEVELS.contains(&lv.to_ascii_lowercase().as_str()) {
+            return Err(format!(
+                "`{lv}` is not a level (off, error, warn, info, debug, trace)"
+            ));
+        }
+    }
+    tracing_subscriber::EnvFilter::builder()
+        .parse(level)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 #[cfg(test)]

@@ -25,7 +25,7 @@ use super::analysis::{Frame, MethodId, RunResult};
 use super::metrics::Bucket;
 
 /// DejaVu Sans (see `assets/fonts/LICENSE`).
-static FONT: &[u8] = include_bytes!("../../assets/fonts/DejaVuSans.ttf");
+static FONT: &[u8] = include_bytes!("../../../assets/fonts/DejaVuSans.ttf");
 
 /// Error drawing or writing a figure.
 #[derive(Debug, thiserror::Error)]

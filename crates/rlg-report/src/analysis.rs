@@ -20,15 +20,15 @@ use std::collections::VecDeque;
 
 use rlg_estimator::baselines::{AxisStripper, OracleStrip, Trapping, TrueParams};
 use rlg_estimator::AxisInput;
-use rlg_wire::RawSample;
+use rlg_types::RawSample;
 
 use super::metrics::{
     add_hann_spectrum, spectrum_offsets_hz, Bucket, Decimator, OffsetErrors, PeakCapture,
     ToneKernel,
 };
-use crate::config::Config;
-use crate::sim::TruthRow;
-use crate::strip::{Method, Strippers};
+use crate::strippers::{Method, Strippers};
+use rlg_config::Config;
+use rlg_types::TruthRow;
 
 /// A row of the comparison table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -430,7 +430,7 @@ impl Analyzer {
         }
         let mut crossing = [None; 3];
         for a in 0..3 {
-            let o = self.trap[a].strip(AxisInput::from_sample(s, a));
+            let o = self.trap[a].strip(AxisInput::from_sample(s, rlg_types::Axis::ALL[a]));
             self.d[TRAP][a] = o.dtheta_counts * self.w_rad[a];
             valid[TRAP][a] = o.valid;
             let c = self.trap[a].crossings();
@@ -446,7 +446,7 @@ impl Analyzer {
                     freq_hz: tr.dither_hz[a],
                 };
                 self.d[ORACLE][a] = self.oracle[a]
-                    .strip_with(AxisInput::from_sample(s, a), p)
+                    .strip_with(AxisInput::from_sample(s, rlg_types::Axis::ALL[a]), p)
                     .dtheta_counts
                     * self.w_rad[a];
             }
