@@ -1,7 +1,7 @@
 //! The rlgd configuration file (ICD §2): TOML, parsed in two phases (raw with
 //! spans, then validated), every error naming file, line and key.
 //!
-//! Every key, unit and default is listed in `config/README.md`.
+//! Every key, unit and default is listed in `docs/icd.md` (§2, §8.1).
 
 use std::path::{Path, PathBuf};
 
