@@ -7,7 +7,8 @@
 #   deploy/install.sh --uninstall --purge   # also /etc/rlgd and the accounts
 #
 # What it installs (deploy/README.md explains each):
-#   PREFIX/bin/rlgd (and rlgmon if built), PREFIX/share/doc/rlgd/README.md
+#   PREFIX/bin/rlgd (and rlgmon if built)
+#   PREFIX/share/doc/rlgd/    README.md, ARCHITECTURE.md, docs/ and the READMEs they link to
 #   /etc/rlgd/rlgd.toml       config/default.toml with [log] level = "info" (never overwritten once changed)
 #   /etc/rlgd/rlgd.env        RLGD_CAN=can0 (never overwritten once changed)
 #   /etc/rlgd/iceoryx2.toml   iceoryx2 root path /run/rlgd/iceoryx2/, prefix rlgd_
@@ -28,7 +29,7 @@ purge=0
 dry=0
 
 usage() {
-    sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//'
+    sed -n '2,18p' "$0" | sed 's/^# \{0,1\}//'
     cat <<EOF
 Options:
   --prefix DIR    binaries and docs under DIR (default /usr/local)
@@ -91,6 +92,17 @@ rm_file() {
 
 systemd_running() { [ -z "$destdir" ] && [ -d /run/systemd/system ]; }
 
+# the documentation, as paths in the repository: installed in the same layout
+# under PREFIX/share/doc/rlgd, so that the links between the files resolve
+doc=$prefix/share/doc/rlgd
+doc_files=(README.md ARCHITECTURE.md deploy/README.md config/README.md benches/README.md
+    fuzz/README.md clients/python/README.md)
+for f in "$repo"/docs/*.md "$repo"/docs/report/*.png; do
+    [ -e "$f" ] && doc_files+=("${f#"$repo"/}")
+done
+# its folders, deepest first, then PREFIX/share/doc/rlgd itself (removed when empty)
+doc_dirs=(docs/report docs deploy config benches fuzz clients/python clients)
+
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 
@@ -114,8 +126,10 @@ if [ "$uninstall" = 1 ]; then
     for u in "${units[@]}"; do rm_file "/etc/systemd/system/$u"; done
     rm_file "$prefix/bin/rlgd"
     rm_file "$prefix/bin/rlgmon"
-    rm_file "$prefix/share/doc/rlgd/README.md"
-    [ -d "$destdir$prefix/share/doc/rlgd" ] && act rmdir "$destdir$prefix/share/doc/rlgd" 2>/dev/null || true
+    for f in "${doc_files[@]}"; do rm_file "$doc/$f"; done
+    for d in "${doc_dirs[@]/#/$doc/}" "$doc"; do
+        [ -d "$destdir$d" ] && act rmdir "$destdir$d" 2>/dev/null || true
+    done
     rm_file /usr/lib/sysusers.d/rlgd.conf
     rm_file /usr/lib/tmpfiles.d/rlgd.conf
     rm_file /etc/sudoers.d/rlgd
@@ -184,7 +198,7 @@ fi
 put_file "$bin" "$prefix/bin/rlgd" 0755
 rlgmon=$(dirname "$bin")/rlgmon
 [ -x "$rlgmon" ] && put_file "$rlgmon" "$prefix/bin/rlgmon" 0755
-put_file "$here/README.md" "$prefix/share/doc/rlgd/README.md" 0644
+for f in "${doc_files[@]}"; do put_file "$repo/$f" "$doc/$f" 0644; done
 put_file "$work/rlgd.toml" /etc/rlgd/rlgd.toml 0644 config
 put_file "$here/etc/rlgd.env" /etc/rlgd/rlgd.env 0644 config
 put_file "$here/etc/iceoryx2.toml" /etc/rlgd/iceoryx2.toml 0644 config
