@@ -1,4 +1,4 @@
-//! The daemon's stages, each its own process (DESIGN.md, ICD §7):
+//! The daemon's stages, each its own process (ARCHITECTURE.md, ICD §7):
 //!
 //! ```text
 //!  sim | csv | candump ──▶ driver ──rlg/raw──▶ estimator x ──rlg/axis/x──▶ fusion ──rlg/rate──▶ subscribers

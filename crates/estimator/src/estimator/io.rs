@@ -73,7 +73,7 @@ pub enum Reason {
     IllConditioned,
     /// Samples were missing (CSV gap) less than a window ago: the window has
     /// a hole, its bias filter is not time-invariant and the integrated
-    /// angle may pick up some of the dither's leakage (see ARCHITECTURE.md);
+    /// angle may pick up some of the dither's leakage (see docs/estimator.md);
     /// or a latched sample covered more than [`SPAN_VALID_MAX`](crate::SPAN_VALID_MAX) periods
     /// less than two windows ago: the window holds model rows for them and
     /// the integrated angle carries a transient of a few pulses until they

@@ -1,5 +1,5 @@
 //! Scenario tests: the estimator against the simulator's truth, and the
-//! baselines shown to fail where DESIGN.md says they fail. Errors are in RLG
+//! baselines shown to fail where docs/validation.md says they fail. Errors are in RLG
 //! pulses of the integrated angle after a 5 s warm-up; every test prints its
 //! table (`cargo test --release -- --nocapture`).
 
