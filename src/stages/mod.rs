@@ -12,6 +12,7 @@
 
 pub mod driver;
 pub mod fusion;
+pub mod lifecycle;
 pub mod notify;
 pub mod supervisor;
 pub mod worker;

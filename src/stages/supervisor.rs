@@ -4,91 +4,99 @@
 //! in order (driver, workers, fusion) on SIGINT/SIGTERM or when the source
 //! ends, prints one status line per second and publishes the stages' pid,
 //! CPU, memory and restarts on `rlg/stages` (1 Hz).
+//!
+//! The rules (start order, what a crash is, backoff, resume points, when
+//! and in which order to stop) are [`Supervisor`]'s, a pure state machine;
+//! this file is its adapter: it spawns, reaps and kills the children, reads
+//! the services for the resume points and the status line, and passes the
+//! clock in.
 
 use std::path::PathBuf;
-use std::process::{Child, Command};
+use std::process::{Child, Command, ExitStatus};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
+use hdrhistogram::Histogram;
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use rlg_ipc::{
     AxisMsg, Inbox, Outbox, Qos, RawMsg, ServiceWatch, StageHealth, StagesMsg, StrippedRate,
-    Subscription, AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE, STAGE_NAMES,
+    Subscription, AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE,
 };
 
+use super::lifecycle::{
+    Action, Axis, End, Exit, Gate, Published, RawAt, Resume, Stage, Supervisor,
+};
 use super::monotonic_ns;
 use crate::config::Config;
 
-/// Delay before the first restart of a crashed stage, ms (doubling per
-/// crash up to 5 s): short, because a dead driver's gap is stripped as one
-/// long sample and a dead worker is stood in for until its successor runs.
-const FIRST_BACKOFF_MS: u64 = 20;
-
-/// One stage as a child process.
-struct Stage {
-    name: &'static str,
+/// One stage's child process (its rules live in [`Supervisor`]).
+struct Proc {
+    stage: Stage,
+    /// The stage's arguments after `rlgd` (a [`Resume`]'s follow at a restart).
     args: Vec<String>,
-    /// Appended at the next start (where a restarted stage resumes).
-    resume: Vec<String>,
     child: Option<Child>,
-    restarts: u32,
     cpu: CpuMeter,
-    backoff: Duration,
-    next_start: Option<Instant>,
-    finished: bool,
 }
 
-impl Stage {
-    fn new(name: &'static str, args: Vec<String>) -> Self {
+impl Proc {
+    fn new(stage: Stage, args: Vec<String>) -> Self {
         Self {
-            name,
+            stage,
             args,
-            resume: Vec::new(),
             child: None,
-            restarts: 0,
             cpu: CpuMeter::new(),
-            backoff: Duration::from_millis(FIRST_BACKOFF_MS),
-            next_start: None,
-            finished: false,
         }
     }
 
-    fn start(&mut self) -> Result<()> {
+    fn start(&mut self, resume: Option<Resume>) -> Result<()> {
         use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().context("own executable")?;
         let mut cmd = Command::new(exe);
-        cmd.args(&self.args).args(std::mem::take(&mut self.resume));
+        cmd.args(&self.args);
+        if let Some(r) = resume {
+            cmd.args(r.args());
+        }
         // SAFETY: prctl is async-signal-safe; it only sets this child's
         // parent-death signal: a stage whose supervisor died (kill -9) gets
         // SIGTERM and shuts down instead of running on as an orphan
         unsafe {
             cmd.pre_exec(|| {
-                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
-                    return Err(std::io::Error::last_os_error());
-                }
-                Ok(())
+                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
             });
         }
+        let name = self.stage.name();
         let child = super::notify::scrub_child_env(&mut cmd)
             .spawn()
-            .with_context(|| format!("starting {}", self.name))?;
-        tracing::info!(stage = self.name, pid = child.id(), "started");
+            .with_context(|| format!("starting {name}"))?;
+        tracing::info!(stage = name, pid = child.id(), "started");
         self.child = Some(child);
         self.cpu = CpuMeter::new();
         Ok(())
     }
 
+    /// The exit status, once the child exited (reaped; `None` while it runs).
+    fn exited(&mut self) -> Option<ExitStatus> {
+        let status = match self.child.as_mut().map(|c| c.try_wait()) {
+            Some(Ok(Some(st))) => st,
+            _ => return None,
+        };
+        self.child = None;
+        Some(status)
+    }
+
     /// The stage's line of `rlg/stages`.
-    fn health(&mut self) -> StageHealth {
+    fn health(&mut self, restarts: u32) -> StageHealth {
         let pid = self.child.as_ref().map(|c| c.id()).unwrap_or(0);
         let usage = (pid != 0).then(|| proc_usage(pid)).flatten();
         StageHealth {
             cpu_pct: usage.map(|(c, _)| self.cpu.percent(c)).unwrap_or(0.0),
             rss_kib: usage.map(|(_, r)| r).unwrap_or(0),
-            restarts: self.restarts,
+            restarts,
             pid,
             up: u8::from(usage.is_some()),
             pad: [0; 7],
@@ -98,8 +106,10 @@ impl Stage {
     /// Terminates (SIGTERM, then SIGKILL after `grace`) and reaps.
     fn stop(&mut self, grace: Duration) {
         if let Some(mut c) = self.child.take() {
-            // SAFETY: kill(2) on our own child's pid.
-            unsafe { libc::kill(c.id() as libc::pid_t, libc::SIGTERM) };
+            if let Ok(pid) = i32::try_from(c.id()) {
+                // our own child, not yet reaped: the pid is still its own
+                let _ = kill(Pid::from_raw(pid), Signal::SIGTERM);
+            }
             let t = Instant::now();
             while t.elapsed() < grace {
                 if let Ok(Some(_)) = c.try_wait() {
@@ -109,7 +119,7 @@ impl Stage {
             }
             let _ = c.kill();
             let _ = c.wait();
-            tracing::warn!(stage = self.name, "killed after {grace:?}");
+            tracing::warn!(stage = self.stage.name(), "killed after {grace:?}");
         }
     }
 }
@@ -117,18 +127,15 @@ impl Stage {
 /// CPU time (user + system) of a process, s, and its resident set, KiB,
 /// from `/proc/<pid>/stat` and `/proc/<pid>/statm` (`None` once it is gone).
 fn proc_usage(pid: u32) -> Option<(f64, u64)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // pid (comm) state ppid ... utime(14) stime(15), counted after the comm
-    let rest = stat.rsplit_once(')')?.1;
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    // SAFETY: sysconf has no preconditions.
-    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
-    // SAFETY: as above.
-    let page_kib = (unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) / 1024) as u64;
-    let statm = std::fs::read_to_string(format!("/proc/{pid}/statm")).ok()?;
-    let rss_pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
-    Some((ticks / hz, rss_pages * page_kib))
+    let p = procfs::process::Process::new(i32::try_from(pid).ok()?).ok()?;
+    let stat = p.stat().ok()?;
+    let statm = p.statm().ok()?;
+    let hz = procfs::ticks_per_second().max(1) as f64;
+    let page_kib = procfs::page_size().max(4096) / 1024;
+    Some((
+        (stat.utime + stat.stime) as f64 / hz,
+        statm.resident * page_kib,
+    ))
 }
 
 /// CPU % of one core between two readings of [`proc_usage`].
@@ -199,6 +206,9 @@ fn live_stage_nodes() -> usize {
     n
 }
 
+/// The latency histogram's range, us (1 us to 60 s, 3 significant digits).
+const LATENCY_MAX_US: u64 = 60_000_000;
+
 /// Runs the pipeline until a signal arrives or the driver's source ends.
 pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
@@ -228,61 +238,74 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let stages_out = Outbox::<StagesMsg>::open(&node, STAGES_SERVICE, Qos::HEALTH)?;
     let mut own_cpu = CpuMeter::new();
     let common = common_args(o);
-    let with = |stage: &[&str], extra: &[String]| -> Vec<String> {
-        stage
+    // indexed by `Stage::index`
+    let mut procs = Stage::START_ORDER.map(|stage| {
+        let own: &[String] = match stage {
+            Stage::Driver => &o.driver_args,
+            Stage::Fusion | Stage::Worker(_) => &[],
+        };
+        let args = stage
+            .command()
             .iter()
             .map(|s| s.to_string())
             .chain(common.iter().cloned())
-            .chain(extra.iter().cloned())
-            .collect()
-    };
-    let mut stages = [
-        Stage::new("fusion", with(&["fusion"], &[])),
-        Stage::new("estimator-x", with(&["estimator", "--axis", "x"], &[])),
-        Stage::new("estimator-y", with(&["estimator", "--axis", "y"], &[])),
-        Stage::new("estimator-z", with(&["estimator", "--axis", "z"], &[])),
-        Stage::new("driver", with(&["driver"], &o.driver_args)),
-    ];
-    // the consumers first, and the driver only once all four of them
-    // (fusion, three workers) subscribe to rlg/raw: a sample published
-    // before a worker listens would be stood in for with nominal parameters
+            .chain(own.iter().cloned())
+            .collect();
+        Proc::new(stage, args)
+    });
+    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    let mut sup = Supervisor::new(period_ns, i32::from(super::driver::EXIT_INPUT));
+    // the consumers first, and the driver only once all of them subscribe
+    // to rlg/raw (`Supervisor::driver_gate`)
     let raw_watch = ServiceWatch::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
-    for s in stages.iter_mut() {
-        if s.name == "driver" {
+    for stage in Stage::START_ORDER {
+        if stage == Stage::Driver {
             let t = Instant::now();
-            while raw_watch.subscribers() < 4 && !stop.load(Ordering::Relaxed) {
-                if t.elapsed() > Duration::from_secs(10) {
-                    tracing::warn!(
-                        subscribers = raw_watch.subscribers(),
-                        "not every stage subscribed to rlg/raw within 10 s; starting the driver anyway"
-                    );
-                    break;
+            loop {
+                if stop.load(Ordering::Relaxed) {
+                    sup.on_signal();
                 }
-                std::thread::sleep(Duration::from_millis(10));
+                match sup.driver_gate(raw_watch.subscribers(), t.elapsed()) {
+                    Gate::Wait => std::thread::sleep(Duration::from_millis(10)),
+                    Gate::Go => break,
+                    Gate::GoWithoutAll => {
+                        tracing::warn!(
+                            subscribers = raw_watch.subscribers(),
+                            "not every stage subscribed to rlg/raw within 10 s; starting the driver anyway"
+                        );
+                        break;
+                    }
+                }
             }
             tracing::info!(
                 wait_ms = t.elapsed().as_millis() as u64,
                 "stages subscribed"
             );
         }
-        s.start()?;
+        procs[stage.index()].start(None)?;
+        sup.started(stage);
     }
     // the newest raw sample: where a restarted driver resumes
     let raw_view = Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, 16)?;
-    let mut last_raw: Option<RawMsg> = None;
-    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    let mut published = Published::default();
     let mut last_axis = [AxisMsg::default(); 3];
     // pulse weights and rate for the status line's deg/h, as rlgmon has them
     let nominal = crate::monitor::nominal(cfg);
-    let (mut count, mut last_seq, mut valid) = (0u64, 0u64, 0u16);
-    let mut lat_us: Vec<f64> = Vec::with_capacity(8192);
+    let (mut count, mut valid) = (0u64, 0u16);
+    let mut lat_us =
+        Histogram::<u64>::new_with_bounds(1, LATENCY_MAX_US, 3).context("latency histogram")?;
     let mut next_status = Instant::now() + Duration::from_secs(1);
-    let mut driver_done: Option<Instant> = None;
-    let mut input_failed = false;
     let mut last_msg = Instant::now();
     let t0 = Instant::now();
     let mut systemd = super::notify::Notifier::from_env();
-    while !stop.load(Ordering::Relaxed) {
+    loop {
+        if stop.load(Ordering::Relaxed) {
+            sup.on_signal();
+        }
+        if sup.should_stop(Instant::now(), last_msg) {
+            // a signal
+            break;
+        }
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
         rate.wait(Duration::from_millis(10));
         while let Some(m) = rate.receive()? {
@@ -291,12 +314,10 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                 continue;
             }
             count += 1;
-            last_seq = m.seq;
+            published.rate_seq = Some(m.seq);
             valid = m.valid;
             last_msg = Instant::now();
-            if lat_us.len() < lat_us.capacity() {
-                lat_us.push(monotonic_ns().saturating_sub(m.t_ns) as f64 / 1e3);
-            }
+            lat_us.saturating_record(monotonic_ns().saturating_sub(m.t_ns) / 1_000);
         }
         for (a, inbox) in axes.iter().enumerate() {
             while let Some(m) = inbox.receive()? {
@@ -304,90 +325,60 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             }
         }
         while let Some(m) = raw_view.receive()? {
-            last_raw = Some(m);
+            published.raw = Some(RawAt {
+                seq: m.seq,
+                t_ns: m.t_ns,
+            });
         }
-        for s in stages.iter_mut() {
-            let exited = match s.child.as_mut().map(|c| c.try_wait()) {
-                Some(Ok(Some(st))) => Some(st),
-                _ => None,
+        for p in procs.iter_mut() {
+            let Some(status) = p.exited() else {
+                continue;
             };
-            if let Some(st) = exited {
-                s.child = None;
-                if s.name == "driver" && st.success() {
-                    s.finished = true;
-                    driver_done.get_or_insert_with(Instant::now);
-                    tracing::info!("driver: source ended");
-                } else if s.name == "driver"
-                    && st.code() == Some(i32::from(super::driver::EXIT_INPUT))
-                {
-                    // the recording cannot be read on: a restart would
-                    // replay it from the start and fail the same way
-                    s.finished = true;
-                    input_failed = true;
-                    driver_done.get_or_insert_with(Instant::now);
-                    tracing::error!("driver: the recording cannot be read on; stopping");
-                } else {
-                    tracing::error!(stage = s.name, status = %st, seq = last_seq, "exited; restarting in {:?}", s.backoff);
-                    s.next_start = Some(Instant::now() + s.backoff);
-                    s.backoff = (s.backoff * 2).min(Duration::from_secs(5));
-                }
-                // where its successor resumes: what the dead stage published last
-                match s.name {
-                    "fusion" => {
-                        while let Some(m) = rate.receive()? {
-                            if m.flags & rlg_ipc::rate_flags::REPEAT == 0 {
-                                count += 1;
-                                last_seq = m.seq;
-                            }
-                        }
-                        if count > 0 {
-                            s.resume = vec!["--resume-after".into(), last_seq.to_string()];
-                        }
-                    }
-                    "driver" if !s.finished => {
-                        while let Some(m) = raw_view.receive()? {
-                            last_raw = Some(m);
-                        }
-                        if let Some(r) = last_raw {
-                            let t0 = r.t_ns.saturating_sub((r.seq + 1) * period_ns);
-                            s.resume = vec![
-                                "--resume-after".into(),
-                                r.seq.to_string(),
-                                "--resume-t0-ns".into(),
-                                t0.to_string(),
-                            ];
-                        }
-                    }
-                    _ => {}
-                }
-                if !s.resume.is_empty() {
-                    let seq = s.resume.get(1).and_then(|v| v.parse::<u64>().ok());
-                    tracing::info!(stage = s.name, seq, resume = ?s.resume, "the successor resumes");
+            let stage = p.stage;
+            // where its successor resumes: what the dead stage published last
+            while let Some(m) = rate.receive()? {
+                if m.flags & rlg_ipc::rate_flags::REPEAT == 0 {
+                    count += 1;
+                    published.rate_seq = Some(m.seq);
                 }
             }
-            if let Some(t) = s.next_start {
-                if Instant::now() >= t {
-                    s.next_start = None;
-                    s.restarts += 1;
-                    s.start()?;
-                    let _ = node.try_cleanup_dead_nodes();
+            while let Some(m) = raw_view.receive()? {
+                published.raw = Some(RawAt {
+                    seq: m.seq,
+                    t_ns: m.t_ns,
+                });
+            }
+            let last_seq = published.rate_seq.unwrap_or(0);
+            match sup.on_exit(stage, Exit::from(status), &published, Instant::now()) {
+                Action::Finish(End::SourceEnded) => tracing::info!("driver: source ended"),
+                Action::Finish(End::InputFailed) => {
+                    tracing::error!("driver: the recording cannot be read on; stopping")
+                }
+                Action::Restart {
+                    backoff, resume, ..
+                } => {
+                    tracing::error!(stage = stage.name(), %status, seq = last_seq, "exited; restarting in {backoff:?}");
+                    if let Some(r) = resume {
+                        tracing::info!(stage = stage.name(), seq = r.seq(), resume = ?r, "the successor resumes");
+                    }
                 }
             }
         }
+        while let Some((stage, resume)) = sup.due(Instant::now()) {
+            procs[stage.index()].start(resume)?;
+            let _ = node.try_cleanup_dead_nodes();
+        }
+        let last_seq = published.rate_seq.unwrap_or(0);
         systemd.tick(&super::notify::Progress {
             samples: count,
             seq: last_seq,
             valid,
-            stages_up: stages.iter().all(|s| s.child.is_some() || s.finished),
-            restarts: stages.iter().map(|s| s.restarts).sum(),
+            stages_up: sup.all_up(),
+            restarts: sup.total_restarts(),
         });
-        if let Some(t) = driver_done {
-            // the source ended: stop once fusion has drained (1 s quiet)
-            if last_msg.elapsed() > Duration::from_secs(1)
-                && t.elapsed() > Duration::from_millis(200)
-            {
-                break;
-            }
+        if sup.should_stop(Instant::now(), last_msg) {
+            // the source ended and fusion drained
+            break;
         }
         if Instant::now() >= next_status {
             next_status += Duration::from_secs(1);
@@ -398,19 +389,18 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     .unwrap_or(0.0),
                 ..Default::default()
             };
-            for (slot, name) in msg.stages.iter_mut().zip(STAGE_NAMES) {
-                if let Some(s) = stages.iter_mut().find(|s| s.name == name) {
-                    *slot = s.health();
-                }
+            // `rlg/stages` lists the stages in `Stage::START_ORDER`
+            for (slot, p) in msg.stages.iter_mut().zip(procs.iter_mut()) {
+                *slot = p.health(sup.restarts(p.stage));
             }
             stages_out.send(msg)?;
             if !o.quiet {
-                lat_us.sort_by(f64::total_cmp);
                 let p = |q: f64| {
-                    lat_us
-                        .get(((lat_us.len() as f64 - 1.0) * q) as usize)
-                        .copied()
-                        .unwrap_or(f64::NAN)
+                    if lat_us.is_empty() {
+                        f64::NAN
+                    } else {
+                        lat_us.value_at_quantile(q) as f64
+                    }
                 };
                 let v = crate::config::valid_axes(valid);
                 let mut line = format!(
@@ -422,47 +412,40 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
                     p(0.5),
                     p(1.0)
                 );
-                for (a, n) in ["x", "y", "z"].iter().enumerate() {
+                for a in Axis::ALL {
                     // the V/F bias as the rate error it stands for, as
                     // rlgmon shows it (counts per period mean nothing to
                     // a reader without the pulse weight and the rate)
-                    let m = &last_axis[a];
+                    let m = &last_axis[a.index()];
                     line += &format!(
-                        " | {n} K {:.5} b {:+.1} deg/h",
+                        " | {} K {:.5} b {:+.1} deg/h",
+                        a.as_str(),
                         m.k_gain,
                         rlgmon::model::bias_deg_h(
                             m.bias_counts,
                             m.k_gain,
                             cfg.rate_hz,
-                            &nominal.axes[a]
+                            &nominal.axes[a.index()]
                         )
                     );
                 }
-                let restarts: u32 = stages.iter().map(|s| s.restarts).sum();
+                let restarts = sup.total_restarts();
                 if restarts > 0 {
                     line += &format!(" | restarts {restarts}");
                 }
                 println!("{line}");
             }
-            lat_us.clear();
+            lat_us.reset();
         }
     }
     systemd.stopping();
     // ordered shutdown: the source first, the consumers last
-    for name in [
-        "driver",
-        "estimator-x",
-        "estimator-y",
-        "estimator-z",
-        "fusion",
-    ] {
-        if let Some(s) = stages.iter_mut().find(|s| s.name == name) {
-            s.stop(Duration::from_secs(2));
-        }
+    for (stage, grace) in sup.stop_plan() {
+        procs[stage.index()].stop(grace);
     }
     let _ = node.try_cleanup_dead_nodes();
     tracing::info!(samples = count, "pipeline stopped");
-    if input_failed {
+    if sup.end() == Some(End::InputFailed) {
         bail!("the driver stopped on its recording's error above, after {count} samples");
     }
     Ok(())
