@@ -42,14 +42,18 @@ use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use rlg_ipc::{node, AxisMsg, Inbox, Outbox, Qos, RawMsg, StrippedRate, RATE_SERVICE};
+use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, Service, StrippedRate};
 
 /// First argument of a re-executed stage.
 const ROLE: &str = "__pipeline_role";
-const RAW: &str = "bench/raw";
-const AXES: [&str; 3] = ["bench/axis/x", "bench/axis/y", "bench/axis/z"];
-const RATE: &str = "bench/rate";
-const HOP: &str = "bench/hop";
+const RAW: Service<RawMsg> = Service::new("bench/raw", Qos::INTERNAL);
+const AXES: [Service<AxisMsg>; 3] = [
+    Service::new("bench/axis/x", Qos::INTERNAL),
+    Service::new("bench/axis/y", Qos::INTERNAL),
+    Service::new("bench/axis/z", Qos::INTERNAL),
+];
+const RATE: Service<StrippedRate> = Service::new("bench/rate", Qos::RATE);
+const HOP: Service<RawMsg> = Service::new("bench/hop", Qos::INTERNAL);
 /// Internal subscriber buffers (Qos::INTERNAL maximum) and the rate one (ICD §7).
 const INTERNAL_BUFFER: usize = 4096;
 const RATE_BUFFER: usize = 256;
@@ -98,6 +102,16 @@ fn sleep_until(t_ns: u64) {
 fn die(what: &str, e: impl std::fmt::Debug) -> ! {
     eprintln!("pipeline bench: {what}: {e:?}");
     std::process::exit(2)
+}
+
+/// A node of this process: in the instance of the prefix `main` set for
+/// itself and its children (`RLGD_IOX2_PREFIX`), the bench's edge.
+fn node(name: &str) -> Result<Node<ipc::Service>, rlg_ipc::IpcError> {
+    let d = rlg_ipc::Discovery {
+        prefix: std::env::var(rlg_ipc::PREFIX_ENV).ok(),
+        ..rlg_ipc::Discovery::default()
+    };
+    Ok(rlg_ipc::IpcContext::discover(&d)?.node(name)?)
 }
 
 fn waitset() -> WaitSet<ipc::Service> {
@@ -178,10 +192,9 @@ fn ready() {
 /// (absolute deadlines, no drift); late samples go out in one batch with one notify.
 /// With `spin` it polls the clock to each deadline (yielding between polls),
 /// as rlgd's driver does with `[realtime.driver] spin = true`.
-fn role_source(rate: f64, count: u64, service: &'static str, notify: bool, spin: bool) {
+fn role_source(rate: f64, count: u64, service: Service<RawMsg>, notify: bool, spin: bool) {
     let node = node("bench-source").unwrap_or_else(|e| die("node", e));
-    let out =
-        Outbox::<RawMsg>::open(&node, service, Qos::INTERNAL).unwrap_or_else(|e| die("outbox", e));
+    let out = Outbox::open(&node, &service).unwrap_or_else(|e| die("outbox", e));
     ready();
     let mut line = String::new();
     if std::io::stdin().lock().read_line(&mut line).unwrap_or(0) == 0 || line.trim() != "GO" {
@@ -232,10 +245,8 @@ fn role_source(rate: f64, count: u64, service: &'static str, notify: bool, spin:
 fn role_relay(axis: usize) {
     let name = format!("bench-relay-{}", ["x", "y", "z"][axis % 3]);
     let node = node(&name).unwrap_or_else(|e| die("node", e));
-    let inbox = Inbox::<RawMsg>::open(&node, RAW, Qos::INTERNAL, INTERNAL_BUFFER)
-        .unwrap_or_else(|e| die("inbox", e));
-    let out = Outbox::<AxisMsg>::open(&node, AXES[axis % 3], Qos::INTERNAL)
-        .unwrap_or_else(|e| die("outbox", e));
+    let inbox = Inbox::open(&node, &RAW, INTERNAL_BUFFER).unwrap_or_else(|e| die("inbox", e));
+    let out = Outbox::open(&node, &AXES[axis % 3]).unwrap_or_else(|e| die("outbox", e));
     let ws = waitset();
     let guard = ws
         .attach_notification(inbox.listener())
@@ -245,7 +256,7 @@ fn role_relay(axis: usize) {
         let r = ws.wait_and_process_once_with_timeout(
             |id| {
                 if id.has_event_from(&guard) {
-                    inbox.consume_events();
+                    inbox.consume_events().unwrap_or_else(|e| die("events", e));
                 }
                 let mut sent = false;
                 while let Some(m) = inbox.receive().unwrap_or_else(|e| die("receive", e)) {
@@ -277,13 +288,9 @@ fn role_merge() {
     let node = node("bench-merge").unwrap_or_else(|e| die("node", e));
     let inboxes: Vec<Inbox<AxisMsg>> = AXES
         .iter()
-        .map(|s| {
-            Inbox::<AxisMsg>::open(&node, s, Qos::INTERNAL, INTERNAL_BUFFER)
-                .unwrap_or_else(|e| die("inbox", e))
-        })
+        .map(|s| Inbox::open(&node, s, INTERNAL_BUFFER).unwrap_or_else(|e| die("inbox", e)))
         .collect();
-    let out =
-        Outbox::<StrippedRate>::open(&node, RATE, Qos::RATE).unwrap_or_else(|e| die("outbox", e));
+    let out = Outbox::open(&node, &RATE).unwrap_or_else(|e| die("outbox", e));
     let ws = waitset();
     let guards: Vec<_> = inboxes
         .iter()
@@ -300,7 +307,7 @@ fn role_merge() {
             |id| {
                 for (inbox, guard) in inboxes.iter().zip(&guards) {
                     if id.has_event_from(guard) {
-                        inbox.consume_events();
+                        inbox.consume_events().unwrap_or_else(|e| die("events", e));
                     }
                 }
                 for (inbox, q) in inboxes.iter().zip(queues.iter_mut()) {
@@ -763,7 +770,7 @@ impl RateIn for Inbox<StrippedRate> {
         self.receive().unwrap_or_else(|e| die("receive", e))
     }
     fn consume(&self) {
-        self.consume_events();
+        self.consume_events().unwrap_or_else(|e| die("events", e));
     }
     fn listener(&self) -> &Listener<ipc::Service> {
         Inbox::listener(self)
@@ -792,7 +799,7 @@ impl RateIn for RlgdRate {
 }
 
 fn open_rlgd_rate(node: &Node<ipc::Service>) -> Result<RlgdRate, String> {
-    let name = ServiceName::new(RATE_SERVICE).map_err(|e| format!("{e:?}"))?;
+    let name = ServiceName::new(rlg_ipc::RATE.name()).map_err(|e| format!("{e:?}"))?;
     let ps = node
         .service_builder(&name)
         .publish_subscribe::<StrippedRate>()
@@ -921,8 +928,7 @@ fn self_root() -> (i32, String) {
 /// source -> relay x/y/z -> merge -> this process.
 fn run_bare(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     let node = node("bench-sub").map_err(|e| e.to_string())?;
-    let sink = Inbox::<StrippedRate>::open(&node, RATE, Qos::RATE, RATE_BUFFER)
-        .map_err(|e| e.to_string())?;
+    let sink = Inbox::open(&node, &RATE, RATE_BUFFER).map_err(|e| e.to_string())?;
     let mut kids = Kids::default();
     let merge = kids.spawn_role(prefix, "merge", &["merge".into()])?;
     let mut stages = vec![merge];
@@ -982,8 +988,7 @@ fn run_bare(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
 /// lateness in the stamps), as rlgd's spinning driver does.
 fn run_busy_hop(prefix: &str, rate: f64, secs: f64, spin_source: bool) -> Result<Outcome, String> {
     let node = node("bench-busy").map_err(|e| e.to_string())?;
-    let inbox = Inbox::<RawMsg>::open(&node, HOP, Qos::INTERNAL, INTERNAL_BUFFER)
-        .map_err(|e| e.to_string())?;
+    let inbox = Inbox::open(&node, &HOP, INTERNAL_BUFFER).map_err(|e| e.to_string())?;
     let mut kids = Kids::default();
     let count = (rate * secs).round() as u64;
     let source = kids.spawn_role(

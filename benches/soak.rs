@@ -27,10 +27,7 @@ use std::time::{Duration, Instant};
 
 use gyro_sim::{Scenario, Simulator};
 use hdrhistogram::Histogram;
-use rlg_ipc::{
-    HealthMsg, Inbox, Qos, StagesMsg, StrippedRate, HEALTH_SERVICE, RATE_SERVICE, STAGES_SERVICE,
-    STAGE_NAMES,
-};
+use rlg_ipc::{HealthMsg, Inbox, StagesMsg, StrippedRate, HEALTH, RATE, STAGES, STAGE_NAMES};
 
 /// Embedded default config's RLG pulse weights, rad.
 const PULSE_RAD: [f64; 3] = [
@@ -214,13 +211,13 @@ fn main() {
 fn soak(o: &Opts) -> i32 {
     let secs = o.minutes * 60.0;
     let prefix = format!("rlgds{}_", std::process::id());
-    std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
-    let node = rlg_ipc::node("soak-watcher").expect("node");
-    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
-    let stages =
-        Inbox::<StagesMsg>::open(&node, STAGES_SERVICE, Qos::HEALTH, 64).expect("rlg/stages");
-    let health =
-        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
+    let node = rlg_ipc::IpcContext::with_prefix(&prefix)
+        .expect("prefix")
+        .node("soak-watcher")
+        .expect("node");
+    let rate = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
+    let stages = Inbox::open(&node, &STAGES, 64).expect("rlg/stages");
+    let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
     let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
         .args(["run", "--quiet", "--rate-hz", &o.rate_hz.to_string()])
         .args(["--duration", &secs.to_string()])
@@ -255,7 +252,7 @@ fn soak(o: &Opts) -> i32 {
     let limit = Instant::now() + Duration::from_secs_f64(secs + 120.0);
     let mut finished = false;
     while !finished {
-        rate.wait(Duration::from_millis(20));
+        rate.wait(Duration::from_millis(20)).expect("wait");
         while let Some(m) = rate.receive().expect("receive") {
             let now = mono_ns();
             iv.hist.saturating_record(now.saturating_sub(m.t_ns).max(1));

@@ -491,7 +491,7 @@ fn run(cli: Cli) -> Result<()> {
                 driver_args: source.to_args(),
                 quiet,
             };
-            rlgd::stages::supervisor::run(&cfg, &o)?;
+            rlgd::stages::supervisor::run(&ipc_context()?, &cfg, &o)?;
         }
         Cmd::Driver { common, source } => {
             let cfg = common.load()?;
@@ -499,19 +499,19 @@ fn run(cli: Cli) -> Result<()> {
                 .resume_after
                 .zip(source.resume_t0_ns)
                 .map(|(seq, t0_ns)| rlgd::stages::driver::Resume { seq, t0_ns });
-            rlgd::stages::driver::run(&cfg, &source.source()?, resume)?;
+            rlgd::stages::driver::run(&ipc_context()?, &cfg, &source.source()?, resume)?;
         }
         Cmd::Estimator { common, axis } => {
             let cfg = common.load()?;
             let a = ["x", "y", "z"].iter().position(|n| *n == axis).unwrap_or(0);
-            rlgd::stages::worker::run(&cfg, a)?;
+            rlgd::stages::worker::run(&ipc_context()?, &cfg, a)?;
         }
         Cmd::Fusion {
             common,
             resume_after,
         } => {
             let cfg = common.load()?;
-            rlgd::stages::fusion::run(&cfg, resume_after)?;
+            rlgd::stages::fusion::run(&ipc_context()?, &cfg, resume_after)?;
         }
         Cmd::CheckConfig { file } => {
             let cfg = match &file {
@@ -522,6 +522,18 @@ fn run(cli: Cli) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The iceoryx2 instance of this process, built once here at the edge:
+/// `RLGD_IOX2_CONFIG`, `RLGD_IOX2_PREFIX`, `HOME` (the stages `rlgd run`
+/// starts inherit the environment, and with it the same instance).
+fn ipc_context() -> Result<rlg_ipc::IpcContext> {
+    let d = rlg_ipc::Discovery {
+        config_file: std::env::var_os(rlg_ipc::CONFIG_ENV).map(PathBuf::from),
+        prefix: std::env::var(rlg_ipc::PREFIX_ENV).ok(),
+        home: std::env::var_os("HOME").map(PathBuf::from),
+    };
+    Ok(rlg_ipc::IpcContext::discover(&d)?)
 }
 
 /// The command line as typed (arguments with spaces quoted), for the report.

@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
-use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, SourceHealth, StrippedRate};
+use rlg_ipc::{
+    AxisMsg, Inbox, IpcContext, Outbox, Qos, RawMsg, Service, SourceHealth, StrippedRate,
+};
 use rlgd::stages::fusion::{Fusion, HealthState};
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
@@ -55,17 +57,17 @@ fn count(f: impl FnOnce()) -> u64 {
 
 #[test]
 fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
-    std::env::set_var(
-        "RLGD_IOX2_PREFIX",
-        format!("rlgdalloc{}_", std::process::id()),
-    );
-    let node = rlg_ipc::node("alloc-test").expect("node");
-    let raw_out = Outbox::<RawMsg>::open(&node, "alloc/raw", Qos::INTERNAL).expect("raw out");
-    let raw_in = Inbox::<RawMsg>::open(&node, "alloc/raw", Qos::INTERNAL, 4096).expect("raw in");
-    let axis_out = Outbox::<AxisMsg>::open(&node, "alloc/axis", Qos::INTERNAL).expect("axis out");
-    let axis_in =
-        Inbox::<AxisMsg>::open(&node, "alloc/axis", Qos::INTERNAL, 4096).expect("axis in");
-    let rate_out = Outbox::<StrippedRate>::open(&node, "alloc/rate", Qos::RATE).expect("rate out");
+    const RAW: Service<RawMsg> = Service::new("alloc/raw", Qos::INTERNAL);
+    const AXIS: Service<AxisMsg> = Service::new("alloc/axis", Qos::INTERNAL);
+    const RATE: Service<StrippedRate> = Service::new("alloc/rate", Qos::RATE);
+    let ctx =
+        IpcContext::with_prefix(&format!("rlgdalloc{}_", std::process::id())).expect("prefix");
+    let node = ctx.node("alloc-test").expect("node");
+    let raw_out = Outbox::open(&node, &RAW).expect("raw out");
+    let raw_in = Inbox::open(&node, &RAW, 4096).expect("raw in");
+    let axis_out = Outbox::open(&node, &AXIS).expect("axis out");
+    let axis_in = Inbox::open(&node, &AXIS, 4096).expect("axis in");
+    let rate_out = Outbox::open(&node, &RATE).expect("rate out");
     let mut cfg = Scenario::Static.config(3);
     cfg.duration_s = 6.0;
     let samples: Vec<_> = Simulator::new(&cfg).expect("sim").map(|(s, _)| s).collect();
@@ -89,7 +91,7 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
         let mut raw = None;
         tally.1 += count(|| {
             raw_out.notify().expect("notify");
-            raw_in.consume_events();
+            raw_in.consume_events().expect("raw events");
             raw = raw_in.receive().expect("receive raw");
         });
         let raw = raw.expect("one raw");
@@ -102,7 +104,7 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
         let mut r = StrippedRate::default();
         tally.1 += count(|| {
             axis_out.notify().expect("notify");
-            axis_in.consume_events();
+            axis_in.consume_events().expect("axis events");
             let m = axis_in.receive().expect("receive axis").expect("one axis");
             fusion.push_raw(raw, m.t_ns);
             // samples 8000..9000: axis z's worker is dead, fusion stands in

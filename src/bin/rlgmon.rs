@@ -72,6 +72,7 @@ fn run(cli: Cli) -> Result<u8> {
         nominal: rlgd::monitor::nominal(&cfg),
         stale_s: cli.stale_s,
         node_name: "rlgmon".into(),
+        ipc: ipc_context()?,
     };
     let mut out = std::io::stdout().lock();
     if cli.once {
@@ -92,6 +93,17 @@ fn run(cli: Cli) -> Result<u8> {
     drop(out);
     app::tui(&o).context("dashboard")?;
     Ok(0)
+}
+
+/// The daemon's iceoryx2 instance, from this process's environment
+/// (`RLGD_IOX2_CONFIG`, `RLGD_IOX2_PREFIX`, `HOME`) as the daemon reads it.
+fn ipc_context() -> Result<rlg_ipc::IpcContext> {
+    let d = rlg_ipc::Discovery {
+        config_file: std::env::var_os(rlg_ipc::CONFIG_ENV).map(PathBuf::from),
+        prefix: std::env::var(rlg_ipc::PREFIX_ENV).ok(),
+        home: std::env::var_os("HOME").map(PathBuf::from),
+    };
+    Ok(rlg_ipc::IpcContext::discover(&d)?)
 }
 
 fn main() -> ExitCode {

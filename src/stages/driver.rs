@@ -15,10 +15,7 @@ use std::time::Duration;
 
 use anyhow::{Context, Result};
 use gyro_sim::{Scenario, Simulator};
-use rlg_ipc::{
-    Inbox, Outbox, Qos, RawMsg, SourceHealth, StrippedRate, RATE_SERVICE, RAW_SERVICE,
-    SOURCE_SERVICE,
-};
+use rlg_ipc::{Inbox, IpcContext, Outbox, RawMsg, SourceHealth, RATE, RAW, SOURCE};
 use rlg_source::SourceStats;
 use rlg_wire::RawSample;
 
@@ -126,15 +123,15 @@ pub struct Resume {
 /// covering their periods (`span`), then pacing goes on; a replay skips the
 /// samples already published; a live bus cannot resume (its counters
 /// restart; the gap is flagged downstream).
-pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> {
+pub fn run(ipc: &IpcContext, cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> {
     let stop = super::stop_flag()?;
     let rt = &cfg.realtime[crate::config::StageKind::Driver as usize];
     super::apply_realtime("driver", rt);
     let spin = rt.spin;
-    let node = rlg_ipc::node("rlgd-driver")?;
-    let out = Outbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
+    let node = ipc.node("rlgd-driver")?;
+    let out = Outbox::open(&node, &RAW)?;
     let mut stats = StatsOut {
-        out: Outbox::<SourceHealth>::open(&node, SOURCE_SERVICE, Qos::HEALTH)?,
+        out: Outbox::open(&node, &SOURCE)?,
         next_ns: 0,
     };
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
@@ -231,12 +228,7 @@ pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> 
             let mut src =
                 crate::strip::open_input(cfg, input, *format, *lenient).map_err(InputError)?;
             let rate = if *fast {
-                Some(Inbox::<StrippedRate>::open(
-                    &node,
-                    RATE_SERVICE,
-                    Qos::RATE,
-                    256,
-                )?)
+                Some(Inbox::open(&node, &RATE, 256)?)
             } else {
                 None
             };
@@ -274,7 +266,7 @@ pub fn run(cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> 
                                 break;
                             }
                             out.notify()?;
-                            r.wait(Duration::from_millis(20));
+                            r.wait(Duration::from_millis(20))?;
                         }
                         monotonic_ns()
                     }

@@ -31,9 +31,9 @@ use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
 use rlg_estimator::{AxisInput, EstimatorConfig, FrozenStrip, Integrity, WarmStart};
 use rlg_ipc::{
-    rate_flags, AxisHealth, AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, SourceHealth,
-    StrippedRate, Subscription, AXIS_SERVICES, HEALTH_SERVICE, INTEGRITY_ALARM_PULSES,
-    RATE_SERVICE, RAW_SERVICE, SOURCE_SERVICE,
+    rate_flags, AxisHealth, AxisMsg, HealthMsg, Inbox, IpcContext, Outbox, Qos, RawMsg,
+    SourceHealth, StrippedRate, Subscription, AXIS, HEALTH, INTEGRITY_ALARM_PULSES, RATE, RAW,
+    SOURCE,
 };
 use rlg_wire::sample_flags;
 
@@ -466,18 +466,17 @@ impl Pacer {
 /// `resume_after`: the last sample a predecessor published (the supervisor
 /// restarting fusion passes it); publishing continues with the next one,
 /// taken from the internal services' history.
-pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
+pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<()> {
     let rt = &cfg.realtime[crate::config::StageKind::Fusion as usize];
     super::apply_realtime("fusion", rt);
-    let node = rlg_ipc::node("rlgd-fusion")?;
-    let rate = Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE)?;
-    let health_out = Outbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH)?;
+    let node = ipc.node("rlgd-fusion")?;
+    let rate = Outbox::open(&node, &RATE)?;
+    let health_out = Outbox::open(&node, &HEALTH)?;
     let mut health = Box::new(HealthState::new(monotonic_ns()));
     // raw samples do not wake fusion (a wake-up per sample more): any live
     // worker's output does, and the tick notices deadlines when none is
-    let raw_in =
-        Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
-    let source_in = Subscription::<SourceHealth>::open(&node, SOURCE_SERVICE, Qos::HEALTH, 4)?;
+    let raw_in = Subscription::open(&node, &RAW, RAW.qos().max_buffer)?;
+    let source_in = Subscription::open(&node, &SOURCE, 4)?;
     let mut source = SourceHealth::default();
     let mut fusion = Box::new(Fusion::new(
         &cfg.estimators,
@@ -522,14 +521,7 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
         Ok(any)
     };
     if rt.spin {
-        let open = |a: usize| {
-            Subscription::<AxisMsg>::open(
-                &node,
-                AXIS_SERVICES[a],
-                Qos::INTERNAL,
-                Qos::INTERNAL.max_buffer,
-            )
-        };
+        let open = |a: usize| Subscription::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
         let axes = [open(0)?, open(1)?, open(2)?];
         let stop = super::stop_flag()?;
         tracing::info!(stage = "fusion", "running (busy-polling)");
@@ -541,14 +533,7 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
         tracing::info!(stage = "fusion", "stopped");
         return Ok(());
     }
-    let open = |a: usize| {
-        Inbox::<AxisMsg>::open(
-            &node,
-            AXIS_SERVICES[a],
-            Qos::INTERNAL,
-            Qos::INTERNAL.max_buffer,
-        )
-    };
+    let open = |a: usize| Inbox::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
     let inboxes = [open(0)?, open(1)?, open(2)?];
     let stop = super::stop_flag()?;
     let waitset = super::waitset()?;
@@ -557,7 +542,7 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
         guards.push(
             waitset
                 .attach_notification(inbox.listener())
-                .with_context(|| format!("attach {}", AXIS_SERVICES[a]))?,
+                .with_context(|| format!("attach {}", AXIS[a].name()))?,
         );
     }
     let _tick = waitset
@@ -568,7 +553,10 @@ pub fn run(cfg: &Config, resume_after: Option<u64>) -> Result<()> {
     let r = super::run_waitset(&waitset, &stop, |id| {
         for (g, inbox) in guards.iter().zip(&inboxes) {
             if id.has_event_from(g) {
-                inbox.consume_events();
+                if let Err(e) = inbox.consume_events() {
+                    failure = Some(e.into());
+                    return CallbackProgression::Stop;
+                }
             }
         }
         let subs = [

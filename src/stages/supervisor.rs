@@ -15,8 +15,8 @@ use anyhow::{bail, Context, Result};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use rlg_ipc::{
-    AxisMsg, Inbox, Outbox, Qos, RawMsg, ServiceWatch, StageHealth, StagesMsg, StrippedRate,
-    Subscription, AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE, STAGE_NAMES,
+    AxisMsg, Inbox, IpcContext, Outbox, RawMsg, ServiceWatch, StageHealth, StagesMsg, Subscription,
+    AXIS, RATE, RAW, STAGES, STAGE_NAMES,
 };
 
 use super::monotonic_ns;
@@ -180,12 +180,9 @@ fn common_args(o: &RunOptions) -> Vec<String> {
 }
 
 /// Live rlgd stage nodes (another `rlgd run` with this prefix).
-fn live_stage_nodes() -> usize {
+fn live_stage_nodes(ipc: &IpcContext) -> usize {
     let mut n = 0;
-    let Ok(cfg) = rlg_ipc::iox2_config() else {
-        return 0;
-    };
-    let _ = Node::<ipc::Service>::list(&cfg, |s| {
+    let _ = Node::<ipc::Service>::list(ipc.config(), |s| {
         if let NodeState::Alive(v) = s {
             if v.details()
                 .as_ref()
@@ -200,12 +197,12 @@ fn live_stage_nodes() -> usize {
 }
 
 /// Runs the pipeline until a signal arrives or the driver's source ends.
-pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
+pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
     }
-    let node = rlg_ipc::node("rlgd-supervisor")?;
+    let node = ipc.node("rlgd-supervisor")?;
     let cleaned = node.try_cleanup_dead_nodes();
     if cleaned.cleanups + cleaned.failed_cleanups > 0 {
         tracing::warn!(
@@ -214,18 +211,18 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             "removed stale iceoryx2 resources of dead nodes"
         );
     }
-    let live = live_stage_nodes();
+    let live = live_stage_nodes(ipc);
     if live > 1 {
         bail!("another rlgd pipeline is running ({live} live rlgd nodes); stop it first or set RLGD_IOX2_PREFIX");
     }
     // the status view (created before the stages so that nothing is missed)
-    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256)?;
+    let rate = Inbox::open(&node, &RATE, 256)?;
     let axes = [
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[0], Qos::INTERNAL, 16)?,
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[1], Qos::INTERNAL, 16)?,
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[2], Qos::INTERNAL, 16)?,
+        Inbox::open(&node, &AXIS[0], 16)?,
+        Inbox::open(&node, &AXIS[1], 16)?,
+        Inbox::open(&node, &AXIS[2], 16)?,
     ];
-    let stages_out = Outbox::<StagesMsg>::open(&node, STAGES_SERVICE, Qos::HEALTH)?;
+    let stages_out = Outbox::open(&node, &STAGES)?;
     let mut own_cpu = CpuMeter::new();
     let common = common_args(o);
     let with = |stage: &[&str], extra: &[String]| -> Vec<String> {
@@ -246,7 +243,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     // the consumers first, and the driver only once all four of them
     // (fusion, three workers) subscribe to rlg/raw: a sample published
     // before a worker listens would be stood in for with nominal parameters
-    let raw_watch = ServiceWatch::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
+    let raw_watch = ServiceWatch::open(&node, &RAW)?;
     for s in stages.iter_mut() {
         if s.name == "driver" {
             let t = Instant::now();
@@ -268,7 +265,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         s.start()?;
     }
     // the newest raw sample: where a restarted driver resumes
-    let raw_view = Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, 16)?;
+    let raw_view = Subscription::open(&node, &RAW, 16)?;
     let mut last_raw: Option<RawMsg> = None;
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
     let mut last_axis = [AxisMsg::default(); 3];
@@ -284,7 +281,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut systemd = super::notify::Notifier::from_env();
     while !stop.load(Ordering::Relaxed) {
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
-        rate.wait(Duration::from_millis(10));
+        rate.wait(Duration::from_millis(10))?;
         while let Some(m) = rate.receive()? {
             if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
                 // a restarted fusion's republished samples: seen before

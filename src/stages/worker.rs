@@ -9,10 +9,7 @@ use anyhow::{Context, Result};
 use iceoryx2::prelude::*;
 use rlg_estimator::WarmStart;
 use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, State};
-use rlg_ipc::{
-    AxisMsg, HealthMsg, Inbox, Outbox, Qos, RawMsg, Subscription, AXIS_SERVICES, HEALTH_SERVICE,
-    RAW_SERVICE,
-};
+use rlg_ipc::{AxisMsg, Inbox, IpcContext, Outbox, RawMsg, Subscription, AXIS, HEALTH, RAW};
 
 use crate::config::Config;
 
@@ -46,10 +43,10 @@ pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
 /// The axis' parameters from the newest `rlg/health` message within ~300 ms,
 /// if the axis was valid then.
 fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmStart> {
-    let health = Inbox::<HealthMsg>::open(node, HEALTH_SERVICE, Qos::HEALTH, 4).ok()?;
+    let health = Inbox::open(node, &HEALTH, 4).ok()?;
     let deadline = std::time::Instant::now() + Duration::from_millis(300);
     while std::time::Instant::now() < deadline {
-        health.wait(Duration::from_millis(50));
+        health.wait(Duration::from_millis(50)).ok()?;
         let mut newest = None;
         while let Ok(Some(h)) = health.receive() {
             newest = Some(h);
@@ -69,12 +66,12 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
 
 /// Runs the worker of `axis` until SIGINT/SIGTERM: in a WaitSet, or
 /// busy-polling with `[realtime.estimator] spin = true`.
-pub fn run(cfg: &Config, axis: usize) -> Result<()> {
+pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
     let rt = &cfg.realtime[crate::config::StageKind::Estimator as usize];
     super::apply_realtime("estimator", rt);
-    let node = rlg_ipc::node(&format!("rlgd-estimator-{name}"))?;
-    let out = Outbox::<AxisMsg>::open(&node, AXIS_SERVICES[axis], Qos::INTERNAL)?;
+    let node = ipc.node(&format!("rlgd-estimator-{name}"))?;
+    let out = Outbox::open(&node, &AXIS[axis])?;
     let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
     // a restarted worker warm-starts from the parameters fusion last
     // published for its axis (rlg/health, ~10 Hz), if that axis was healthy
@@ -104,12 +101,7 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         Ok(any)
     };
     if rt.spin {
-        let sub = Subscription::<RawMsg>::open(
-            &node,
-            RAW_SERVICE,
-            Qos::INTERNAL,
-            Qos::INTERNAL.max_buffer,
-        )?;
+        let sub = Subscription::open(&node, &RAW, RAW.qos().max_buffer)?;
         let stop = super::stop_flag()?;
         tracing::info!(stage = "estimator", axis = name, "running (busy-polling)");
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
@@ -120,7 +112,7 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
         tracing::info!(stage = "estimator", axis = name, "stopped");
         return Ok(());
     }
-    let inbox = Inbox::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, Qos::INTERNAL.max_buffer)?;
+    let inbox = Inbox::open(&node, &RAW, RAW.qos().max_buffer)?;
     let stop = super::stop_flag()?;
     let waitset = super::waitset()?;
     let guard = waitset
@@ -133,7 +125,10 @@ pub fn run(cfg: &Config, axis: usize) -> Result<()> {
     let mut failure = None;
     let r = super::run_waitset(&waitset, &stop, |id| {
         if id.has_event_from(&guard) {
-            inbox.consume_events();
+            if let Err(e) = inbox.consume_events() {
+                failure = Some(e.into());
+                return CallbackProgression::Stop;
+            }
         }
         // drain on events and on ticks alike (a lost wake-up costs at most 100 ms)
         if let Err(e) = drain(inbox.subscription()) {

@@ -31,7 +31,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use common::{collect_with, prefix, watchdog, Guard};
-use rlg_ipc::{rate_flags, HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
+use rlg_ipc::{rate_flags, HealthMsg, Inbox, StrippedRate, HEALTH, RATE};
 use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, FrameKind, FrameLayout, SourceStats};
 
 const BIN: &str = env!("CARGO_BIN_EXE_rlgd");
@@ -352,11 +352,12 @@ struct Daemon {
 /// with this process subscribed to `rlg/rate` and `rlg/health`.
 fn run_daemon(tag: &str, cfg: &Path, input: &Path, lenient: bool, expect: usize) -> Daemon {
     let p = prefix(tag);
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node(&format!("test-bad-{tag}")).expect("node");
-    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
-    let health =
-        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node(&format!("test-bad-{tag}"))
+        .expect("node");
+    let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
+    let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
     let mut c = Command::new(BIN);
     c.args(["run", "--quiet", "--config"])
         .arg(cfg)

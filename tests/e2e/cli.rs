@@ -14,7 +14,7 @@ use std::time::Duration;
 
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
-use rlg_ipc::{Inbox, Qos, StrippedRate, RATE_SERVICE};
+use rlg_ipc::{Inbox, IpcContext, StrippedRate, RATE};
 
 fn rlgd(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_rlgd"))
@@ -418,7 +418,8 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
         let _ = std::io::Read::read_to_end(&mut pipe, &mut err);
         err
     });
-    let cfg = rlg_ipc::iox2_config().expect("iceoryx2 config");
+    let ctx = IpcContext::with_prefix(p).expect("prefix");
+    let cfg = ctx.config();
     let mut seen: Vec<String> = Vec::new();
     let mut published = 0;
     let t = std::time::Instant::now();
@@ -426,7 +427,7 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
         while rate.receive().expect("receive").is_some() {
             published += 1;
         }
-        let _ = Node::<ipc::Service>::list(&cfg, |s| {
+        let _ = Node::<ipc::Service>::list(cfg, |s| {
             if let NodeState::Alive(v) = s {
                 if let Some(name) = v.details().as_ref().map(|d| d.name().as_str().to_owned()) {
                     if name.starts_with("rlgd-") && !seen.contains(&name) {
@@ -461,9 +462,11 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
 fn run_refuses_every_invalid_config_without_starting_a_stage() {
     let _serial = common::serial();
     let p = common::prefix("cli");
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-cli-watch").expect("node");
-    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-cli-watch")
+        .expect("node");
+    let rate = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
     let cut = CONFIG.split("[axis.z]").next().unwrap();
     let cases: [(&str, String, &[&str]); 8] = [
         (

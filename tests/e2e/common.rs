@@ -141,7 +141,7 @@ pub fn collect_with(
     let mut out = Vec::with_capacity(n);
     let t = Instant::now();
     while out.len() < n && t.elapsed() < limit {
-        inbox.wait(Duration::from_millis(20));
+        inbox.wait(Duration::from_millis(20)).expect("wait");
         while let Some(m) = inbox.receive().expect("receive") {
             out.push(m);
         }

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use crate::common;
 use common::{spawn_run, watchdog};
 use rlg_client::{RateClient, SeqTracker};
-use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
+use rlg_ipc::{Inbox, IpcContext, StrippedRate, HEALTH, RATE};
 
 const ROLE: &str = "RLGD_CONSUMER_ROLE";
 
@@ -104,7 +104,6 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     let _serial = common::serial();
     let _watchdog = watchdog(Duration::from_secs(120));
     let prefix = common::prefix("cons");
-    std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
     let secs = 10.0;
     let n = (secs * 2000.0) as u64;
     let started = Instant::now();
@@ -118,9 +117,10 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
         ),
     );
     // this test's own subscriber, and rlg/health
-    let node = rlg_ipc::node("consumers-test").expect("node");
-    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rate");
-    let health = Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("health");
+    let ctx = IpcContext::with_prefix(&prefix).expect("prefix");
+    let node = ctx.node("consumers-test").expect("node");
+    let rate = Inbox::open(&node, &RATE, 256).expect("rate");
+    let health = Inbox::open(&node, &HEALTH, 64).expect("health");
     // eight consumers: five reading, two stuck, one killed mid-run
     let roles = [
         "read", "read", "read", "read", "read", "stuck", "stuck", "read",
@@ -135,7 +135,7 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     while got.last().map(|m: &StrippedRate| m.seq + 1).unwrap_or(0) < n
         && started.elapsed() < Duration::from_secs(60)
     {
-        rate.wait(Duration::from_millis(20));
+        rate.wait(Duration::from_millis(20)).expect("wait");
         while let Some(m) = rate.receive().expect("receive") {
             got.push(m);
         }

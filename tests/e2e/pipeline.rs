@@ -18,18 +18,19 @@ use std::time::{Duration, Instant};
 use common::{child_pids, collect, iox2_leftovers, prefix, spawn_run, wait_exit, watchdog, Guard};
 
 use gyro_sim::{Scenario, Simulator};
-use rlg_ipc::{HealthMsg, Inbox, Qos, StrippedRate, HEALTH_SERVICE, RATE_SERVICE};
+use rlg_ipc::{Inbox, StrippedRate, HEALTH, RATE};
 
 #[test]
 fn run_on_the_simulator_matches_truth() {
     let _s = common::serial();
     let _watchdog = watchdog(Duration::from_secs(120));
     let p = prefix("a");
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-subscriber").expect("node");
-    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
-    let health =
-        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-subscriber")
+        .expect("node");
+    let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
+    let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
     // the embedded default with a generous late-axis deadline: a VM freeze of
     // a worker must not make fusion stand in for it in this test
@@ -143,9 +144,11 @@ fn replayed_recording_matches_rlgd_strip() {
         .expect("strip");
     assert!(ok.success());
     let p = prefix("b");
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-subscriber-b").expect("node");
-    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-subscriber-b")
+        .expect("node");
+    let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
     let child = Command::new(bin)
         .args([
             "run",
@@ -229,13 +232,13 @@ impl Fault {
 fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let _watchdog = watchdog(Duration::from_secs(150));
     let p = prefix(tag);
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-subscriber-f").expect("node");
-    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
-    let health =
-        Inbox::<HealthMsg>::open(&node, HEALTH_SERVICE, Qos::HEALTH, 64).expect("rlg/health");
-    let stages = Inbox::<rlg_ipc::StagesMsg>::open(&node, rlg_ipc::STAGES_SERVICE, Qos::HEALTH, 64)
-        .expect("rlg/stages");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-subscriber-f")
+        .expect("node");
+    let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
+    let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
+    let stages = Inbox::open(&node, &rlg_ipc::STAGES, 64).expect("rlg/stages");
     let secs = 16.0;
     // the default deadline (100 ms at 2 kHz: the backlog then released
     // fits this subscriber's 256-sample buffer)
@@ -251,7 +254,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let mut newest_health = None;
     let mut views = Vec::new();
     while covered(&msgs) < n && t0.elapsed() < Duration::from_secs(90) {
-        inbox.wait(Duration::from_millis(20));
+        inbox.wait(Duration::from_millis(20)).expect("wait");
         while let Some(m) = inbox.receive().expect("receive") {
             msgs.push(m);
         }
@@ -278,7 +281,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             if let Fault::StallWorkerZ(d) = fault {
                 let c = Instant::now() + Duration::from_secs_f64(d);
                 while Instant::now() < c {
-                    inbox.wait(Duration::from_millis(20));
+                    inbox.wait(Duration::from_millis(20)).expect("wait");
                     while let Some(m) = inbox.receive().expect("receive") {
                         msgs.push(m);
                     }
@@ -553,9 +556,11 @@ fn busy_polling_stages_deliver_every_sample() {
     let _s = common::serial();
     let _watchdog = watchdog(Duration::from_secs(90));
     let p = prefix("p");
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-subscriber-p").expect("node");
-    let inbox = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256).expect("rlg/rate");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-subscriber-p")
+        .expect("node");
+    let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
     let secs = 4.0;
     let (mut g, _d) = spawn_run(
         &p,

@@ -23,7 +23,7 @@ use std::time::{Duration, Instant};
 
 use common::{prefix, spawn_run, watchdog, Guard};
 use gyro_sim::{nominal_config_toml, Scenario, Simulator};
-use rlg_ipc::{monotonic_ns, HealthMsg, IpcError, Qos, Subscription, HEALTH_SERVICE};
+use rlg_ipc::{monotonic_ns, OpenError, Subscription, HEALTH};
 use serde_json::Value;
 
 /// The embedded default with a generous late-axis deadline: a VM freeze of
@@ -82,10 +82,12 @@ fn no_daemon_then_healthy_then_gone() {
     assert_eq!(v["problems"][0]["code"], "no-daemon");
     assert!(v["axes"].is_null() && v["pipeline"].is_null());
     // rlgmon created nothing: the service still does not exist
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-rlgmon-h").expect("node");
-    match Subscription::<HealthMsg>::open_existing(&node, HEALTH_SERVICE, Qos::HEALTH, 1) {
-        Err(IpcError::Absent { detail, .. }) => assert_eq!(detail, "service does not exist"),
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-rlgmon-h")
+        .expect("node");
+    match Subscription::open_existing(&node, &HEALTH, 1) {
+        Err(OpenError::Absent { detail, .. }) => assert_eq!(detail, "service does not exist"),
         Err(e) => panic!("{e}"),
         Ok(_) => panic!("rlg/health exists without a daemon"),
     }
@@ -195,10 +197,11 @@ fn stopped_vf_is_degraded_with_its_axis_and_reason() {
     assert_eq!(p0["text"], "axis x degraded (vf-lost)");
 
     // the dashboard, drawn from health messages recorded from this run
-    std::env::set_var("RLGD_IOX2_PREFIX", &p);
-    let node = rlg_ipc::node("test-rlgmon-v").expect("node");
-    let sub = Subscription::<HealthMsg>::open_existing(&node, HEALTH_SERVICE, Qos::HEALTH, 64)
-        .expect("rlg/health");
+    let node = rlg_ipc::IpcContext::with_prefix(&p)
+        .expect("prefix")
+        .node("test-rlgmon-v")
+        .expect("node");
+    let sub = Subscription::open_existing(&node, &HEALTH, 64).expect("rlg/health");
     let nominal = rlgd::monitor::nominal(&rlgd::config::Config::load(&cfg).expect("config"));
     let mut mon = rlgmon::Monitor::new(nominal, 1.0);
     mon.on_open(monotonic_ns());

@@ -11,7 +11,7 @@ use std::ptr::{null, null_mut};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rlg_client_c::*;
-use rlg_ipc::{rate_flags, Outbox, Qos, StrippedRate, RATE_SERVICE};
+use rlg_ipc::{rate_flags, IpcContext, Outbox, StrippedRate, RATE};
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
@@ -89,9 +89,9 @@ fn drain(c: *mut RlgClient) -> Vec<(u64, RlgSeqKind, u64)> {
 #[test]
 fn abi_against_a_real_publisher() {
     let prefix = format!("rlgcabi{}_", std::process::id());
-    std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
-    let node = rlg_ipc::node("rlgc-abi-pub").expect("node");
-    let rate = Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE).expect("rate");
+    let ctx = IpcContext::with_prefix(&prefix).expect("prefix");
+    let node = ctx.node("rlgc-abi-pub").expect("node");
+    let rate = Outbox::open(&node, &RATE).expect("rate");
 
     let cprefix = std::ffi::CString::new(prefix).expect("prefix");
     let mut c: *mut RlgClient = null_mut();

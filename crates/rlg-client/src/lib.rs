@@ -7,11 +7,14 @@
 //! arrives, without busy polling. [`SeqTracker`] finds the messages a slow
 //! consumer lost (gaps in `seq`: its buffer overflowed) and sums `dtheta_rad`
 //! into the integrated case angle; [`all_valid`], [`axis_valid`] and
-//! [`rate_flags`] read the validity mask and the flags. The client honours
-//! `RLGD_IOX2_PREFIX` and `RLGD_IOX2_CONFIG` exactly as the daemon does (see
-//! [`rlg_ipc::iox2_config`]); it must run as the daemon's user
-//! ([`ClientError::PermissionDenied`] otherwise, see `deploy/README.md`).
-//! This crate does not depend on the daemon itself.
+//! [`rate_flags`] read the validity mask and the flags. The client opens the
+//! service through rlg-ipc (one open path for daemon, monitor and client):
+//! [`RateClient::builder`] builds the [`rlg_ipc::IpcContext`] from
+//! `RLGD_IOX2_PREFIX` and `RLGD_IOX2_CONFIG` exactly as the daemon does
+//! (or [`RateClientBuilder::prefix`] / [`RateClientBuilder::context`]); it
+//! must run as the daemon's user ([`ClientError::PermissionDenied`]
+//! otherwise, see `deploy/README.md`). This crate does not depend on the
+//! daemon itself.
 //!
 //! ```no_run
 //! use std::time::Duration;
@@ -36,36 +39,39 @@
 #![warn(missing_docs)]
 
 use std::fmt::Debug;
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeWaitFailure;
-use iceoryx2::port::listener::{Listener, ListenerWaitError};
-use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
-use iceoryx2::prelude::*;
-use iceoryx2::service::builder::event::EventOpenError;
-use iceoryx2::service::builder::publish_subscribe::PublishSubscribeOpenError;
-use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
-use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::prelude::{ipc, Node, SignalHandlingMode};
+use rlg_ipc::{
+    AccessDenied, ContextError, Discovery, Inbox, IpcContext, NodeError, OpenError, ReceiveError,
+    WaitError, Wake, RATE,
+};
 
-pub use rlg_ipc::{rate_flags, StrippedRate, RATE_SERVICE};
+pub use rlg_ipc::{rate_flags, StrippedRate};
+
+/// `rlg/rate` (ICD §7).
+pub const RATE_SERVICE: &str = RATE.name();
 
 /// The payload type name both sides register (`#[type_name("StrippedRate")]`, ICD §7).
-pub const TYPE_NAME: &str = "StrippedRate";
+pub const TYPE_NAME: &str = rlg_ipc::msg::STRIPPED_RATE_TYPE_NAME;
 
 /// Largest subscriber buffer the service admits (ICD §7), in samples.
-pub const MAX_BUFFER: usize = 256;
+pub const MAX_BUFFER: usize = RATE.qos().max_buffer;
 
 /// Subscriber buffer used unless [`RateClientBuilder::buffer`] asks for less.
 pub const DEFAULT_BUFFER: usize = MAX_BUFFER;
 
 /// [`StrippedRate::valid`] bit of the x axis.
-pub const VALID_X: u16 = 1 << 0;
+pub const VALID_X: u16 = rlg_ipc::valid_bits::X;
 /// [`StrippedRate::valid`] bit of the y axis.
-pub const VALID_Y: u16 = 1 << 1;
+pub const VALID_Y: u16 = rlg_ipc::valid_bits::Y;
 /// [`StrippedRate::valid`] bit of the z axis.
-pub const VALID_Z: u16 = 1 << 2;
+pub const VALID_Z: u16 = rlg_ipc::valid_bits::Z;
 /// All three axes valid.
-pub const VALID_ALL: u16 = VALID_X | VALID_Y | VALID_Z;
+pub const VALID_ALL: u16 = rlg_ipc::valid_bits::ALL;
 
 /// True if all three axes are converged and healthy.
 #[inline]
@@ -86,7 +92,7 @@ pub const fn has_flag(msg: &StrippedRate, flag: u16) -> bool {
     msg.flags & flag == flag
 }
 
-/// Errors of the client.
+/// Errors of the client; rlg-ipc's error, where there is one, is the source.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum ClientError {
@@ -102,8 +108,7 @@ pub enum ClientError {
         /// What was found.
         detail: &'static str,
     },
-    /// The requested subscriber buffer is outside `1..=MAX_BUFFER` or larger
-    /// than the service admits.
+    /// The requested subscriber buffer is outside `1..=MAX_BUFFER`.
     #[error("subscriber buffer of {requested} samples: must be 1..={max}")]
     InvalidBuffer {
         /// Requested buffer.
@@ -115,117 +120,51 @@ pub enum ClientError {
     /// iceoryx2 0.10 files are owner-only, so a subscriber must run as the
     /// daemon's service account (`deploy/README.md`, "Access model").
     #[error(transparent)]
-    PermissionDenied(#[from] rlg_ipc::AccessDenied),
+    PermissionDenied(#[from] AccessDenied),
     /// The prefix given to [`RateClientBuilder::prefix`] is not a valid
     /// iceoryx2 prefix (a file name: no `/`, not empty, at most 255 bytes).
-    #[error("`{prefix}` is not a valid iceoryx2 prefix (a file name): {reason}")]
-    InvalidPrefix {
-        /// The prefix.
-        prefix: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
-    /// The iceoryx2 config file (`RLGD_IOX2_CONFIG`, `/etc/rlgd/iceoryx2.toml`) could not be read.
-    #[error("{0}")]
-    Config(String),
-    /// The node could not be created (bad name, permissions, ...).
-    #[error("iceoryx2 node `{name}`: {reason}")]
-    Node {
-        /// Node name.
-        name: String,
-        /// iceoryx2's error.
-        reason: String,
-    },
+    #[error(transparent)]
+    InvalidPrefix(ContextError),
+    /// The iceoryx2 config (`RLGD_IOX2_CONFIG`, `/etc/rlgd/iceoryx2.toml`,
+    /// `RLGD_IOX2_PREFIX`) could not be used.
+    #[error(transparent)]
+    Config(ContextError),
+    /// The node could not be created (bad name, iceoryx2 failed).
+    #[error(transparent)]
+    Node(NodeError),
     /// The service exists but does not match ICD §7 (payload type, size,
     /// alignment, messaging pattern or settings): another daemon version?
-    #[error("`{service}` does not match this client (ICD §7 `StrippedRate`, 72 bytes, align 8): {reason}")]
-    Incompatible {
-        /// Service name.
-        service: &'static str,
-        /// iceoryx2's error.
-        reason: String,
-    },
+    #[error(
+        "rlgd's service does not match this client (ICD §7 `StrippedRate`, 72 bytes, align 8)"
+    )]
+    Incompatible(#[source] OpenError),
     /// Opening the service or creating a port failed for another reason.
-    #[error("opening `{service}`: {reason}")]
-    Open {
-        /// Service name.
-        service: &'static str,
-        /// iceoryx2's error.
-        reason: String,
-    },
+    #[error(transparent)]
+    Open(OpenError),
     /// Receiving failed (a publisher could not be connected).
-    #[error("receiving from `{service}`: {reason}")]
-    Receive {
-        /// Service name.
-        service: &'static str,
-        /// iceoryx2's error.
-        reason: String,
-    },
+    #[error(transparent)]
+    Receive(#[from] ReceiveError),
     /// Waiting on the event service failed.
-    #[error("waiting on `{service}`: {reason}")]
-    Wait {
-        /// Service name.
-        service: &'static str,
-        /// iceoryx2's error.
-        reason: String,
-    },
+    #[error(transparent)]
+    Wait(#[from] WaitError),
 }
 
-fn open_err(e: impl Debug) -> ClientError {
-    ClientError::Open {
-        service: RATE_SERVICE,
-        reason: format!("{e:?}"),
-    }
-}
-
-fn incompatible(e: impl Debug) -> ClientError {
-    ClientError::Incompatible {
-        service: RATE_SERVICE,
-        reason: format!("{e:?}"),
-    }
-}
-
-fn map_pubsub_open(e: PublishSubscribeOpenError) -> ClientError {
-    use PublishSubscribeOpenError as E;
-    match e {
-        E::DoesNotExist => ClientError::NoDaemon {
-            service: RATE_SERVICE,
-            detail: "service does not exist",
-        },
-        E::IsMarkedForDestruction => ClientError::NoDaemon {
-            service: RATE_SERVICE,
-            detail: "service is being removed",
-        },
-        E::IncompatibleTypes
-        | E::IncompatibleMessagingPattern
-        | E::IncompatibleAttributes
-        | E::IncompatibleOverflowBehavior
-        | E::DoesNotSupportRequestedMinBufferSize
-        | E::DoesNotSupportRequestedMinHistorySize
-        | E::DoesNotSupportRequestedMinSubscriberBorrowedSamples
-        | E::DoesNotSupportRequestedAmountOfPublishers
-        | E::DoesNotSupportRequestedAmountOfSubscribers
-        | E::DoesNotSupportRequestedAmountOfNodes => incompatible(e),
-        other => open_err(other),
-    }
-}
-
-fn map_event_open(e: EventOpenError) -> ClientError {
-    match e {
-        // The daemon creates the event service right after its publisher: a
-        // missing one means it is not (yet, or any more) running.
-        EventOpenError::DoesNotExist => ClientError::NoDaemon {
-            service: RATE_SERVICE,
-            detail: "event service does not exist",
-        },
-        EventOpenError::IsMarkedForDestruction => ClientError::NoDaemon {
-            service: RATE_SERVICE,
-            detail: "event service is being removed",
-        },
-        EventOpenError::IncompatibleMessagingPattern | EventOpenError::IncompatibleAttributes => {
-            incompatible(e)
+impl From<NodeError> for ClientError {
+    fn from(e: NodeError) -> Self {
+        match e {
+            NodeError::Access(denied) => Self::PermissionDenied(denied),
+            e => Self::Node(e),
         }
-        other => open_err(other),
+    }
+}
+
+impl From<OpenError> for ClientError {
+    fn from(e: OpenError) -> Self {
+        match e {
+            OpenError::Absent { service, detail } => Self::NoDaemon { service, detail },
+            e if e.is_incompatible() => Self::Incompatible(e),
+            e => Self::Open(e),
+        }
     }
 }
 
@@ -267,6 +206,26 @@ impl RateClientBuilder {
         self
     }
 
+    /// The context this process's environment describes (the consumer's
+    /// edge: `RLGD_IOX2_CONFIG`, `RLGD_IOX2_PREFIX` unless
+    /// [`RateClientBuilder::prefix`] was given, `HOME`).
+    fn context(&self) -> Result<IpcContext, ClientError> {
+        let d = Discovery {
+            config_file: std::env::var_os(rlg_ipc::CONFIG_ENV).map(PathBuf::from),
+            prefix: self
+                .prefix
+                .clone()
+                .or_else(|| std::env::var(rlg_ipc::PREFIX_ENV).ok()),
+            home: std::env::var_os("HOME").map(PathBuf::from),
+        };
+        IpcContext::discover(&d).map_err(|e| match e {
+            e @ ContextError::Prefix { .. } if self.prefix.is_some() => {
+                ClientError::InvalidPrefix(e)
+            }
+            e => ClientError::Config(e),
+        })
+    }
+
     /// Creates the node and opens `rlg/rate` (never creates it).
     pub fn open(self) -> Result<RateClient, ClientError> {
         if self.buffer == 0 || self.buffer > MAX_BUFFER {
@@ -275,81 +234,21 @@ impl RateClientBuilder {
                 max: MAX_BUFFER,
             });
         }
-        let node_err = |e: &dyn Debug| ClientError::Node {
-            name: self.name.clone(),
-            reason: format!("{e:?}"),
-        };
-        let node_name = NodeName::new(&self.name).map_err(|e| node_err(&e))?;
+        let ctx = self.context()?;
         let mode = if self.handle_signals {
             SignalHandlingMode::HandleTerminationRequests
         } else {
             SignalHandlingMode::Disabled
         };
-        let mut config = rlg_ipc::iox2_config().map_err(|e| ClientError::Config(e.to_string()))?;
-        if let Some(p) = &self.prefix {
-            config.global.prefix =
-                FileName::new(p.as_bytes()).map_err(|e| ClientError::InvalidPrefix {
-                    prefix: p.clone(),
-                    reason: format!("{e:?}"),
-                })?;
-        }
-        // owner-only iceoryx2 files: say so instead of iceoryx2's InternalError
-        rlg_ipc::check_access(&config)?;
-        let node = NodeBuilder::new()
-            .name(&node_name)
-            .config(&config)
-            .signal_handling_mode(mode)
-            .create::<ipc::Service>()
-            .map_err(|e| node_err(&e))?;
+        let node = ctx.node_with(&self.name, mode)?;
         if self.handle_signals {
             // iceoryx2 installs its SIGINT/SIGTERM handlers on the first
             // query: do it now, not at the first Ctrl-C.
             let _ = node.wait(Duration::ZERO);
         }
-
-        let service_name = ServiceName::new(RATE_SERVICE).map_err(open_err)?;
-        let pubsub = node
-            .service_builder(&service_name)
-            .publish_subscribe::<StrippedRate>()
-            .open()
-            .map_err(map_pubsub_open)?;
-        if pubsub.dynamic_config().number_of_publishers() == 0 {
-            return Err(ClientError::NoDaemon {
-                service: RATE_SERVICE,
-                detail: "service exists but has no publisher",
-            });
-        }
-        let max = pubsub.static_config().subscriber_max_buffer_size();
-        if self.buffer > max {
-            return Err(ClientError::InvalidBuffer {
-                requested: self.buffer,
-                max,
-            });
-        }
-        let subscriber = pubsub
-            .subscriber_builder()
-            .buffer_size(self.buffer)
-            .create()
-            .map_err(|e| match e {
-                SubscriberCreateError::BufferSizeExceedsMaxSupportedBufferSizeOfService => {
-                    ClientError::InvalidBuffer {
-                        requested: self.buffer,
-                        max,
-                    }
-                }
-                other => open_err(other),
-            })?;
-        let event = node
-            .service_builder(&service_name)
-            .event()
-            .open()
-            .map_err(map_event_open)?;
-        let listener = event.listener_builder().create().map_err(open_err)?;
+        let inbox = Inbox::open_existing(&node, &RATE, self.buffer)?;
         Ok(RateClient {
-            subscriber,
-            listener,
-            pubsub,
-            _event: event,
+            inbox,
             node,
             handle_signals: self.handle_signals,
         })
@@ -361,10 +260,8 @@ impl RateClientBuilder {
 /// Not `Send` (iceoryx2 `ipc::Service` ports): use it on the thread that
 /// opened it.
 pub struct RateClient {
-    subscriber: Subscriber<ipc::Service, StrippedRate, ()>,
-    listener: Listener<ipc::Service>,
-    pubsub: PubSubFactory<ipc::Service, StrippedRate, ()>,
-    _event: EventFactory<ipc::Service>,
+    // before the node: ports go first
+    inbox: Inbox<StrippedRate>,
     node: Node<ipc::Service>,
     handle_signals: bool,
 }
@@ -388,7 +285,7 @@ impl RateClient {
         Self::builder(name).open()
     }
 
-    /// A builder for node `name`, to set the buffer or signal handling.
+    /// A builder for node `name`, to set the buffer, prefix or signal handling.
     pub fn builder(name: &str) -> RateClientBuilder {
         RateClientBuilder {
             name: name.to_string(),
@@ -402,13 +299,7 @@ impl RateClient {
     /// shared memory, 72 bytes).
     #[inline]
     pub fn try_recv(&mut self) -> Result<Option<StrippedRate>, ClientError> {
-        match self.subscriber.receive() {
-            Ok(s) => Ok(s.map(|s| *s)),
-            Err(e) => Err(ClientError::Receive {
-                service: RATE_SERVICE,
-                reason: format!("{e:?}"),
-            }),
-        }
+        Ok(self.inbox.receive()?)
     }
 
     /// Returns a pending message at once; otherwise sleeps on the event
@@ -424,25 +315,18 @@ impl RateClient {
         loop {
             // A notification may be stale (its message was already taken
             // by try_recv): then at most one more round, never a spin.
-            let waited = match deadline {
+            let wake = match deadline {
                 Some(d) => {
                     let now = Instant::now();
                     if now >= d {
                         return Ok(None);
                     }
-                    self.listener.timed_wait(|_| {}, d - now)
+                    self.inbox.wait(d - now)?
                 }
-                None => self.listener.blocking_wait(|_| {}),
+                None => self.inbox.wait_blocking()?,
             };
-            match waited {
-                Ok(_) => {}
-                Err(ListenerWaitError::InterruptSignal) => return self.try_recv(),
-                Err(e) => {
-                    return Err(ClientError::Wait {
-                        service: RATE_SERVICE,
-                        reason: format!("{e:?}"),
-                    })
-                }
+            if wake == Wake::Interrupted {
+                return self.try_recv();
             }
             if let Some(msg) = self.try_recv()? {
                 return Ok(Some(msg));
@@ -452,14 +336,14 @@ impl RateClient {
 
     /// The subscriber buffer in samples.
     pub fn buffer_size(&self) -> usize {
-        self.subscriber.buffer_size()
+        self.inbox.subscription().buffer_size()
     }
 
     /// Publishers currently registered on `rlg/rate` (0: the daemon is gone;
     /// a killed daemon is removed when any process next cleans up dead nodes).
     /// A restarted daemon reconnects to this client by itself.
     pub fn publisher_count(&self) -> usize {
-        self.pubsub.dynamic_config().number_of_publishers()
+        self.inbox.subscription().publishers()
     }
 
     /// True once SIGINT or SIGTERM was caught; always false unless opened
@@ -476,7 +360,7 @@ impl RateClient {
     /// The listener of the event service, to attach to an iceoryx2 WaitSet
     /// (a WaitSet callback must consume its events with `try_wait`).
     pub fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+        self.inbox.listener()
     }
 
     /// The client's node.
@@ -723,7 +607,13 @@ mod tests {
     #[test]
     fn an_invalid_prefix_is_refused() {
         match RateClient::builder("rlgc-prefix").prefix("a/b").open() {
-            Err(ClientError::InvalidPrefix { prefix, .. }) => assert_eq!(prefix, "a/b"),
+            Err(e @ ClientError::InvalidPrefix(_)) => {
+                assert!(e.to_string().contains("`a/b`"), "{e}");
+                assert!(
+                    std::error::Error::source(&e).is_some(),
+                    "iceoryx2's error kept"
+                );
+            }
             other => panic!("{other:?}"),
         }
     }

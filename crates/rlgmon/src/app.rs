@@ -31,6 +31,8 @@ pub struct Options {
     pub stale_s: f64,
     /// iceoryx2 node name of this monitor.
     pub node_name: String,
+    /// The daemon's iceoryx2 instance (built by the binary from its environment).
+    pub ipc: rlg_ipc::IpcContext,
 }
 
 fn stop_flag() -> Result<Arc<AtomicBool>, MonError> {
@@ -49,7 +51,7 @@ fn stop_flag() -> Result<Arc<AtomicBool>, MonError> {
 /// and returns the verdict: at once when there is no daemon, as soon as a
 /// stages message and a second of health arrived when there is one.
 pub fn once(o: &Options) -> Result<Snapshot, MonError> {
-    let mut feed = Feed::new(&o.node_name)?;
+    let mut feed = Feed::new(&o.ipc, &o.node_name)?;
     let mut mon = Monitor::new(o.nominal.clone(), o.stale_s);
     let t0 = monotonic_ns();
     let deadline = t0 + (ONCE_OBSERVE_S.max(o.stale_s + 0.1) * 1e9) as u64;
@@ -74,7 +76,7 @@ pub fn once(o: &Options) -> Result<Snapshot, MonError> {
 /// snapshot as one JSON object per line) until SIGINT, SIGTERM or SIGHUP.
 pub fn watch(o: &Options, out: &mut dyn Write, json: bool) -> Result<(), MonError> {
     let stop = stop_flag()?;
-    let mut feed = Feed::new(&o.node_name)?;
+    let mut feed = Feed::new(&o.ipc, &o.node_name)?;
     let mut mon = Monitor::new(o.nominal.clone(), o.stale_s);
     let mut next = monotonic_ns() + 1_000_000_000;
     while !stop.load(Ordering::Relaxed) {
@@ -117,7 +119,7 @@ fn key_of(e: &Event) -> Option<Key> {
 /// is restored on every way out, a panic included (ratatui's panic hook).
 pub fn tui(o: &Options) -> Result<(), MonError> {
     let stop = stop_flag()?;
-    let mut feed = Feed::new(&o.node_name)?;
+    let mut feed = Feed::new(&o.ipc, &o.node_name)?;
     let mut mon = Monitor::new(o.nominal.clone(), o.stale_s);
     let mut terminal = ratatui::try_init().map_err(MonError::Terminal)?;
     let r = (|| -> Result<(), MonError> {

@@ -7,7 +7,8 @@
 
 use iceoryx2::prelude::*;
 use rlg_ipc::{
-    monotonic_ns, HealthMsg, IpcError, Qos, StagesMsg, Subscription, HEALTH_SERVICE, STAGES_SERVICE,
+    monotonic_ns, HealthMsg, IpcContext, OpenError, Service, StagesMsg, Subscription, HEALTH,
+    STAGES,
 };
 
 use crate::model::Monitor;
@@ -42,22 +43,22 @@ impl std::fmt::Debug for Feed {
 
 fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<ipc::Service>,
-    service: &'static str,
+    service: &Service<T>,
     buffer: usize,
 ) -> Result<Result<Subscription<T>, &'static str>, MonError> {
-    match Subscription::<T>::open_existing(node, service, Qos::HEALTH, buffer) {
+    match Subscription::open_existing(node, service, buffer) {
         Ok(s) => Ok(Ok(s)),
-        Err(IpcError::Absent { detail, .. }) => Ok(Err(detail)),
-        Err(e) => Err(MonError::Ipc(e)),
+        Err(OpenError::Absent { detail, .. }) => Ok(Err(detail)),
+        Err(e) => Err(MonError::Ipc(e.into())),
     }
 }
 
 impl Feed {
-    /// Creates the iceoryx2 node `name` (honouring `RLGD_IOX2_PREFIX`); opens
-    /// nothing yet.
-    pub fn new(name: &str) -> Result<Self, MonError> {
+    /// Creates the iceoryx2 node `name` in `ipc` (the daemon's instance);
+    /// opens nothing yet.
+    pub fn new(ipc: &IpcContext, name: &str) -> Result<Self, MonError> {
         Ok(Self {
-            node: rlg_ipc::node(name)?,
+            node: ipc.node(name).map_err(|e| MonError::Ipc(e.into()))?,
             health: None,
             stages: None,
             next_health_try_ns: 0,
@@ -85,7 +86,7 @@ impl Feed {
         }
         if self.health.is_none() && now >= self.next_health_try_ns {
             self.next_health_try_ns = now + RETRY_MS * 1_000_000;
-            match open::<HealthMsg>(&self.node, HEALTH_SERVICE, HEALTH_BUFFER)? {
+            match open(&self.node, &HEALTH, HEALTH_BUFFER)? {
                 Ok(s) => {
                     tracing::info!("rlg/health opened");
                     self.health = Some(s);
@@ -97,7 +98,7 @@ impl Feed {
         if self.stages.is_none() && now >= self.next_stages_try_ns {
             self.next_stages_try_ns = now + RETRY_MS * 1_000_000;
             // no supervisor is no failure: fusion may run on its own
-            if let Ok(s) = open::<StagesMsg>(&self.node, STAGES_SERVICE, STAGES_BUFFER)? {
+            if let Ok(s) = open(&self.node, &STAGES, STAGES_BUFFER)? {
                 self.stages = Some(s);
             }
         }

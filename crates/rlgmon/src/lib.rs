@@ -33,6 +33,7 @@
 //!     },
 //!     stale_s: 1.0,
 //!     node_name: "rlgmon".into(),
+//!     ipc: rlg_ipc::IpcContext::discover(&rlg_ipc::Discovery::default())?,
 //! };
 //! let s = app::once(&o)?;
 //! println!("{}", serde_json::to_string(&s)?);

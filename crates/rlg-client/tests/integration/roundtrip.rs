@@ -1,7 +1,8 @@
 //! Real shared memory, one process: a "daemon" thread creates `rlg/rate` the
 //! way rlgd does (`rlg_ipc::Outbox`), RateClients open it and receive. All in
-//! one test function, under a prefix of its own (`RLGD_IOX2_PREFIX` is set
-//! before any node exists), so nothing else on the machine is touched and
+//! one test function, under a prefix of its own (given to both sides, the
+//! daemon's `IpcContext` and the clients' builder; no environment variable),
+//! so nothing else on the machine is touched and
 //! the steps cannot race each other. A watchdog aborts after 60 s.
 
 use std::sync::mpsc;
@@ -9,10 +10,9 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use rlg_client::{
-    rate_flags, ClientError, RateClient, SeqEvent, SeqTracker, StrippedRate, RATE_SERVICE,
-    VALID_ALL,
+    rate_flags, ClientError, RateClient, SeqEvent, SeqTracker, StrippedRate, VALID_ALL,
 };
-use rlg_ipc::{Outbox, Qos};
+use rlg_ipc::{IpcContext, Outbox, RATE};
 
 const WAIT: Duration = Duration::from_secs(5);
 
@@ -49,17 +49,19 @@ enum Cmd {
 }
 
 /// The daemon side, on its own thread (iceoryx2 ipc ports are `!Send`).
-fn daemon() -> (
+fn daemon(
+    prefix: &str,
+) -> (
     mpsc::Sender<Cmd>,
     mpsc::Receiver<()>,
     thread::JoinHandle<()>,
 ) {
     let (cmd_tx, cmd_rx) = mpsc::channel::<Cmd>();
     let (ack_tx, ack_rx) = mpsc::channel::<()>();
+    let ctx = IpcContext::with_prefix(prefix).expect("prefix");
     let h = thread::spawn(move || {
-        let node = rlg_ipc::node("rlgt-daemon").expect("daemon node");
-        let out =
-            Outbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE).expect("create rlg/rate");
+        let node = ctx.node("rlgt-daemon").expect("daemon node");
+        let out = Outbox::open(&node, &RATE).expect("create rlg/rate");
         ack_tx.send(()).unwrap();
         while let Ok(Cmd::Send { from, n, pace }) = cmd_rx.recv() {
             for seq in from..from + n {
@@ -97,17 +99,16 @@ fn assert_no_daemon(r: Result<RateClient, ClientError>, detail: &str) {
 #[test]
 fn roundtrip_over_shared_memory() {
     watchdog();
-    // Before any node: iceoryx2 reads the prefix when a node is created.
     let prefix = format!("rlgt{}_", std::process::id());
-    std::env::set_var("RLGD_IOX2_PREFIX", &prefix);
+    let open = |name: &str| RateClient::builder(name).prefix(&prefix).open();
 
     // No daemon yet: a client must not create the service.
-    assert_no_daemon(RateClient::open("rlgt-nav0"), "does not exist");
+    assert_no_daemon(open("rlgt-nav0"), "does not exist");
     // ... and the failed open left nothing behind.
-    assert_no_daemon(RateClient::open("rlgt-nav0"), "does not exist");
+    assert_no_daemon(open("rlgt-nav0"), "does not exist");
 
-    let (cmd, ack, daemon_thread) = daemon();
-    let mut client = RateClient::open("rlgt-nav").expect("open with the daemon running");
+    let (cmd, ack, daemon_thread) = daemon(&prefix);
+    let mut client = open("rlgt-nav").expect("open with the daemon running");
     assert_eq!(client.buffer_size(), 256);
     assert_eq!(client.publisher_count(), 1);
     assert!(!client.termination_requested());
@@ -186,7 +187,11 @@ fn roundtrip_over_shared_memory() {
 
     // A slow consumer with a 16-sample buffer: 40 messages while it does not
     // read; it keeps the newest 16 and the tracker reports the 24 lost.
-    let mut slow = RateClient::builder("rlgt-slow").buffer(16).open().unwrap();
+    let mut slow = RateClient::builder("rlgt-slow")
+        .prefix(&prefix)
+        .buffer(16)
+        .open()
+        .unwrap();
     assert_eq!(slow.buffer_size(), 16);
     let mut slow_tracker = SeqTracker::new();
     cmd.send(Cmd::Send {
@@ -239,12 +244,12 @@ fn roundtrip_over_shared_memory() {
         client.recv_timeout(Duration::from_millis(20)).unwrap(),
         None
     );
-    assert_no_daemon(RateClient::open("rlgt-nav2"), "no publisher");
+    assert_no_daemon(open("rlgt-nav2"), "no publisher");
 
     // Everyone gone: the service is removed, not left behind by the clients.
     drop(client);
     drop(slow);
-    assert_no_daemon(RateClient::open("rlgt-nav3"), "does not exist");
+    assert_no_daemon(open("rlgt-nav3"), "does not exist");
 
     // iceoryx2 keeps a 16-byte management segment per prefix in /dev/shm
     // for good; this prefix is ours alone and no node of it is left.

@@ -1,0 +1,695 @@
+//! The ports: [`Outbox`] (publisher + notifier), [`Inbox`] (subscriber +
+//! listener), [`Subscription`] (subscriber alone) and [`ServiceWatch`] (who
+//! is connected). Each opens its [`Service`] with the service's [`Qos`], so
+//! any process may create it and all of them agree; `open_existing` never
+//! creates one.
+//!
+//! Each operation has its error type ([`OpenError`], [`PublishError`],
+//! [`NotifyError`], [`ReceiveError`], [`WaitError`]) that names the service
+//! and keeps iceoryx2's error as its source; none repeats its source's text.
+
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::port::listener::{Listener, ListenerCreateError, ListenerWaitError};
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError, NotifierNotifyError};
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
+use iceoryx2::port::{LoanError, ReceiveError as IoxReceiveError, SendError as IoxSendError};
+use iceoryx2::prelude::{ipc, Node, ServiceName, ZeroCopySend};
+use iceoryx2::service::builder::event::{EventOpenError, EventOpenOrCreateError};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::event::PortFactory as EventFactory;
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use iceoryx2::service::port_factory::PortFactory as _;
+use iceoryx2::service::service_name::ServiceNameError;
+
+use crate::service::{Qos, Service};
+
+/// Why a service or one of its ports could not be opened.
+#[derive(Debug, thiserror::Error)]
+pub enum OpenError {
+    /// The name is not an iceoryx2 service name.
+    #[error("`{service}` is not a valid iceoryx2 service name")]
+    Name {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: ServiceNameError,
+    },
+    /// Opening or creating the publish-subscribe service failed (another
+    /// opener's settings or payload differ, or iceoryx2 failed).
+    #[error("opening or creating service `{service}`")]
+    OpenOrCreate {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: PublishSubscribeOpenOrCreateError,
+    },
+    /// Opening the existing publish-subscribe service failed: it does not
+    /// match (see [`OpenError::is_incompatible`]) or iceoryx2 failed.
+    #[error("opening service `{service}`")]
+    Open {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: PublishSubscribeOpenError,
+    },
+    /// An open-only constructor found no service to open, or one without a
+    /// publisher: nothing publishes with this context's prefix, or it is
+    /// going away.
+    #[error("service `{service}`: {detail}")]
+    Absent {
+        /// Service name.
+        service: &'static str,
+        /// What was found.
+        detail: &'static str,
+    },
+    /// Opening or creating the paired event service failed.
+    #[error("opening or creating event service `{service}`")]
+    EventOpenOrCreate {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: EventOpenOrCreateError,
+    },
+    /// Opening the existing paired event service failed.
+    #[error("opening event service `{service}`")]
+    EventOpen {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: EventOpenError,
+    },
+    /// Creating the publisher failed (too many publishers?).
+    #[error("creating a publisher on `{service}`")]
+    Publisher {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: PublisherCreateError,
+    },
+    /// Creating the subscriber failed (too many subscribers?).
+    #[error("creating a subscriber on `{service}`")]
+    Subscriber {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: SubscriberCreateError,
+    },
+    /// Creating the notifier failed.
+    #[error("creating a notifier on `{service}`")]
+    Notifier {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: NotifierCreateError,
+    },
+    /// Creating the listener failed.
+    #[error("creating a listener on `{service}`")]
+    Listener {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: ListenerCreateError,
+    },
+}
+
+impl OpenError {
+    /// The service exists but does not match the opener (payload type,
+    /// size or alignment, messaging pattern, settings): another rlgd version.
+    pub fn is_incompatible(&self) -> bool {
+        use EventOpenError as Ev;
+        use PublishSubscribeOpenError as Ps;
+        match self {
+            Self::Open { source, .. } => matches!(
+                source,
+                Ps::IncompatibleTypes
+                    | Ps::IncompatibleMessagingPattern
+                    | Ps::IncompatibleAttributes
+                    | Ps::IncompatibleOverflowBehavior
+                    | Ps::DoesNotSupportRequestedMinBufferSize
+                    | Ps::DoesNotSupportRequestedMinHistorySize
+                    | Ps::DoesNotSupportRequestedMinSubscriberBorrowedSamples
+                    | Ps::DoesNotSupportRequestedAmountOfPublishers
+                    | Ps::DoesNotSupportRequestedAmountOfSubscribers
+                    | Ps::DoesNotSupportRequestedAmountOfNodes
+            ),
+            Self::EventOpen { source, .. } => matches!(
+                source,
+                Ev::IncompatibleMessagingPattern
+                    | Ev::IncompatibleAttributes
+                    | Ev::DoesNotSupportRequestedAmountOfNotifiers
+                    | Ev::DoesNotSupportRequestedAmountOfListeners
+                    | Ev::DoesNotSupportRequestedAmountOfNodes
+            ),
+            _ => false,
+        }
+    }
+
+    /// The service's name.
+    pub fn service(&self) -> &'static str {
+        match self {
+            Self::Name { service, .. }
+            | Self::OpenOrCreate { service, .. }
+            | Self::Open { service, .. }
+            | Self::Absent { service, .. }
+            | Self::EventOpenOrCreate { service, .. }
+            | Self::EventOpen { service, .. }
+            | Self::Publisher { service, .. }
+            | Self::Subscriber { service, .. }
+            | Self::Notifier { service, .. }
+            | Self::Listener { service, .. } => service,
+        }
+    }
+}
+
+/// Why a message could not be published.
+#[derive(Debug, thiserror::Error)]
+pub enum PublishError {
+    /// No sample could be loaned (the publisher's samples are all in use).
+    #[error("loaning a sample on `{service}`")]
+    Loan {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: LoanError,
+    },
+    /// The sample could not be delivered.
+    #[error("publishing on `{service}`")]
+    Send {
+        /// Service name.
+        service: &'static str,
+        /// iceoryx2's error.
+        #[source]
+        source: IoxSendError,
+    },
+}
+
+/// Why the listeners could not be woken.
+#[derive(Debug, thiserror::Error)]
+#[error("notifying the listeners of `{service}`")]
+pub struct NotifyError {
+    /// Service name.
+    pub service: &'static str,
+    /// iceoryx2's error.
+    #[source]
+    pub source: NotifierNotifyError,
+}
+
+/// Why [`Outbox::send`] failed: publishing or notifying.
+#[derive(Debug, thiserror::Error)]
+pub enum SendError {
+    /// Publishing failed.
+    #[error(transparent)]
+    Publish(#[from] PublishError),
+    /// Notifying failed (the message was published).
+    #[error(transparent)]
+    Notify(#[from] NotifyError),
+}
+
+/// Why a message could not be received (a publisher could not be connected).
+#[derive(Debug, thiserror::Error)]
+#[error("receiving from `{service}`")]
+pub struct ReceiveError {
+    /// Service name.
+    pub service: &'static str,
+    /// iceoryx2's error.
+    #[source]
+    pub source: IoxReceiveError,
+}
+
+/// Why waiting on (or draining) a listener failed.
+#[derive(Debug, thiserror::Error)]
+#[error("waiting on event service `{service}`")]
+pub struct WaitError {
+    /// Service name.
+    pub service: &'static str,
+    /// iceoryx2's error.
+    #[source]
+    pub source: ListenerWaitError,
+}
+
+/// How an [`Inbox`] wait ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wake {
+    /// Notifications arrived (consumed).
+    Notified,
+    /// None came: the timeout passed (for [`Inbox::consume_events`]: none was pending).
+    TimedOut,
+    /// A signal caught by the process cut the wait short.
+    Interrupted,
+}
+
+fn service_name<T>(svc: &Service<T>) -> Result<ServiceName, OpenError> {
+    ServiceName::new(svc.name()).map_err(|source| OpenError::Name {
+        service: svc.name(),
+        source,
+    })
+}
+
+/// How a constructor gets its service.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Access {
+    /// Open it, or create it if it does not exist (rlgd's stages).
+    OpenOrCreate,
+    /// Open it only if it exists (monitors, clients).
+    OpenExisting,
+}
+
+fn pubsub<T: Debug + ZeroCopySend + 'static>(
+    node: &Node<ipc::Service>,
+    svc: &Service<T>,
+    access: Access,
+) -> Result<PubSubFactory<ipc::Service, T, ()>, OpenError> {
+    use PublishSubscribeOpenError as E;
+    let (service, q) = (svc.name(), svc.qos());
+    let name = service_name(svc)?;
+    // on open, these settings are requirements the existing service must meet
+    let builder = node
+        .service_builder(&name)
+        .publish_subscribe::<T>()
+        .subscriber_max_buffer_size(q.max_buffer)
+        .history_size(q.history)
+        .max_subscribers(q.max_subscribers)
+        .max_publishers(q.max_publishers)
+        .max_nodes(q.max_nodes)
+        .enable_safe_overflow(true);
+    match access {
+        Access::OpenOrCreate => builder
+            .open_or_create()
+            .map_err(|source| OpenError::OpenOrCreate { service, source }),
+        Access::OpenExisting => builder.open().map_err(|source| match source {
+            E::DoesNotExist => OpenError::Absent {
+                service,
+                detail: "service does not exist",
+            },
+            E::IsMarkedForDestruction => OpenError::Absent {
+                service,
+                detail: "service is being removed",
+            },
+            source => OpenError::Open { service, source },
+        }),
+    }
+}
+
+fn event<T>(
+    node: &Node<ipc::Service>,
+    svc: &Service<T>,
+    access: Access,
+) -> Result<EventFactory<ipc::Service>, OpenError> {
+    use EventOpenError as E;
+    let (service, q) = (svc.name(), svc.qos());
+    let name = service_name(svc)?;
+    let builder = node
+        .service_builder(&name)
+        .event()
+        .max_notifiers(q.max_publishers + 2)
+        .max_listeners(q.max_subscribers + 2)
+        .max_nodes(q.max_nodes);
+    match access {
+        Access::OpenOrCreate => builder
+            .open_or_create()
+            .map_err(|source| OpenError::EventOpenOrCreate { service, source }),
+        // the daemon creates the event service right after its publisher:
+        // a missing one means it is not (yet, or any more) running
+        Access::OpenExisting => builder.open().map_err(|source| match source {
+            E::DoesNotExist => OpenError::Absent {
+                service,
+                detail: "event service does not exist",
+            },
+            E::IsMarkedForDestruction => OpenError::Absent {
+                service,
+                detail: "event service is being removed",
+            },
+            source => OpenError::EventOpen { service, source },
+        }),
+    }
+}
+
+fn publishers<T: Debug + ZeroCopySend + 'static>(
+    svc: &PubSubFactory<ipc::Service, T, ()>,
+) -> usize {
+    svc.dynamic_config().number_of_publishers()
+}
+
+/// A handle on a publish-subscribe service that only looks at it (who is
+/// connected), for the supervisor's start-up barrier.
+pub struct ServiceWatch<T: Debug + ZeroCopySend + 'static> {
+    svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + 'static> ServiceWatch<T> {
+    /// Opens (or creates) `svc`.
+    pub fn open(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
+        Ok(Self {
+            svc: pubsub(node, svc, Access::OpenOrCreate)?,
+        })
+    }
+
+    /// Subscribers connected now.
+    pub fn subscribers(&self) -> usize {
+        self.svc.dynamic_config().number_of_subscribers()
+    }
+
+    /// Publishers connected now.
+    pub fn publishers(&self) -> usize {
+        publishers(&self.svc)
+    }
+}
+
+/// Publisher + notifier of one service. `send` never blocks (safe overflow).
+pub struct Outbox<T: Debug + ZeroCopySend + 'static> {
+    name: &'static str,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    _svc: PubSubFactory<ipc::Service, T, ()>,
+    _event: EventFactory<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
+    /// Opens (or creates) `svc` and its event service for publishing.
+    pub fn open(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
+        let service = svc.name();
+        let ps = pubsub(node, svc, Access::OpenOrCreate)?;
+        let publisher = ps
+            .publisher_builder()
+            .create()
+            .map_err(|source| OpenError::Publisher { service, source })?;
+        let ev = event(node, svc, Access::OpenOrCreate)?;
+        let notifier = ev
+            .notifier_builder()
+            .create()
+            .map_err(|source| OpenError::Notifier { service, source })?;
+        Ok(Self {
+            name: service,
+            publisher,
+            notifier,
+            _svc: ps,
+            _event: ev,
+        })
+    }
+
+    /// Publishes one message (zero-copy loan, no allocation); does not notify.
+    #[inline]
+    pub fn publish(&self, msg: T) -> Result<(), PublishError> {
+        let service = self.name;
+        let s = self
+            .publisher
+            .loan_uninit()
+            .map_err(|source| PublishError::Loan { service, source })?;
+        s.write_payload(msg)
+            .send()
+            .map_err(|source| PublishError::Send { service, source })?;
+        Ok(())
+    }
+
+    /// The publisher (for probes and tests).
+    #[doc(hidden)]
+    pub fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
+        &self.publisher
+    }
+
+    /// Wakes the listeners (once per batch is enough).
+    #[inline]
+    pub fn notify(&self) -> Result<(), NotifyError> {
+        self.notifier.notify().map_err(|source| NotifyError {
+            service: self.name,
+            source,
+        })?;
+        Ok(())
+    }
+
+    /// Publishes and notifies.
+    #[inline]
+    pub fn send(&self, msg: T) -> Result<(), SendError> {
+        self.publish(msg)?;
+        self.notify()?;
+        Ok(())
+    }
+}
+
+/// A subscriber without a listener: for a stream that is drained whenever
+/// the process wakes for another one (no wake-ups of its own, and the
+/// publisher's `notify` has no extra listener to signal).
+pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
+    name: &'static str,
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    svc: PubSubFactory<ipc::Service, T, ()>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
+    /// Opens (or creates) `svc` with a buffer of `buffer` samples (at most
+    /// the service's `max_buffer`; larger requests get that).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        svc: &Service<T>,
+        buffer: usize,
+    ) -> Result<Self, OpenError> {
+        let ps = pubsub(node, svc, Access::OpenOrCreate)?;
+        Self::subscribe(ps, svc, buffer)
+    }
+
+    /// Opens `svc` only if it exists and has a publisher, never creating it
+    /// ([`OpenError::Absent`] otherwise), with its [`Qos`] as requirements
+    /// and a buffer of `buffer` samples (at most `max_buffer`).
+    pub fn open_existing(
+        node: &Node<ipc::Service>,
+        svc: &Service<T>,
+        buffer: usize,
+    ) -> Result<Self, OpenError> {
+        let ps = pubsub(node, svc, Access::OpenExisting)?;
+        if publishers(&ps) == 0 {
+            return Err(OpenError::Absent {
+                service: svc.name(),
+                detail: "service has no publisher",
+            });
+        }
+        Self::subscribe(ps, svc, buffer)
+    }
+
+    fn subscribe(
+        ps: PubSubFactory<ipc::Service, T, ()>,
+        svc: &Service<T>,
+        buffer: usize,
+    ) -> Result<Self, OpenError> {
+        let service = svc.name();
+        let q: Qos = svc.qos();
+        let subscriber = ps
+            .subscriber_builder()
+            .buffer_size(buffer.min(q.max_buffer))
+            .create()
+            .map_err(|source| OpenError::Subscriber { service, source })?;
+        Ok(Self {
+            name: service,
+            subscriber,
+            svc: ps,
+        })
+    }
+
+    /// Publishers registered on the service now (0: its publisher is gone;
+    /// a killed one is removed when some process next cleans up dead nodes).
+    pub fn publishers(&self) -> usize {
+        publishers(&self.svc)
+    }
+
+    /// The subscriber buffer, samples.
+    pub fn buffer_size(&self) -> usize {
+        self.subscriber.buffer_size()
+    }
+
+    /// The next message, if any (copied out of shared memory).
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, ReceiveError> {
+        match self.subscriber.receive() {
+            Ok(s) => Ok(s.map(|s| *s)),
+            Err(source) => Err(ReceiveError {
+                service: self.name,
+                source,
+            }),
+        }
+    }
+}
+
+/// Subscriber + listener of one service.
+pub struct Inbox<T: Debug + ZeroCopySend + 'static> {
+    sub: Subscription<T>,
+    listener: Listener<ipc::Service>,
+    _event: EventFactory<ipc::Service>,
+}
+
+impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    /// Opens (or creates) `svc` for subscribing with a buffer of `buffer`
+    /// samples (at most the service's `max_buffer`; larger requests get that).
+    pub fn open(
+        node: &Node<ipc::Service>,
+        svc: &Service<T>,
+        buffer: usize,
+    ) -> Result<Self, OpenError> {
+        let sub = Subscription::open(node, svc, buffer)?;
+        Self::listen(node, sub, svc, Access::OpenOrCreate)
+    }
+
+    /// As [`Subscription::open_existing`], with the listener of the existing
+    /// event service: never creates either.
+    pub fn open_existing(
+        node: &Node<ipc::Service>,
+        svc: &Service<T>,
+        buffer: usize,
+    ) -> Result<Self, OpenError> {
+        let sub = Subscription::open_existing(node, svc, buffer)?;
+        Self::listen(node, sub, svc, Access::OpenExisting)
+    }
+
+    fn listen(
+        node: &Node<ipc::Service>,
+        sub: Subscription<T>,
+        svc: &Service<T>,
+        access: Access,
+    ) -> Result<Self, OpenError> {
+        let ev = event(node, svc, access)?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|source| OpenError::Listener {
+                service: svc.name(),
+                source,
+            })?;
+        Ok(Self {
+            sub,
+            listener,
+            _event: ev,
+        })
+    }
+
+    /// The next message, if any (copied out of shared memory).
+    #[inline]
+    pub fn receive(&self) -> Result<Option<T>, ReceiveError> {
+        self.sub.receive()
+    }
+
+    fn woken(&self, r: Result<u64, ListenerWaitError>) -> Result<Wake, WaitError> {
+        match r {
+            Ok(0) => Ok(Wake::TimedOut),
+            Ok(_) => Ok(Wake::Notified),
+            Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+            Err(source) => Err(WaitError {
+                service: self.sub.name,
+                source,
+            }),
+        }
+    }
+
+    /// Consumes pending event notifications without waiting (a WaitSet
+    /// callback must, or it spins).
+    #[inline]
+    pub fn consume_events(&self) -> Result<Wake, WaitError> {
+        self.woken(self.listener.try_wait(|_| {}))
+    }
+
+    /// Sleeps until an event arrives, `timeout` passes or a signal is
+    /// caught (consumes the events).
+    pub fn wait(&self, timeout: Duration) -> Result<Wake, WaitError> {
+        self.woken(self.listener.timed_wait(|_| {}, timeout))
+    }
+
+    /// Sleeps until an event arrives or a signal is caught (consumes the events).
+    pub fn wait_blocking(&self) -> Result<Wake, WaitError> {
+        self.woken(self.listener.blocking_wait(|_| {}))
+    }
+
+    /// The listener, to attach to a WaitSet.
+    pub fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+
+    /// The subscriber side.
+    pub fn subscription(&self) -> &Subscription<T> {
+        &self.sub
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::msg::StrippedRate;
+    use crate::service::RATE;
+    use crate::IpcContext;
+    use std::error::Error as _;
+
+    fn node(tag: &str) -> Node<ipc::Service> {
+        let prefix = format!("rlgipcport{tag}{}_", std::process::id());
+        let ctx = IpcContext::with_prefix(&prefix).expect("prefix");
+        ctx.node(&format!("port-test-{tag}")).expect("node")
+    }
+
+    #[test]
+    fn open_existing_never_creates_and_says_what_it_found() {
+        let node = node("absent");
+        match Subscription::open_existing(&node, &RATE, 16) {
+            Err(OpenError::Absent { service, detail }) => {
+                assert_eq!((service, detail), ("rlg/rate", "service does not exist"))
+            }
+            other => panic!("{:?}", other.err()),
+        }
+        // a service with a subscriber but no publisher is no daemon either
+        let _sub = Subscription::open(&node, &RATE, 16).expect("create");
+        match Inbox::open_existing(&node, &RATE, 16) {
+            Err(OpenError::Absent { detail, .. }) => assert_eq!(detail, "service has no publisher"),
+            other => panic!("{:?}", other.err()),
+        }
+    }
+
+    #[test]
+    fn other_settings_are_incompatible_and_each_fact_is_said_once() {
+        let node = node("qos");
+        let _out = Outbox::open(&node, &RATE).expect("create rlg/rate");
+        // the same name with the health settings (history 4 > rate's 0)
+        let other: Service<StrippedRate> = Service::new(RATE.name(), Qos::HEALTH);
+        let e = Subscription::open_existing(&node, &other, 16)
+            .err()
+            .expect("incompatible");
+        assert!(e.is_incompatible(), "{e:?}");
+        assert_eq!(e.to_string(), "opening service `rlg/rate`");
+        let source = e.source().map(|s| s.to_string()).unwrap_or_default();
+        assert!(
+            source.starts_with("PublishSubscribeOpenError::") && !source.contains("rlg/rate"),
+            "{source}"
+        );
+    }
+
+    #[test]
+    fn a_message_goes_through_and_a_wait_times_out() {
+        let node = node("rt");
+        let out = Outbox::open(&node, &RATE).expect("create rlg/rate");
+        let inbox = Inbox::open_existing(&node, &RATE, 16).expect("open");
+        assert_eq!(inbox.subscription().buffer_size(), 16);
+        assert_eq!(
+            inbox.wait(Duration::from_millis(1)).expect("wait"),
+            Wake::TimedOut
+        );
+        out.send(StrippedRate {
+            seq: 7,
+            ..StrippedRate::default()
+        })
+        .expect("send");
+        assert_eq!(
+            inbox.wait(Duration::from_secs(5)).expect("wait"),
+            Wake::Notified
+        );
+        assert_eq!(inbox.receive().expect("receive").map(|m| m.seq), Some(7));
+        assert_eq!(inbox.consume_events().expect("drain"), Wake::TimedOut);
+    }
+}
