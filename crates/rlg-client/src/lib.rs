@@ -10,11 +10,10 @@
 //! [`rate_flags`] read the validity mask and the flags. The client opens the
 //! service through rlg-ipc (one open path for daemon, monitor and client):
 //! [`RateClient::builder`] builds the [`rlg_ipc::IpcContext`] from
-//! `RLGD_IOX2_PREFIX` and `RLGD_IOX2_CONFIG` exactly as the daemon does
-//! (or [`RateClientBuilder::prefix`] / [`RateClientBuilder::context`]); it
-//! must run as the daemon's user ([`ClientError::PermissionDenied`]
-//! otherwise, see `deploy/README.md`). This crate does not depend on the
-//! daemon itself.
+//! `RLGD_IOX2_CONFIG` and `RLGD_IOX2_PREFIX` exactly as the daemon does
+//! ([`RateClientBuilder::prefix`] overrides the latter). It must run as the
+//! daemon's user ([`ClientError::PermissionDenied`] otherwise, see
+//! `deploy/README.md`). This crate does not depend on the daemon itself.
 //!
 //! ```no_run
 //! use std::time::Duration;
