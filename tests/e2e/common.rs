@@ -9,13 +9,14 @@ use std::time::{Duration, Instant};
 
 use rlg_ipc::{Inbox, StrippedRate};
 
-/// Serialises the tests that start processes or use iceoryx2 (they set
-/// `RLGD_IOX2_PREFIX` for this process, and share 2 cores). Take it before
-/// the watchdog.
+/// Serialises the tests that start processes or use iceoryx2 (they share 2
+/// cores). Each passes its prefix explicitly: to its own nodes through an
+/// `rlg_ipc::IpcContext`, to its children through their environment. Take
+/// it before the watchdog.
 pub static SERIAL: Mutex<()> = Mutex::new(());
 
-/// This test's turn: [`SERIAL`] held, and `RLGD_IOX2_PREFIX` unset (an
-/// earlier test of this process may have set it).
+/// This test's turn: [`SERIAL`] held, and `RLGD_IOX2_PREFIX` unset (one in
+/// the caller's shell must not reach a child that was given none).
 pub fn serial() -> std::sync::MutexGuard<'static, ()> {
     let turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     std::env::remove_var("RLGD_IOX2_PREFIX");
