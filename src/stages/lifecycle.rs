@@ -527,7 +527,7 @@ mod tests {
             assert_eq!(s.index(), i);
         }
         for a in Axis::ALL {
-            assert!(rlg_ipc::AXIS_SERVICES[a.index()].ends_with(a.as_str()));
+            assert!(rlg_ipc::AXIS[a.index()].name().ends_with(a.as_str()));
         }
     }
 

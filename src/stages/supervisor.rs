@@ -24,8 +24,8 @@ use iceoryx2::prelude::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use rlg_ipc::{
-    AxisMsg, Inbox, Outbox, Qos, RawMsg, ServiceWatch, StageHealth, StagesMsg, StrippedRate,
-    Subscription, AXIS_SERVICES, RATE_SERVICE, RAW_SERVICE, STAGES_SERVICE,
+    AxisMsg, Inbox, IpcContext, Outbox, ServiceWatch, StageHealth, StagesMsg, Subscription, AXIS,
+    RATE, RAW, STAGES,
 };
 
 use super::lifecycle::{
@@ -187,12 +187,9 @@ fn common_args(o: &RunOptions) -> Vec<String> {
 }
 
 /// Live rlgd stage nodes (another `rlgd run` with this prefix).
-fn live_stage_nodes() -> usize {
+fn live_stage_nodes(ipc: &IpcContext) -> usize {
     let mut n = 0;
-    let Ok(cfg) = rlg_ipc::iox2_config() else {
-        return 0;
-    };
-    let _ = Node::<ipc::Service>::list(&cfg, |s| {
+    let _ = Node::<ipc::Service>::list(ipc.config(), |s| {
         if let NodeState::Alive(v) = s {
             if v.details()
                 .as_ref()
@@ -210,12 +207,12 @@ fn live_stage_nodes() -> usize {
 const LATENCY_MAX_US: u64 = 60_000_000;
 
 /// Runs the pipeline until a signal arrives or the driver's source ends.
-pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
+pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         signal_hook::flag::register(sig, Arc::clone(&stop)).context("signal handler")?;
     }
-    let node = rlg_ipc::node("rlgd-supervisor")?;
+    let node = ipc.node("rlgd-supervisor")?;
     let cleaned = node.try_cleanup_dead_nodes();
     if cleaned.cleanups + cleaned.failed_cleanups > 0 {
         tracing::warn!(
@@ -224,18 +221,18 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             "removed stale iceoryx2 resources of dead nodes"
         );
     }
-    let live = live_stage_nodes();
+    let live = live_stage_nodes(ipc);
     if live > 1 {
         bail!("another rlgd pipeline is running ({live} live rlgd nodes); stop it first or set RLGD_IOX2_PREFIX");
     }
     // the status view (created before the stages so that nothing is missed)
-    let rate = Inbox::<StrippedRate>::open(&node, RATE_SERVICE, Qos::RATE, 256)?;
+    let rate = Inbox::open(&node, &RATE, 256)?;
     let axes = [
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[0], Qos::INTERNAL, 16)?,
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[1], Qos::INTERNAL, 16)?,
-        Inbox::<AxisMsg>::open(&node, AXIS_SERVICES[2], Qos::INTERNAL, 16)?,
+        Inbox::open(&node, &AXIS[0], 16)?,
+        Inbox::open(&node, &AXIS[1], 16)?,
+        Inbox::open(&node, &AXIS[2], 16)?,
     ];
-    let stages_out = Outbox::<StagesMsg>::open(&node, STAGES_SERVICE, Qos::HEALTH)?;
+    let stages_out = Outbox::open(&node, &STAGES)?;
     let mut own_cpu = CpuMeter::new();
     let common = common_args(o);
     // indexed by `Stage::index`
@@ -257,7 +254,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut sup = Supervisor::new(period_ns, i32::from(super::driver::EXIT_INPUT));
     // the consumers first, and the driver only once all of them subscribe
     // to rlg/raw (`Supervisor::driver_gate`)
-    let raw_watch = ServiceWatch::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL)?;
+    let raw_watch = ServiceWatch::open(&node, &RAW)?;
     for stage in Stage::START_ORDER {
         if stage == Stage::Driver {
             let t = Instant::now();
@@ -286,7 +283,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
         sup.started(stage);
     }
     // the newest raw sample: where a restarted driver resumes
-    let raw_view = Subscription::<RawMsg>::open(&node, RAW_SERVICE, Qos::INTERNAL, 16)?;
+    let raw_view = Subscription::open(&node, &RAW, 16)?;
     let mut published = Published::default();
     let mut last_axis = [AxisMsg::default(); 3];
     // pulse weights and rate for the status line's deg/h, as rlgmon has them
@@ -307,7 +304,7 @@ pub fn run(cfg: &Config, o: &RunOptions) -> Result<()> {
             break;
         }
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
-        rate.wait(Duration::from_millis(10));
+        rate.wait(Duration::from_millis(10))?;
         while let Some(m) = rate.receive()? {
             if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
                 // a restarted fusion's republished samples: seen before
