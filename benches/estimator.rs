@@ -109,14 +109,10 @@ impl Clock {
         match self {
             Clock::Wall => wall0.elapsed(),
             Clock::ThreadCpu => {
-                let mut ts = libc::timespec {
-                    tv_sec: 0,
-                    tv_nsec: 0,
-                };
-                // SAFETY: `ts` is a valid, writable timespec.
-                let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-                assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-                Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+                use nix::time::{clock_gettime, ClockId};
+                let ts = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
+                    .expect("clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+                Duration::from(ts)
             }
         }
     }

@@ -42,6 +42,8 @@ use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use rlg_ipc::{node, AxisMsg, Inbox, Outbox, Qos, RawMsg, StrippedRate, RATE_SERVICE};
 
 /// First argument of a re-executed stage.
@@ -69,14 +71,17 @@ extern "C" fn on_signal(_: libc::c_int) {
 
 /// SIGINT/SIGTERM set [`STOP`]; no SA_RESTART, so blocking waits return.
 fn install_signal_handlers() {
-    // SAFETY: plain sigaction with an async-signal-safe handler (one atomic store).
-    unsafe {
-        let mut sa: libc::sigaction = std::mem::zeroed();
-        sa.sa_sigaction = on_signal as *const () as libc::sighandler_t;
-        libc::sigemptyset(&mut sa.sa_mask);
-        sa.sa_flags = 0;
-        libc::sigaction(libc::SIGINT, &sa, std::ptr::null_mut());
-        libc::sigaction(libc::SIGTERM, &sa, std::ptr::null_mut());
+    use nix::sys::signal::{sigaction, SaFlags, SigAction, SigHandler, SigSet};
+    let sa = SigAction::new(
+        SigHandler::Handler(on_signal),
+        SaFlags::empty(),
+        SigSet::empty(),
+    );
+    for sig in [Signal::SIGINT, Signal::SIGTERM] {
+        // SAFETY: the handler is async-signal-safe (one atomic store).
+        if let Err(e) = unsafe { sigaction(sig, &sa) } {
+            die("sigaction", e);
+        }
     }
 }
 
@@ -483,8 +488,8 @@ impl Kids {
         }
         for k in &mut self.kids {
             if matches!(k.child.try_wait(), Ok(None)) {
-                // SAFETY: signalling our own child by its pid.
-                unsafe { libc::kill(k.child.id() as i32, libc::SIGTERM) };
+                // our own child; an error means it is gone already
+                let _ = kill(Pid::from_raw(k.child.id() as i32), Signal::SIGTERM);
             }
         }
         let deadline = mono_ns() + 3 * S;
@@ -499,8 +504,8 @@ impl Kids {
         for k in &mut self.kids {
             let pid = k.child.id() as i32;
             if k.group {
-                // SAFETY: the process group this bench created for the child (pgid = its pid).
-                unsafe { libc::kill(-pid, libc::SIGKILL) };
+                // the process group this bench created for the child (pgid = its pid)
+                let _ = kill(Pid::from_raw(-pid), Signal::SIGKILL);
             }
             if matches!(k.child.try_wait(), Ok(None)) {
                 eprintln!(
@@ -527,13 +532,7 @@ fn die_with_parent(cmd: &mut Command) {
     // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
     unsafe {
         cmd.pre_exec(|| {
-            libc::prctl(
-                libc::PR_SET_PDEATHSIG,
-                libc::SIGTERM as libc::c_ulong,
-                0,
-                0,
-                0,
-            );
+            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)?;
             Ok(())
         });
     }
@@ -690,8 +689,10 @@ impl CpuTracker {
 
     /// (name, % of one core, appeared late).
     fn report(&self) -> Vec<(String, f64, bool)> {
-        // SAFETY: sysconf has no preconditions.
-        let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+        let hz = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
+            .ok()
+            .flatten()
+            .map_or(100, |t| t.max(1)) as f64;
         self.procs
             .iter()
             .filter(|t| t.last.0 > t.first.0)
@@ -1185,8 +1186,8 @@ fn run_rlgd_with(
         if let (Some(pid), Some(t), false) = (victim, first_rx_seen, killed) {
             if now > t + (secs * 0.5e9) as u64 {
                 killed = true;
-                // SAFETY: signalling our own child (a consumer) by its pid.
-                unsafe { libc::kill(pid, libc::SIGKILL) };
+                // our own child (a consumer)
+                let _ = kill(Pid::from_raw(pid), Signal::SIGKILL);
             }
         }
         if r.first_seq.is_some() && first_rx_seen.is_none() {

@@ -27,6 +27,8 @@ use std::time::{Duration, Instant};
 
 use gyro_sim::{Scenario, Simulator};
 use hdrhistogram::Histogram;
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use rlg_ipc::{
     HealthMsg, Inbox, Qos, StagesMsg, StrippedRate, HEALTH_SERVICE, RATE_SERVICE, STAGES_SERVICE,
     STAGE_NAMES,
@@ -84,19 +86,17 @@ const USAGE: &str =
 fn rss_kib(pid: u32) -> Option<u64> {
     let statm = std::fs::read_to_string(format!("/proc/{pid}/statm")).ok()?;
     let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
-    // SAFETY: sysconf has no preconditions.
-    let page = unsafe { libc::sysconf(libc::_SC_PAGESIZE) }.max(4096) as u64;
+    let page = nix::unistd::sysconf(nix::unistd::SysconfVar::PAGE_SIZE)
+        .ok()
+        .flatten()
+        .map_or(4096, |p| p.max(4096)) as u64;
     Some(pages * page / 1024)
 }
 
 fn mono_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes the timespec we pass.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    let ts = nix::time::clock_gettime(nix::time::ClockId::CLOCK_MONOTONIC)
+        .expect("clock_gettime(CLOCK_MONOTONIC)");
+    ts.tv_sec() as u64 * 1_000_000_000 + ts.tv_nsec() as u64
 }
 
 /// Memory of the five stages and the supervisor, KiB.
@@ -182,8 +182,8 @@ struct Guard(Child);
 
 impl Drop for Guard {
     fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        // our own child; an error means it is gone already
+        let _ = kill(Pid::from_raw(self.0.id() as i32), Signal::SIGTERM);
         let _ = self.0.wait();
     }
 }

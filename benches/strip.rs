@@ -18,13 +18,10 @@ const RATIO_ROUNDS: usize = 5;
 
 /// User + system CPU time of this process so far (all its threads), s.
 fn cpu_s() -> f64 {
-    // SAFETY: an all-zero rusage is valid, and getrusage only writes to it.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: `ru` is a valid, writable rusage.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    assert_eq!(rc, 0, "getrusage");
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(ru.ru_utime) + tv(ru.ru_stime)
+    use nix::sys::resource::{getrusage, UsageWho};
+    let ru = getrusage(UsageWho::RUSAGE_SELF).expect("getrusage(RUSAGE_SELF)");
+    let tv = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+    tv(ru.user_time()) + tv(ru.system_time())
 }
 
 fn median(mut v: Vec<f64>) -> f64 {

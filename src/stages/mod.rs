@@ -27,24 +27,13 @@ pub fn sleep_until_ns(t_ns: u64) {
     if monotonic_ns() >= t_ns {
         return;
     }
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
-    loop {
-        // SAFETY: a valid absolute timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let r = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if r != libc::EINTR {
-            return;
-        }
-    }
+    use nix::time::{clock_nanosleep, ClockId, ClockNanosleepFlags};
+    let ts = nix::sys::time::TimeSpec::from_duration(std::time::Duration::from_nanos(t_ns));
+    while let Err(nix::errno::Errno::EINTR) = clock_nanosleep(
+        ClockId::CLOCK_MONOTONIC,
+        ClockNanosleepFlags::TIMER_ABSTIME,
+        &ts,
+    ) {}
 }
 
 /// Waits until CLOCK_MONOTONIC reaches `t_ns`: sleeping (absolute
@@ -122,25 +111,23 @@ pub fn spin_idle() {
 pub fn apply_realtime(stage: &str, rt: &crate::config::Realtime) -> Vec<&'static str> {
     let mut applied = Vec::new();
     if !rt.cpus.is_empty() {
-        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it for indices < CPU_SETSIZE.
-        let r = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            for &c in &rt.cpus {
-                if c < libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(c, &mut set);
-                }
+        let mut set = nix::sched::CpuSet::new();
+        for &c in &rt.cpus {
+            // indices >= CPU_SETSIZE are skipped: an empty set is the kernel's to refuse
+            let _ = set.set(c);
+        }
+        match nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set) {
+            Ok(()) => applied.push("affinity"),
+            Err(error) => {
+                tracing::warn!(stage, cpus = ?rt.cpus, %error, "CPU affinity not applied; continuing")
             }
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if r == 0 {
-            applied.push("affinity");
-        } else {
-            tracing::warn!(stage, cpus = ?rt.cpus, error = %std::io::Error::last_os_error(), "CPU affinity not applied; continuing");
         }
     }
     if let Some(p) = rt.priority {
         let param = libc::sched_param { sched_priority: p };
         // SAFETY: plain syscall on the calling process with a valid sched_param.
+        // Kept `unsafe`: neither nix (0.31) nor rustix (1.1, `not_implemented`)
+        // wraps sched_setscheduler.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if r == 0 {
             applied.push("sched_fifo");
@@ -149,12 +136,12 @@ pub fn apply_realtime(stage: &str, rt: &crate::config::Realtime) -> Vec<&'static
         }
     }
     if rt.mlockall {
-        // SAFETY: plain syscall.
-        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if r == 0 {
-            applied.push("mlockall");
-        } else {
-            tracing::warn!(stage, error = %std::io::Error::last_os_error(), "mlockall not permitted; continuing unlocked");
+        use nix::sys::mman::{mlockall, MlockAllFlags};
+        match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
+            Ok(()) => applied.push("mlockall"),
+            Err(error) => {
+                tracing::warn!(stage, %error, "mlockall not permitted; continuing unlocked")
+            }
         }
     }
     if !applied.is_empty() {
