@@ -538,38 +538,27 @@ fn die_with_parent(cmd: &mut Command) {
     }
 }
 
-// ---------------------------------------------------------------- CPU from /proc
+// ---------------------------------------------------------------- CPU from /proc (procfs)
 
+/// Of `/proc/<pid>/stat`: utime + stime, and the start time (a reused
+/// pid is another process), clock ticks.
 struct ProcStat {
-    comm: String,
-    ppid: i32,
     ticks: u64,
     start: u64,
 }
 
 fn proc_stat(pid: i32) -> Option<ProcStat> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let open = s.find('(')?;
-    let close = s.rfind(')')?;
-    let comm = s[open + 1..close].to_string();
-    let f: Vec<&str> = s[close + 1..].split_whitespace().collect();
-    // f[0] is field 3 (state): ppid 4, utime 14, stime 15, starttime 22.
-    let num = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok());
+    let st = procfs::process::Process::new(pid).ok()?.stat().ok()?;
     Some(ProcStat {
-        comm,
-        ppid: num(1)? as i32,
-        ticks: num(11)? + num(12)?,
-        start: num(19)?,
+        ticks: st.utime + st.stime,
+        start: st.starttime,
     })
 }
 
 /// `argv0-basename args..` (at most 48 characters) and the pid.
 fn proc_name(pid: i32) -> Option<String> {
-    let raw = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    let mut parts = raw
-        .split(|&b| b == 0)
-        .filter(|p| !p.is_empty())
-        .map(|p| String::from_utf8_lossy(p).into_owned());
+    let args = procfs::process::Process::new(pid).ok()?.cmdline().ok()?;
+    let mut parts = args.into_iter().filter(|p| !p.is_empty());
     let argv0 = parts.next()?;
     let base = Path::new(&argv0)
         .file_name()
@@ -628,15 +617,10 @@ impl CpuTracker {
         let mut want: Vec<(i32, String)> = self.roots.clone();
         if self.descendants {
             let mut children: HashMap<i32, Vec<(i32, String)>> = HashMap::new();
-            if let Ok(rd) = std::fs::read_dir("/proc") {
-                for e in rd.flatten() {
-                    let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<i32>().ok())
-                    else {
-                        continue;
-                    };
-                    if let Some(st) = proc_stat(pid) {
-                        children.entry(st.ppid).or_default().push((pid, st.comm));
-                    }
+            if let Ok(all) = procfs::process::all_processes() {
+                // a process gone between the listing and its stat is skipped
+                for st in all.flatten().filter_map(|p| p.stat().ok()) {
+                    children.entry(st.ppid).or_default().push((st.pid, st.comm));
                 }
             }
             let mut stack: Vec<i32> = self.roots.iter().map(|r| r.0).collect();
@@ -689,10 +673,7 @@ impl CpuTracker {
 
     /// (name, % of one core, appeared late).
     fn report(&self) -> Vec<(String, f64, bool)> {
-        let hz = nix::unistd::sysconf(nix::unistd::SysconfVar::CLK_TCK)
-            .ok()
-            .flatten()
-            .map_or(100, |t| t.max(1)) as f64;
+        let hz = procfs::ticks_per_second().max(1) as f64;
         self.procs
             .iter()
             .filter(|t| t.last.0 > t.first.0)

@@ -84,13 +84,11 @@ const USAGE: &str =
 
 /// Resident set of a process, KiB.
 fn rss_kib(pid: u32) -> Option<u64> {
-    let statm = std::fs::read_to_string(format!("/proc/{pid}/statm")).ok()?;
-    let pages: u64 = statm.split_whitespace().nth(1)?.parse().ok()?;
-    let page = nix::unistd::sysconf(nix::unistd::SysconfVar::PAGE_SIZE)
-        .ok()
-        .flatten()
-        .map_or(4096, |p| p.max(4096)) as u64;
-    Some(pages * page / 1024)
+    let statm = procfs::process::Process::new(pid as i32)
+        .ok()?
+        .statm()
+        .ok()?;
+    Some(statm.resident * procfs::page_size() / 1024)
 }
 
 fn mono_ns() -> u64 {

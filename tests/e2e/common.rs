@@ -93,28 +93,14 @@ pub fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir)
 /// The children of `pid` whose command line contains all of `words`.
 pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
     let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<libc::pid_t>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid ...
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u32>().ok());
-        if ppid != Some(pid) {
+    // a process gone between the listing and its reads is skipped
+    for p in procfs::process::all_processes().expect("/proc").flatten() {
+        if p.stat().ok().map(|s| s.ppid as u32) != Some(pid) {
             continue;
         }
-        let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
+        let args = p.cmdline().unwrap_or_default();
         if words.iter().all(|w| args.iter().any(|a| a == w)) {
-            out.push(p);
+            out.push(p.pid());
         }
     }
     out
