@@ -273,6 +273,8 @@ fn benches(c: &mut Criterion) {
 /// Rounds of the alternating `ratio` measurement.
 const RATIO_ROUNDS: usize = 201;
 
+/// Median of a handful of runs (3 to 5), a sort: an HDR histogram would
+/// quantise the figures it prints beside their runs and gain nothing.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]

@@ -24,6 +24,8 @@ fn cpu_s() -> f64 {
     tv(ru.user_time()) + tv(ru.system_time())
 }
 
+/// Median of a handful of runs (3 to 5), a sort: an HDR histogram would
+/// quantise the figures it prints beside their runs and gain nothing.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]

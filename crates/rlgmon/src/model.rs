@@ -23,6 +23,7 @@
 
 use std::collections::VecDeque;
 
+use hdrhistogram::Histogram;
 use rlg_estimator::Reason;
 use rlg_ipc::{AxisHealth, HealthMsg, StagesMsg, INTEGRITY_ALARM_PULSES, STAGE_NAMES};
 use rlg_wire::SourceStats;
@@ -36,6 +37,8 @@ pub const ERROR_WINDOW_S: f64 = 10.0;
 pub const STAGES_STALE_S: f64 = 3.0;
 /// `published` must advance within this, s (else: no samples).
 pub const NO_SAMPLES_S: f64 = 1.0;
+/// Resolution of the dither amplitudes in [`Monitor::amp_median`]'s histogram, counts.
+const AMP_QUANTUM_COUNTS: f64 = 1e-3;
 /// One history point per this many seconds (the sparklines).
 pub const HISTORY_STEP_S: f64 = 1.0;
 /// History points kept (10 minutes at [`HISTORY_STEP_S`]).
@@ -790,19 +793,23 @@ impl Monitor {
         }
     }
 
-    /// Median RLG dither amplitude of axis `a` over the history (its usual level).
+    /// Median RLG dither amplitude of axis `a` over the history (its usual
+    /// level; `None` below 5 finite points). An HDR histogram of the
+    /// amplitudes in units of [`AMP_QUANTUM_COUNTS`], 3 significant digits:
+    /// the median is within 0.1 % of the exact one (the check compares it
+    /// with `min_dither_fraction` of itself).
     fn amp_median(&self, a: usize) -> Option<f64> {
-        let mut v: Vec<f64> = self
-            .history
-            .iter()
-            .map(|p| p.amp_rlg_counts[a])
-            .filter(|x| x.is_finite())
-            .collect();
-        if v.len() < 5 {
+        let mut h = Histogram::<u64>::new(3).ok()?;
+        for x in self.history.iter().map(|p| p.amp_rlg_counts[a]) {
+            if x.is_finite() {
+                // an amplitude is >= 0; the cast saturates anything else to 0
+                h.record((x / AMP_QUANTUM_COUNTS).round() as u64).ok()?;
+            }
+        }
+        if h.len() < 5 {
             return None;
         }
-        v.sort_by(f64::total_cmp);
-        v.get(v.len() / 2).copied()
+        Some(h.value_at_quantile(0.5) as f64 * AMP_QUANTUM_COUNTS)
     }
 
     fn dither_warning(&self, h: &AxisHealth, a: usize) -> Option<DitherWarning> {
