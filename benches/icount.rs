@@ -424,22 +424,37 @@ fn write_budget(path: &Path, old: &BudgetFile, m: &[Measured]) -> std::io::Resul
     std::fs::write(path, s)
 }
 
-fn parent(args: &[String]) -> ExitCode {
-    let update = args.iter().any(|a| a == "--update");
-    let budget_path = args
-        .iter()
-        .position(|a| a == "--budget")
-        .and_then(|i| args.get(i + 1))
-        .map(PathBuf::from)
-        .unwrap_or_else(|| {
-            Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/icount-budget.toml")
-        });
-    let only: Vec<&str> = args
-        .iter()
-        .position(|a| a == "--case")
-        .and_then(|i| args.get(i + 1))
-        .map(|s| s.split(',').collect())
-        .unwrap_or_default();
+/// Instruction counts of the estimator's per-sample work under callgrind
+/// against benches/icount-budget.toml (benches/icount.sh, benches/README.md).
+#[derive(clap::Parser)]
+#[command(name = "icount", override_usage = "benches/icount.sh [OPTIONS]")]
+struct Opts {
+    /// Re-baseline: write the measured counts as the budget.
+    #[arg(long)]
+    update: bool,
+    /// The budget file (default: benches/icount-budget.toml).
+    #[arg(long)]
+    budget: Option<PathBuf>,
+    /// Only these cases (comma-separated: fit, update, span8, warmup, converge).
+    #[arg(long, value_delimiter = ',')]
+    case: Vec<String>,
+    /// Run one case in this process (under valgrind; the parent's call).
+    #[arg(long, hide = true)]
+    child: Option<String>,
+    /// Given by `cargo bench` (the parent runs either way).
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
+}
+
+fn parent(o: &Opts) -> ExitCode {
+    let update = o.update;
+    let budget_path = o.budget.clone().unwrap_or_else(|| {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/icount-budget.toml")
+    });
+    let only: Vec<&str> = o.case.iter().map(String::as_str).collect();
 
     let exe = std::env::current_exe().expect("own path");
     let out_dir = target_dir(&exe).join("icount");
@@ -600,15 +615,14 @@ fn parent(args: &[String]) -> ExitCode {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "--list") {
+    let o = <Opts as clap::Parser>::parse();
+    if o.list {
         return ExitCode::SUCCESS; // `cargo test --benches` probes with --list
     }
-    if let Some(i) = args.iter().position(|a| a == "--child") {
-        let case = args.get(i + 1).expect("--child CASE");
+    if let Some(case) = &o.child {
         let (samples, note) = child(case);
         println!("icount-child {samples} {note}");
         return ExitCode::SUCCESS;
     }
-    parent(&args)
+    parent(&o)
 }

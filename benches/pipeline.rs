@@ -1318,45 +1318,45 @@ fn cleanup_prefix(prefix: &str) {
 
 // ---------------------------------------------------------------- main
 
+/// A finite number > 0 (clap value parser).
+fn positive(v: &str) -> Result<f64, String> {
+    v.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .ok_or_else(|| format!("`{v}` is not a finite number > 0"))
+}
+
+/// End-to-end latency and CPU of the iceoryx2 pipeline: a bare chain of
+/// rlgd's shape and `rlgd run`, in the same invocation (benches/README.md).
+#[derive(clap::Parser)]
+#[command(
+    name = "pipeline",
+    override_usage = "cargo bench --bench pipeline -- [OPTIONS]"
+)]
 struct Opts {
+    /// Sample rate of the source, Hz.
+    #[arg(long, default_value_t = 2000.0, value_parser = positive)]
     rate_hz: f64,
+    /// Length of each measured run, s.
+    #[arg(long, default_value_t = 20.0, value_parser = positive)]
     seconds: f64,
+    /// Length of the busy-polling single hop, s (default: min(--seconds, 10)).
+    #[arg(long, value_parser = positive)]
     busy_seconds: Option<f64>,
+    /// Instead of the normal run: 5, 10, 20, 40 kHz for 10 s each, the
+    /// highest rate without drops.
+    #[arg(long)]
     max_rate_search: bool,
+    /// Run rlgd once more with this many consumer processes on `rlg/rate`.
+    #[arg(long, default_value_t = 0)]
     consumers: usize,
+    /// Given by `cargo bench`; without it (`cargo test --benches`) nothing runs.
+    #[arg(long)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
 }
-
-fn parse_opts(args: &[String]) -> Result<Opts, String> {
-    let mut o = Opts {
-        rate_hz: 2000.0,
-        seconds: 20.0,
-        busy_seconds: None,
-        max_rate_search: false,
-        consumers: 0,
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut num = |name: &str| -> Result<f64, String> {
-            let v = it.next().ok_or_else(|| format!("{name} needs a value"))?;
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| format!("{name}: bad value {v}"))
-        };
-        match a.as_str() {
-            "--rate-hz" => o.rate_hz = num("--rate-hz")?,
-            "--seconds" => o.seconds = num("--seconds")?,
-            "--busy-seconds" => o.busy_seconds = Some(num("--busy-seconds")?),
-            "--max-rate-search" => o.max_rate_search = true,
-            "--consumers" => o.consumers = num("--consumers")? as usize,
-            "--bench" => {}
-            other => eprintln!("pipeline bench: ignoring argument {other:?}"),
-        }
-    }
-    Ok(o)
-}
-
-const USAGE: &str = "cargo bench --bench pipeline -- [--rate-hz 2000] [--seconds 20] [--busy-seconds N] [--max-rate-search] [--consumers N]";
 
 fn main() {
     // Silences "No config file was loaded" in every process; IOX2_LOG_LEVEL still wins.
@@ -1365,25 +1365,17 @@ fn main() {
     if args.first().map(String::as_str) == Some(ROLE) {
         std::process::exit(run_role(&args[1..]));
     }
-    if args.iter().any(|a| a == "--list") {
+    let opts = <Opts as clap::Parser>::parse();
+    if opts.list {
         return;
     }
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("usage: {USAGE}");
-        return;
-    }
-    if !args.iter().any(|a| a == "--bench") {
+    if !opts.bench {
         // `cargo test --benches` runs bench binaries without `--bench`: do not run 60 s of processes.
-        println!("pipeline: not run (no --bench argument); use `{USAGE}`");
+        println!(
+            "pipeline: not run (no --bench argument); see `cargo bench --bench pipeline -- --help`"
+        );
         return;
     }
-    let opts = match parse_opts(&args) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("pipeline bench: {e}\nusage: {USAGE}");
-            std::process::exit(2);
-        }
-    };
     install_signal_handlers();
     let prefix = format!("rlgdbench{}_", std::process::id());
     // Single-threaded here; every node of this process and its children uses the prefix.

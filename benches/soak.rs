@@ -45,42 +45,41 @@ const WARMUP_S: f64 = 5.0;
 /// The start RSS is taken this long into the run (allocations done), s.
 const WARM_RSS_S: f64 = 10.0;
 
+/// A finite number > 0 (clap value parser).
+fn positive(v: &str) -> Result<f64, String> {
+    v.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .ok_or_else(|| format!("`{v}` is not a finite number > 0"))
+}
+
+/// Soak of the daemon: `rlgd run` on its simulated gyro, watched from
+/// outside (benches/soak.sh, benches/README.md).
+#[derive(clap::Parser)]
+#[command(
+    name = "soak",
+    override_usage = "cargo bench --bench soak -- [OPTIONS]"
+)]
 struct Opts {
+    /// Length of the run, minutes.
+    #[arg(long, default_value_t = 60.0, value_parser = positive)]
     minutes: f64,
+    /// Sample rate of the simulated gyro, Hz.
+    #[arg(long, default_value_t = 2000.0, value_parser = positive)]
     rate_hz: f64,
+    /// One row every this many seconds.
+    #[arg(long = "every", default_value_t = 60.0, value_parser = positive)]
     every_s: f64,
+    /// The verdict fails when a stage's RSS grows by more than this, %.
+    #[arg(long, default_value_t = 5.0, value_parser = positive)]
     rss_growth_pct: f64,
+    /// Given by `cargo bench`; without it (`cargo test --benches`) nothing runs.
+    #[arg(long)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
 }
-
-fn parse_opts(args: &[String]) -> Result<Opts, String> {
-    let mut o = Opts {
-        minutes: 60.0,
-        rate_hz: 2000.0,
-        every_s: 60.0,
-        rss_growth_pct: 5.0,
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut num = |name: &str| -> Result<f64, String> {
-            it.next()
-                .and_then(|v| v.parse::<f64>().ok())
-                .filter(|v| v.is_finite() && *v > 0.0)
-                .ok_or_else(|| format!("{name} takes a number > 0"))
-        };
-        match a.as_str() {
-            "--minutes" => o.minutes = num("--minutes")?,
-            "--rate-hz" => o.rate_hz = num("--rate-hz")?,
-            "--every" => o.every_s = num("--every")?,
-            "--rss-growth-pct" => o.rss_growth_pct = num("--rss-growth-pct")?,
-            "--bench" => {}
-            other => return Err(format!("unknown argument `{other}`")),
-        }
-    }
-    Ok(o)
-}
-
-const USAGE: &str =
-    "cargo bench --bench soak -- [--minutes 60] [--rate-hz 2000] [--every 60] [--rss-growth-pct 5]";
 
 /// Resident set of a process, KiB.
 fn rss_kib(pid: u32) -> Option<u64> {
@@ -187,25 +186,14 @@ impl Drop for Guard {
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    if args.iter().any(|a| a == "--list") {
+    let o = <Opts as clap::Parser>::parse();
+    if o.list {
         return;
     }
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("{USAGE}");
+    if !o.bench {
+        println!("soak: not run (no --bench argument); see `cargo bench --bench soak -- --help`");
         return;
     }
-    if !args.iter().any(|a| a == "--bench") {
-        println!("soak: not run (no --bench argument); use `{USAGE}`");
-        return;
-    }
-    let o = match parse_opts(&args) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("soak: {e}\n{USAGE}");
-            std::process::exit(2);
-        }
-    };
     std::process::exit(soak(&o));
 }
 

@@ -31,8 +31,20 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// `rlgd strip` throughput on the paper preset (benches/README.md).
+#[derive(clap::Parser)]
+#[command(name = "strip", override_usage = "cargo bench --bench strip")]
+struct Opts {
+    /// Given by `cargo bench` (the bench runs either way).
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
+}
+
 fn main() -> anyhow::Result<()> {
-    if std::env::args().any(|a| a == "--list") {
+    if <Opts as clap::Parser>::parse().list {
         return Ok(()); // `cargo test --benches` probes with --list
     }
     let dir = tempfile::tempdir()?;
