@@ -246,6 +246,27 @@ fn line_of(text: &str, offset: usize) -> usize {
         + 1
 }
 
+/// The config key of [`EstimatorSettings`] field `key` for axis `axis`:
+/// `sampling.rate_hz`, `axis.<a>.{dither_hz, rlg_pulse_arcsec,
+/// vf_pulse_arcsec}`, else `estimator.<key>` (one table for all axes).
+fn settings_key(axis: usize, key: &str) -> String {
+    match key {
+        "rate_hz" => "sampling.rate_hz".into(),
+        "dither_hz" | "rlg_pulse_arcsec" | "vf_pulse_arcsec" => {
+            format!("axis.{}.{key}", AXES[axis])
+        }
+        k => format!("estimator.{k}"),
+    }
+}
+
+/// The reason of a settings error, with the axis where the key does not name it.
+fn settings_message(axis: usize, se: rlg_estimator::SettingError) -> String {
+    match se.key {
+        "dither_hz" | "rlg_pulse_arcsec" | "vf_pulse_arcsec" => se.reason,
+        _ => format!("{} (axis {})", se.reason, AXES[axis]),
+    }
+}
+
 impl Config {
     /// Reads and validates `path`.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
@@ -413,25 +434,17 @@ impl Config {
             set!(min_dither_fraction);
             set!(dither_peak_rate_dps);
             let c = EstimatorConfig::new(s).map_err(|se| {
-                let name = AXES[i];
                 let raw_axis = raw_axes[i];
-                match se.key {
-                    "dither_hz" => err(
-                        raw_axis.dither_hz.span(),
-                        &format!("axis.{name}.dither_hz"),
-                        se.reason,
-                    ),
-                    "rlg_pulse_arcsec" | "vf_pulse_arcsec" | "rate_hz" => err(
-                        raw_axis.dither_hz.span(),
-                        &format!("axis.{name}.{}", se.key),
-                        se.reason,
-                    ),
-                    k => err(
-                        span_of(k),
-                        &format!("estimator.{k}"),
-                        format!("{} (axis {name})", se.reason),
-                    ),
-                }
+                // each key at its own value (the review found the pulse
+                // weights and the rate reported at `dither_hz`)
+                let span = match se.key {
+                    "dither_hz" => raw_axis.dither_hz.span(),
+                    "rlg_pulse_arcsec" => raw_axis.rlg_pulse_arcsec.span(),
+                    "vf_pulse_arcsec" => raw_axis.vf_pulse_arcsec.span(),
+                    "rate_hz" => raw.sampling.get_ref().rate_hz.span(),
+                    k => span_of(k),
+                };
+                err(span, &settings_key(i, se.key), settings_message(i, se))
             })?;
             estimators.push(c);
         }
@@ -589,7 +602,7 @@ impl Config {
             let mut s = e.settings.clone();
             s.rate_hz = rate_hz;
             *e = EstimatorConfig::new(s)
-                .map_err(|se| err(&format!("axis.{}.{}", AXES[i], se.key), se.reason))?;
+                .map_err(|se| err(&settings_key(i, se.key), settings_message(i, se)))?;
         }
         Ok(c)
     }
@@ -679,6 +692,30 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The review's case: an estimator refusal of a pulse weight or of the
+    /// rate was reported at the `dither_hz` line under a key
+    /// `axis.x.rate_hz` that does not exist.
+    #[test]
+    fn settings_errors_name_their_own_key() {
+        assert_eq!(settings_key(0, "rate_hz"), "sampling.rate_hz");
+        assert_eq!(
+            settings_key(1, "rlg_pulse_arcsec"),
+            "axis.y.rlg_pulse_arcsec"
+        );
+        assert_eq!(settings_key(2, "vf_pulse_arcsec"), "axis.z.vf_pulse_arcsec");
+        assert_eq!(settings_key(2, "window_s"), "estimator.window_s");
+        // --rate-hz too low for the dither: the rate's key, not a per-axis one
+        let c = Config::embedded_default();
+        let e = c
+            .with_rate_hz(100.0)
+            .expect_err("100 Hz is below twice any dither");
+        assert!(
+            e.key == "sampling.rate_hz" || e.key.ends_with(".dither_hz"),
+            "{e}"
+        );
+        assert!(!e.key.contains("axis.x.rate_hz"), "{e}");
+    }
 
     /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line
     /// that starts with `=`, or at an empty table header, named an empty key.
