@@ -513,11 +513,10 @@ fn truncated_candump_line_without_lenient_stops_strip_and_run_naming_file_and_li
     assert_daemon_is_strip(msgs, &rows[..msgs.len()]);
 }
 
-#[test]
-fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
-    let st = start();
-    let (d, cfg) = (&st.dir, &st.cfg);
-    let text = std::fs::read_to_string(st.rec.join("raw.csv")).expect("raw.csv");
+/// `rec/bad.csv`: `rec/raw.csv` with garbage mid-file (the first bad line
+/// is line B + 3), and the number of data rows of `raw.csv`.
+fn garbage_csv(rec: &Path) -> (PathBuf, u64) {
+    let text = std::fs::read_to_string(rec.join("raw.csv")).expect("raw.csv");
     let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
     let n = lines.len() as u64 - 1;
     let b = B as usize;
@@ -527,8 +526,17 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     lines[b + 2] = "\u{7f}garbage; not a row at all".into();
     lines.drain(b + 502..b + 512);
     lines.insert(b + 300, "12,0.5,1,2,x,4,5,6".into());
-    let bad = st.rec.join("bad.csv");
+    let bad = rec.join("bad.csv");
     std::fs::write(&bad, lines.join("\n") + "\n").expect("bad.csv");
+    (bad, n)
+}
+
+#[test]
+fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
+    let st = start();
+    let (d, cfg) = (&st.dir, &st.cfg);
+    let (bad, n) = garbage_csv(&st.rec);
+    let b = B as usize;
 
     let o = strip(cfg, &bad, &d.path().join("strict.csv"), false);
     assert!(!o.status.success(), "strict strip must fail");
@@ -574,4 +582,40 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     assert!(run.msgs.iter().all(|m| m.span == 1));
     let h = run.health.expect("rlg/health");
     assert_eq!(h.source.stats, want, "rlg/health source counters");
+}
+
+/// Every strict failure of this file (the truncated candump line, the
+/// garbage CSV row) and a missing recording, through `rlgd strip`: the
+/// `error:` line names the file (and the line where there is one), and no
+/// `: `-separated segment of it appears twice (a context does not repeat
+/// its source's text; issue 13).
+#[test]
+fn every_bad_input_error_says_each_fact_once() {
+    let st = start();
+    let d = st.dir.path();
+    let log = corrupt_candump(&st.rec);
+    let (csv, _) = garbage_csv(&st.rec);
+    let cases = [
+        (log.path, Some(format!("line {}", log.truncated_line))),
+        (csv, Some(format!("line {}", B + 3))),
+        (d.join("missing.csv"), None),
+    ];
+    for (input, line) in cases {
+        let o = strip(&st.cfg, &input, &d.join("s.csv"), false);
+        assert!(!o.status.success(), "{}: strip must fail", input.display());
+        let e = stderr(&o);
+        let msg = e
+            .lines()
+            .find_map(|l| l.strip_prefix("error: "))
+            .unwrap_or_else(|| panic!("no `error:` line: {e}"));
+        let segments: Vec<&str> = msg.split(": ").collect();
+        for (i, seg) in segments.iter().enumerate() {
+            assert!(!segments[..i].contains(seg), "`{seg}` said twice: {msg}");
+        }
+        let file = input.file_name().and_then(|f| f.to_str()).expect("name");
+        assert!(msg.contains(file), "names {file}: {msg}");
+        if let Some(line) = line {
+            assert!(msg.contains(&line), "names {line}: {msg}");
+        }
+    }
 }

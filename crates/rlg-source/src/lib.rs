@@ -38,11 +38,13 @@ pub use sources::{CandumpSource, CsvSource};
 
 use thiserror::Error;
 
-/// Error of a sample source; the message names the input and its line.
+/// Error of a sample source. The message names the input; the error it
+/// wraps (its `source()`, naming the line) is not repeated in it, so that a
+/// printed chain says each fact once.
 #[derive(Debug, Error)]
 pub enum SourceError {
     /// The input could not be opened.
-    #[error("{name}: cannot open: {source}")]
+    #[error("{name}: cannot open")]
     Open {
         /// Input name (file path).
         name: String,
@@ -50,7 +52,7 @@ pub enum SourceError {
         source: std::io::Error,
     },
     /// Malformed raw CSV.
-    #[error("{name}: {source}")]
+    #[error("{name}")]
     Csv {
         /// Input name (file path).
         name: String,
@@ -58,7 +60,7 @@ pub enum SourceError {
         source: rlg_wire::CsvError,
     },
     /// Malformed candump log.
-    #[error("{name}: {source}")]
+    #[error("{name}")]
     Candump {
         /// Input name (file path).
         name: String,

@@ -28,7 +28,7 @@ pub enum CandumpError {
         reason: String,
     },
     /// Reading the input failed; reading cannot go on.
-    #[error("line {line}: read error: {source}")]
+    #[error("line {line}: read error")]
     Io {
         /// 1-based line number being read.
         line: u64,
@@ -198,7 +198,7 @@ pub enum CandumpWriteError {
     #[error("candump write: bad interface name `{0}`")]
     BadInterface(String),
     /// Writing failed.
-    #[error("candump write: {0}")]
+    #[error("candump write")]
     Io(#[from] io::Error),
 }
 

@@ -116,7 +116,7 @@ impl CsvError {
 #[derive(Debug, Error)]
 pub enum CsvWriteError {
     /// Writing failed.
-    #[error("CSV write: {0}")]
+    #[error("CSV write")]
     Io(#[from] io::Error),
     /// An extra column name is empty, repeats a name or needs quoting.
     #[error("CSV write: bad extra column name `{0}`")]

@@ -195,7 +195,8 @@ fn truncated_line_is_an_error_naming_the_line_unless_lenient() {
         matches!(&err, SourceError::Candump { source, .. } if source.line() == 5),
         "{err}"
     );
-    assert!(err.to_string().starts_with("t.log: line 5: "), "{err}");
+    let chain = chain(&err);
+    assert!(chain.starts_with("t.log: line 5: "), "{chain}");
     assert!(src.next_sample().is_none());
 
     let mut src = CandumpSource::new(
@@ -260,10 +261,7 @@ fn csv_source_counts_gaps_and_names_file() {
     assert_eq!(src.next_sample().unwrap().unwrap().missing, 0);
     assert_eq!(src.next_sample().unwrap().unwrap().missing, 2);
     let e = src.next_sample().unwrap().unwrap_err();
-    assert_eq!(
-        e.to_string(),
-        "r.csv: line 4, column `t_s`: not a number: `x`"
-    );
+    assert_eq!(chain(&e), "r.csv: line 4, column `t_s`: not a number: `x`");
     assert!(src.next_sample().is_none());
     assert_eq!(
         (src.stats().samples, src.stats().gaps, src.stats().missing),
@@ -340,4 +338,14 @@ proptest! {
             prop_assert_eq!(got, want);
         }
     }
+}
+
+/// An error and its sources as rlgd prints them (`: `-joined): each text
+/// once, the wrapped error's not repeated by its wrapper.
+fn chain(e: &SourceError) -> String {
+    let texts: Vec<String> =
+        std::iter::successors(Some(e as &dyn std::error::Error), |e| e.source())
+            .map(ToString::to_string)
+            .collect();
+    texts.join(": ")
 }
