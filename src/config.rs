@@ -676,15 +676,13 @@ impl Config {
                 .as_deref()
                 .unwrap_or(crate::logging::DEFAULT_LEVEL)
         );
-        s += &format!(
-            "\n[can]\ndbc = \"{}\"\nmax_rate_dps = {}\n",
-            self.can
-                .dbc
-                .as_ref()
-                .map(|p| p.display().to_string())
-                .unwrap_or_else(|| "<embedded config/rlg.dbc>".into()),
-            self.can.max_rate_dps
-        );
+        // the embedded DBC as a comment: a `dbc = "<embedded ...>"` key
+        // named a file that does not exist, so the output did not load back
+        let dbc = match &self.can.dbc {
+            Some(p) => format!("dbc = {}\n", toml::Value::from(p.display().to_string())),
+            None => "# dbc: the embedded config/rlg.dbc\n".into(),
+        };
+        s += &format!("\n[can]\n{dbc}max_rate_dps = {}\n", self.can.max_rate_dps);
         s
     }
 }
@@ -715,6 +713,43 @@ mod tests {
             "{e}"
         );
         assert!(!e.key.contains("axis.x.rate_hz"), "{e}");
+    }
+
+    /// `check-config`'s output loads back as the same configuration (the
+    /// `[log] level` then given explicitly: the default it printed).
+    #[test]
+    fn effective_toml_loads_back_as_the_same_config() {
+        let embedded = Config::embedded_default();
+        let tuned = Config::parse(
+            &format!(
+                "{EMBEDDED_DEFAULT}\n[realtime.fusion]\npriority = 20\ncpus = [0]\n\
+                 [fusion]\nlate_ms = 250.0\n[log]\nlevel = \"debug\"\n"
+            ),
+            "tuned.toml",
+        )
+        .expect("valid");
+        for c in [embedded, tuned] {
+            let text = c.effective_toml();
+            let back = Config::parse(&text, &c.source).unwrap_or_else(|e| panic!("{e}\n{text}"));
+            let mut want = c.clone();
+            want.log_level
+                .get_or_insert_with(|| crate::logging::DEFAULT_LEVEL.into());
+            assert_eq!(back, want, "{text}");
+        }
+    }
+
+    /// The simulator's nominal configuration loads as rlgd's, every value kept.
+    #[test]
+    fn nominal_config_toml_loads_with_its_values() {
+        let sim = gyro_sim::Scenario::Paper.config(7);
+        let c = Config::parse(&gyro_sim::nominal_config_toml(&sim), "<paper>").expect("valid");
+        assert_eq!(c.rate_hz, sim.rate_hz);
+        for (a, s) in c.axes.iter().zip(&sim.axes) {
+            assert_eq!(
+                (a.dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec),
+                (s.nominal_dither_hz, s.rlg_pulse_arcsec, s.vf_pulse_arcsec)
+            );
+        }
     }
 
     /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line

@@ -842,9 +842,6 @@ impl Default for SimConfig {
     }
 }
 
-/// Name of axis `i` for error keys.
-pub(crate) const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
-
 struct Checker;
 
 impl Checker {

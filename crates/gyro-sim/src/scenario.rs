@@ -1,12 +1,12 @@
 //! Named presets and the nominal rlgd configuration of a simulated gyro.
 
-use std::fmt::{self, Write as _};
+use std::fmt;
 
 use rand::Rng;
 
 use crate::config::{
     AmplitudeLaw, AxisPhysics, CounterFaults, MotionProfile, SimConfig, StreamFaults, Turns,
-    Vibration, AXIS_NAMES,
+    Vibration,
 };
 use crate::rng::{rng, Stream};
 use crate::SimError;
@@ -364,20 +364,51 @@ impl std::str::FromStr for Scenario {
 /// pulse weights. None of the true errors (frequency offset, gain, bias,
 /// lag) appear in it.
 pub fn nominal_config_toml(cfg: &SimConfig) -> String {
-    let mut s = String::new();
-    // `{:?}` always prints a decimal point or exponent, so TOML reads floats.
-    let _ = writeln!(
-        s,
-        "# rlgd configuration of a simulated gyro (nominal values; seed {})",
+    let axis = |a: &AxisPhysics| NominalAxis {
+        dither_hz: a.nominal_dither_hz,
+        rlg_pulse_arcsec: a.rlg_pulse_arcsec,
+        vf_pulse_arcsec: a.vf_pulse_arcsec,
+    };
+    let doc = NominalConfig {
+        sampling: NominalSampling {
+            rate_hz: cfg.rate_hz,
+        },
+        axis: NominalAxes {
+            x: axis(&cfg.axes[0]),
+            y: axis(&cfg.axes[1]),
+            z: axis(&cfg.axes[2]),
+        },
+    };
+    // tables of numbers: nothing a TOML serializer refuses
+    let body = toml::to_string(&doc).expect("tables of floats serialize");
+    format!(
+        "# rlgd configuration of a simulated gyro (nominal values; seed {})\n{body}",
         cfg.seed
-    );
-    let _ = writeln!(s, "[sampling]\nrate_hz = {:?}", cfg.rate_hz);
-    for (name, a) in AXIS_NAMES.iter().zip(&cfg.axes) {
-        let _ = writeln!(
-            s,
-            "\n[axis.{name}]\ndither_hz = {:?}\nrlg_pulse_arcsec = {:?}\nvf_pulse_arcsec = {:?}",
-            a.nominal_dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec
-        );
-    }
-    s
+    )
+}
+
+/// [`nominal_config_toml`]'s document: rlgd's `[sampling]` and `[axis.*]`.
+#[derive(serde::Serialize)]
+struct NominalConfig {
+    sampling: NominalSampling,
+    axis: NominalAxes,
+}
+
+#[derive(serde::Serialize)]
+struct NominalSampling {
+    rate_hz: f64,
+}
+
+#[derive(serde::Serialize)]
+struct NominalAxes {
+    x: NominalAxis,
+    y: NominalAxis,
+    z: NominalAxis,
+}
+
+#[derive(serde::Serialize)]
+struct NominalAxis {
+    dither_hz: f64,
+    rlg_pulse_arcsec: f64,
+    vf_pulse_arcsec: f64,
 }
