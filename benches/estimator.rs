@@ -109,14 +109,10 @@ impl Clock {
         match self {
             Clock::Wall => wall0.elapsed(),
             Clock::ThreadCpu => {
-                let mut ts = libc::timespec {
-                    tv_sec: 0,
-                    tv_nsec: 0,
-                };
-                // SAFETY: `ts` is a valid, writable timespec.
-                let rc = unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-                assert_eq!(rc, 0, "clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
-                Duration::new(ts.tv_sec as u64, ts.tv_nsec as u32)
+                use nix::time::{clock_gettime, ClockId};
+                let ts = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID)
+                    .expect("clock_gettime(CLOCK_THREAD_CPUTIME_ID)");
+                Duration::from(ts)
             }
         }
     }
@@ -277,6 +273,8 @@ fn benches(c: &mut Criterion) {
 /// Rounds of the alternating `ratio` measurement.
 const RATIO_ROUNDS: usize = 201;
 
+/// Median of a handful of runs (3 to 5), a sort: an HDR histogram would
+/// quantise the figures it prints beside their runs and gain nothing.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]

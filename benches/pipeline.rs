@@ -42,6 +42,8 @@ use hdrhistogram::Histogram;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, Service, StrippedRate};
 
 /// First argument of a re-executed stage.
@@ -73,14 +75,17 @@ extern "C" fn on_signal(_: libc::c_int) {
 
 /// SIGINT/SIGTERM set [`STOP`]; no SA_RESTART, so blocking waits return.
 fn install_signal_handlers() {
-    // SAFETY: plain sigaction with an async-signal-safe handler (one atomic store).
-    unsafe {
-        let mut sa: libc::sigaction = std::mem::zeroed();
-        sa.sa_sigaction = on_signal as *const () as libc::sighandler_t;
-        libc::sigemptyset(&mut sa.sa_mask);
-        sa.sa_flags = 0;
-        libc::sigaction(libc::SIGINT, &sa, std::ptr::null_mut());
-        libc::sigaction(libc::SIGTERM, &sa, std::ptr::null_mut());
+    use nix::sys::signal::{sigaction, SaFlags, SigAction, SigHandler, SigSet};
+    let sa = SigAction::new(
+        SigHandler::Handler(on_signal),
+        SaFlags::empty(),
+        SigSet::empty(),
+    );
+    for sig in [Signal::SIGINT, Signal::SIGTERM] {
+        // SAFETY: the handler is async-signal-safe (one atomic store).
+        if let Err(e) = unsafe { sigaction(sig, &sa) } {
+            die("sigaction", e);
+        }
     }
 }
 
@@ -90,13 +95,13 @@ fn stopped() -> bool {
 
 /// CLOCK_MONOTONIC, ns (the clock of `t_ns`): the daemon's own clock.
 fn mono_ns() -> u64 {
-    rlgd::stages::monotonic_ns()
+    rlgd::daemon::realtime::monotonic_ns()
 }
 
 /// Sleeps until the absolute CLOCK_MONOTONIC time `t_ns`, as the daemon's
 /// driver does.
 fn sleep_until(t_ns: u64) {
-    rlgd::stages::sleep_until_ns(t_ns)
+    rlgd::daemon::realtime::sleep_until_ns(t_ns)
 }
 
 fn die(what: &str, e: impl std::fmt::Debug) -> ! {
@@ -208,7 +213,7 @@ fn role_source(rate: f64, count: u64, service: Service<RawMsg>, notify: bool, sp
         let next = due(seq);
         if mono_ns() < next {
             if spin {
-                rlgd::stages::wait_until_ns(next, true);
+                rlgd::daemon::realtime::wait_until_ns(next, true);
             } else {
                 sleep_until(next);
             }
@@ -490,8 +495,8 @@ impl Kids {
         }
         for k in &mut self.kids {
             if matches!(k.child.try_wait(), Ok(None)) {
-                // SAFETY: signalling our own child by its pid.
-                unsafe { libc::kill(k.child.id() as i32, libc::SIGTERM) };
+                // our own child; an error means it is gone already
+                let _ = kill(Pid::from_raw(k.child.id() as i32), Signal::SIGTERM);
             }
         }
         let deadline = mono_ns() + 3 * S;
@@ -506,8 +511,8 @@ impl Kids {
         for k in &mut self.kids {
             let pid = k.child.id() as i32;
             if k.group {
-                // SAFETY: the process group this bench created for the child (pgid = its pid).
-                unsafe { libc::kill(-pid, libc::SIGKILL) };
+                // the process group this bench created for the child (pgid = its pid)
+                let _ = kill(Pid::from_raw(-pid), Signal::SIGKILL);
             }
             if matches!(k.child.try_wait(), Ok(None)) {
                 eprintln!(
@@ -534,50 +539,33 @@ fn die_with_parent(cmd: &mut Command) {
     // SAFETY: prctl is async-signal-safe; nothing else runs between fork and exec.
     unsafe {
         cmd.pre_exec(|| {
-            libc::prctl(
-                libc::PR_SET_PDEATHSIG,
-                libc::SIGTERM as libc::c_ulong,
-                0,
-                0,
-                0,
-            );
+            nix::sys::prctl::set_pdeathsig(Signal::SIGTERM)?;
             Ok(())
         });
     }
 }
 
-// ---------------------------------------------------------------- CPU from /proc
+// ---------------------------------------------------------------- CPU from /proc (procfs)
 
+/// Of `/proc/<pid>/stat`: utime + stime, and the start time (a reused
+/// pid is another process), clock ticks.
 struct ProcStat {
-    comm: String,
-    ppid: i32,
     ticks: u64,
     start: u64,
 }
 
 fn proc_stat(pid: i32) -> Option<ProcStat> {
-    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    let open = s.find('(')?;
-    let close = s.rfind(')')?;
-    let comm = s[open + 1..close].to_string();
-    let f: Vec<&str> = s[close + 1..].split_whitespace().collect();
-    // f[0] is field 3 (state): ppid 4, utime 14, stime 15, starttime 22.
-    let num = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok());
+    let st = procfs::process::Process::new(pid).ok()?.stat().ok()?;
     Some(ProcStat {
-        comm,
-        ppid: num(1)? as i32,
-        ticks: num(11)? + num(12)?,
-        start: num(19)?,
+        ticks: st.utime + st.stime,
+        start: st.starttime,
     })
 }
 
 /// `argv0-basename args..` (at most 48 characters) and the pid.
 fn proc_name(pid: i32) -> Option<String> {
-    let raw = std::fs::read(format!("/proc/{pid}/cmdline")).ok()?;
-    let mut parts = raw
-        .split(|&b| b == 0)
-        .filter(|p| !p.is_empty())
-        .map(|p| String::from_utf8_lossy(p).into_owned());
+    let args = procfs::process::Process::new(pid).ok()?.cmdline().ok()?;
+    let mut parts = args.into_iter().filter(|p| !p.is_empty());
     let argv0 = parts.next()?;
     let base = Path::new(&argv0)
         .file_name()
@@ -636,15 +624,10 @@ impl CpuTracker {
         let mut want: Vec<(i32, String)> = self.roots.clone();
         if self.descendants {
             let mut children: HashMap<i32, Vec<(i32, String)>> = HashMap::new();
-            if let Ok(rd) = std::fs::read_dir("/proc") {
-                for e in rd.flatten() {
-                    let Some(pid) = e.file_name().to_str().and_then(|n| n.parse::<i32>().ok())
-                    else {
-                        continue;
-                    };
-                    if let Some(st) = proc_stat(pid) {
-                        children.entry(st.ppid).or_default().push((pid, st.comm));
-                    }
+            if let Ok(all) = procfs::process::all_processes() {
+                // a process gone between the listing and its stat is skipped
+                for st in all.flatten().filter_map(|p| p.stat().ok()) {
+                    children.entry(st.ppid).or_default().push((st.pid, st.comm));
                 }
             }
             let mut stack: Vec<i32> = self.roots.iter().map(|r| r.0).collect();
@@ -697,8 +680,7 @@ impl CpuTracker {
 
     /// (name, % of one core, appeared late).
     fn report(&self) -> Vec<(String, f64, bool)> {
-        // SAFETY: sysconf has no preconditions.
-        let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) }.max(1) as f64;
+        let hz = procfs::ticks_per_second().max(1) as f64;
         self.procs
             .iter()
             .filter(|t| t.last.0 > t.first.0)
@@ -840,7 +822,7 @@ fn measure<R: RateIn>(
         loop {
             match input.recv() {
                 Some(m) => rec.record(m.seq, m.t_ns, mono_ns()),
-                None => rlgd::stages::spin_idle(),
+                None => rlgd::daemon::realtime::spin_idle(),
             }
             polls = polls.wrapping_add(1);
             if polls.is_multiple_of(1024) {
@@ -1015,7 +997,7 @@ fn run_busy_hop(prefix: &str, rate: f64, secs: f64, spin_source: bool) -> Result
     loop {
         match inbox.receive().map_err(|e| e.to_string())? {
             Some(m) => rec.record(m.seq, m.t_ns, mono_ns()),
-            None => rlgd::stages::spin_idle(),
+            None => rlgd::daemon::realtime::spin_idle(),
         }
         spins = spins.wrapping_add(1);
         if spins.is_multiple_of(4096) {
@@ -1190,8 +1172,8 @@ fn run_rlgd_with(
         if let (Some(pid), Some(t), false) = (victim, first_rx_seen, killed) {
             if now > t + (secs * 0.5e9) as u64 {
                 killed = true;
-                // SAFETY: signalling our own child (a consumer) by its pid.
-                unsafe { libc::kill(pid, libc::SIGKILL) };
+                // our own child (a consumer)
+                let _ = kill(Pid::from_raw(pid), Signal::SIGKILL);
             }
         }
         if r.first_seq.is_some() && first_rx_seen.is_none() {
@@ -1341,45 +1323,45 @@ fn cleanup_prefix(prefix: &str) {
 
 // ---------------------------------------------------------------- main
 
+/// A finite number > 0 (clap value parser).
+fn positive(v: &str) -> Result<f64, String> {
+    v.parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .ok_or_else(|| format!("`{v}` is not a finite number > 0"))
+}
+
+/// End-to-end latency and CPU of the iceoryx2 pipeline: a bare chain of
+/// rlgd's shape and `rlgd run`, in the same invocation (benches/README.md).
+#[derive(clap::Parser)]
+#[command(
+    name = "pipeline",
+    override_usage = "cargo bench --bench pipeline -- [OPTIONS]"
+)]
 struct Opts {
+    /// Sample rate of the source, Hz.
+    #[arg(long, default_value_t = 2000.0, value_parser = positive)]
     rate_hz: f64,
+    /// Length of each measured run, s.
+    #[arg(long, default_value_t = 20.0, value_parser = positive)]
     seconds: f64,
+    /// Length of the busy-polling single hop, s (default: min(--seconds, 10)).
+    #[arg(long, value_parser = positive)]
     busy_seconds: Option<f64>,
+    /// Instead of the normal run: 5, 10, 20, 40 kHz for 10 s each, the
+    /// highest rate without drops.
+    #[arg(long)]
     max_rate_search: bool,
+    /// Run rlgd once more with this many consumer processes on `rlg/rate`.
+    #[arg(long, default_value_t = 0)]
     consumers: usize,
+    /// Given by `cargo bench`; without it (`cargo test --benches`) nothing runs.
+    #[arg(long)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
 }
-
-fn parse_opts(args: &[String]) -> Result<Opts, String> {
-    let mut o = Opts {
-        rate_hz: 2000.0,
-        seconds: 20.0,
-        busy_seconds: None,
-        max_rate_search: false,
-        consumers: 0,
-    };
-    let mut it = args.iter();
-    while let Some(a) = it.next() {
-        let mut num = |name: &str| -> Result<f64, String> {
-            let v = it.next().ok_or_else(|| format!("{name} needs a value"))?;
-            v.parse::<f64>()
-                .ok()
-                .filter(|x| x.is_finite() && *x > 0.0)
-                .ok_or_else(|| format!("{name}: bad value {v}"))
-        };
-        match a.as_str() {
-            "--rate-hz" => o.rate_hz = num("--rate-hz")?,
-            "--seconds" => o.seconds = num("--seconds")?,
-            "--busy-seconds" => o.busy_seconds = Some(num("--busy-seconds")?),
-            "--max-rate-search" => o.max_rate_search = true,
-            "--consumers" => o.consumers = num("--consumers")? as usize,
-            "--bench" => {}
-            other => eprintln!("pipeline bench: ignoring argument {other:?}"),
-        }
-    }
-    Ok(o)
-}
-
-const USAGE: &str = "cargo bench --bench pipeline -- [--rate-hz 2000] [--seconds 20] [--busy-seconds N] [--max-rate-search] [--consumers N]";
 
 fn main() {
     // Silences "No config file was loaded" in every process; IOX2_LOG_LEVEL still wins.
@@ -1388,25 +1370,17 @@ fn main() {
     if args.first().map(String::as_str) == Some(ROLE) {
         std::process::exit(run_role(&args[1..]));
     }
-    if args.iter().any(|a| a == "--list") {
+    let opts = <Opts as clap::Parser>::parse();
+    if opts.list {
         return;
     }
-    if args.iter().any(|a| a == "--help" || a == "-h") {
-        println!("usage: {USAGE}");
-        return;
-    }
-    if !args.iter().any(|a| a == "--bench") {
+    if !opts.bench {
         // `cargo test --benches` runs bench binaries without `--bench`: do not run 60 s of processes.
-        println!("pipeline: not run (no --bench argument); use `{USAGE}`");
+        println!(
+            "pipeline: not run (no --bench argument); see `cargo bench --bench pipeline -- --help`"
+        );
         return;
     }
-    let opts = match parse_opts(&args) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("pipeline bench: {e}\nusage: {USAGE}");
-            std::process::exit(2);
-        }
-    };
     install_signal_handlers();
     let prefix = format!("rlgdbench{}_", std::process::id());
     // Single-threaded here; every node of this process and its children uses the prefix.

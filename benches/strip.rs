@@ -10,35 +10,46 @@
 use std::time::Instant;
 
 use rlg_config::Config;
-use rlgd::sim::{Scenario, SimOptions};
-use rlgd::strip::{Method, StripOptions};
+use rlgd::cli::sim::{Scenario, SimOptions};
+use rlgd::cli::strip::{Method, StripOptions};
 
 /// Alternating estimator / trapping runs of CSV in, CSV out.
 const RATIO_ROUNDS: usize = 5;
 
 /// User + system CPU time of this process so far (all its threads), s.
 fn cpu_s() -> f64 {
-    // SAFETY: an all-zero rusage is valid, and getrusage only writes to it.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: `ru` is a valid, writable rusage.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) };
-    assert_eq!(rc, 0, "getrusage");
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(ru.ru_utime) + tv(ru.ru_stime)
+    use nix::sys::resource::{getrusage, UsageWho};
+    let ru = getrusage(UsageWho::RUSAGE_SELF).expect("getrusage(RUSAGE_SELF)");
+    let tv = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
+    tv(ru.user_time()) + tv(ru.system_time())
 }
 
+/// Median of a handful of runs (3 to 5), a sort: an HDR histogram would
+/// quantise the figures it prints beside their runs and gain nothing.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 
+/// `rlgd strip` throughput on the paper preset (benches/README.md).
+#[derive(clap::Parser)]
+#[command(name = "strip", override_usage = "cargo bench --bench strip")]
+struct Opts {
+    /// Given by `cargo bench` (the bench runs either way).
+    #[arg(long, hide = true)]
+    bench: bool,
+    /// `cargo test --benches` probes with it: exit at once.
+    #[arg(long, hide = true)]
+    list: bool,
+}
+
 fn main() -> anyhow::Result<()> {
-    if std::env::args().any(|a| a == "--list") {
+    if <Opts as clap::Parser>::parse().list {
         return Ok(()); // `cargo test --benches` probes with --list
     }
     let dir = tempfile::tempdir()?;
     let t = Instant::now();
-    let files = rlgd::sim::run(&SimOptions {
+    let files = rlgd::cli::sim::run(&SimOptions {
         scenario: Scenario::Paper,
         seed: 7,
         duration_s: None,
@@ -56,7 +67,7 @@ fn main() -> anyhow::Result<()> {
     let strip = |input: &std::path::Path, method: Method| -> anyhow::Result<(f64, f64, f64)> {
         let c = cpu_s();
         let t = Instant::now();
-        let s = rlgd::strip::run(
+        let s = rlgd::cli::strip::run(
             &cfg,
             &StripOptions {
                 input: input.to_path_buf(),

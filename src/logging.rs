@@ -106,7 +106,12 @@ mod tests {
 
     #[test]
     fn levels_are_checked() {
-        for ok in ["info", "warn", "debug,rlgd::stages::fusion=trace", "error"] {
+        for ok in [
+            "info",
+            "warn",
+            "debug,rlgd::daemon::stages::fusion=trace",
+            "error",
+        ] {
             assert_eq!(check_level(ok), Ok(()), "{ok}");
         }
         for bad in ["", "  ", "loud", "info,=x=y"] {

@@ -8,8 +8,8 @@ use clap::{Parser, Subcommand};
 use rlg_config::Config;
 use rlg_report::{ReportInput, ReportOptions};
 use rlg_source::InputFormat;
-use rlgd::sim::SimOptions;
-use rlgd::strip::{Method, StripOptions};
+use rlgd::cli::sim::SimOptions;
+use rlgd::cli::strip::{Method, StripOptions};
 
 /// rlgd turns the raw counters of a three-axis mechanically dithered ring
 /// laser gyro into dither-free angular increments.
@@ -277,7 +277,7 @@ struct SourceArgs {
 }
 
 impl SourceArgs {
-    fn source(&self) -> Result<rlgd::stages::driver::Source> {
+    fn source(&self) -> Result<rlgd::daemon::stages::driver::Source> {
         if let Some(d) = self.duration {
             anyhow::ensure!(
                 d.is_finite() && d > 0.0,
@@ -285,18 +285,18 @@ impl SourceArgs {
             );
         }
         if let Some(iface) = &self.can {
-            return Ok(rlgd::stages::driver::Source::Can {
+            return Ok(rlgd::daemon::stages::driver::Source::Can {
                 iface: iface.clone(),
             });
         }
         Ok(match &self.input {
-            Some(p) => rlgd::stages::driver::Source::Replay {
+            Some(p) => rlgd::daemon::stages::driver::Source::Replay {
                 input: p.clone(),
                 format: self.format,
                 fast: self.fast,
                 lenient: self.lenient,
             },
-            None => rlgd::stages::driver::Source::Sim {
+            None => rlgd::daemon::stages::driver::Source::Sim {
                 seed: self.seed,
                 duration_s: self.duration,
             },
@@ -357,7 +357,7 @@ fn run(cli: Cli) -> Result<()> {
                 lenient,
                 progress: !quiet,
             };
-            let s = rlgd::strip::run(&cfg, &o)?;
+            let s = rlgd::cli::strip::run(&cfg, &o)?;
             tracing::info!(
                 rows = s.rows,
                 seconds = s.seconds,
@@ -399,7 +399,7 @@ fn run(cli: Cli) -> Result<()> {
                 candump: !no_candump,
                 progress: !quiet,
             };
-            let f = rlgd::sim::run(&o)?;
+            let f = rlgd::cli::sim::run(&o)?;
             if !quiet {
                 eprintln!(
                     "{} samples: {}, {}{}, {}",
@@ -477,7 +477,7 @@ fn run(cli: Cli) -> Result<()> {
             // validate before starting anything: a bad config (DBC
             // included) or recording refuses to start instead of running
             // degraded
-            if let rlgd::stages::driver::Source::Replay {
+            if let rlgd::daemon::stages::driver::Source::Replay {
                 input,
                 format,
                 lenient,
@@ -486,36 +486,36 @@ fn run(cli: Cli) -> Result<()> {
             {
                 rlg_source::open_recording(
                     &input,
-                    &rlgd::strip::recording_options(&cfg, format, lenient),
+                    &rlgd::cli::strip::recording_options(&cfg, format, lenient),
                 )?;
             }
-            let o = rlgd::stages::supervisor::RunOptions {
+            let o = rlgd::daemon::supervisor::RunOptions {
                 config: common.config.clone(),
                 rate_hz: common.rate_hz,
                 driver_args: source.to_args(),
                 quiet,
             };
-            rlgd::stages::supervisor::run(&ipc_context()?, &cfg, &o)?;
+            rlgd::daemon::supervisor::run(&ipc_context()?, &cfg, &o)?;
         }
         Cmd::Driver { common, source } => {
             let cfg = common.load()?;
             let resume = source
                 .resume_after
                 .zip(source.resume_t0_ns)
-                .map(|(seq, t0_ns)| rlgd::stages::driver::Resume { seq, t0_ns });
-            rlgd::stages::driver::run(&ipc_context()?, &cfg, &source.source()?, resume)?;
+                .map(|(seq, t0_ns)| rlgd::daemon::stages::driver::Resume { seq, t0_ns });
+            rlgd::daemon::stages::driver::run(&ipc_context()?, &cfg, &source.source()?, resume)?;
         }
         Cmd::Estimator { common, axis } => {
             let cfg = common.load()?;
             let a = ["x", "y", "z"].iter().position(|n| *n == axis).unwrap_or(0);
-            rlgd::stages::worker::run(&ipc_context()?, &cfg, a)?;
+            rlgd::daemon::stages::worker::run(&ipc_context()?, &cfg, a)?;
         }
         Cmd::Fusion {
             common,
             resume_after,
         } => {
             let cfg = common.load()?;
-            rlgd::stages::fusion::run(&ipc_context()?, &cfg, resume_after)?;
+            rlgd::daemon::stages::fusion::run(&ipc_context()?, &cfg, resume_after)?;
         }
         Cmd::CheckConfig { file } => {
             let cfg = match &file {
@@ -586,9 +586,9 @@ fn main() -> ExitCode {
             let chain: Vec<String> = e.chain().skip(1).map(|c| c.to_string()).collect();
             eprintln!("error: {}", chain.join(": "));
             if e.chain()
-                .any(|c| c.is::<rlgd::stages::driver::InputError>())
+                .any(|c| c.is::<rlgd::daemon::stages::driver::InputError>())
             {
-                ExitCode::from(rlgd::stages::driver::EXIT_INPUT)
+                ExitCode::from(rlgd::daemon::stages::driver::EXIT_INPUT)
             } else {
                 ExitCode::FAILURE
             }

@@ -7,6 +7,8 @@ use std::process::{Child, Command, Stdio};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
+use nix::sys::signal::{kill, Signal};
+use nix::unistd::Pid;
 use rlg_ipc::{Inbox, StrippedRate};
 
 /// Serialises the tests that start processes or use iceoryx2 (they share 2
@@ -28,8 +30,8 @@ pub struct Guard(pub Child);
 
 impl Drop for Guard {
     fn drop(&mut self) {
-        // SAFETY: signalling our own child.
-        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        // our own child; an error means it is gone already
+        let _ = kill(Pid::from_raw(self.0.id() as i32), Signal::SIGTERM);
         let t = Instant::now();
         while t.elapsed() < Duration::from_secs(5) {
             if let Ok(Some(_)) = self.0.try_wait() {
@@ -92,28 +94,14 @@ pub fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir)
 /// The children of `pid` whose command line contains all of `words`.
 pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
     let mut out = Vec::new();
-    for e in std::fs::read_dir("/proc").expect("/proc").flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<libc::pid_t>() else {
-            continue;
-        };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
-            continue;
-        };
-        // pid (comm) state ppid ...
-        let ppid = stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().nth(1))
-            .and_then(|v| v.parse::<u32>().ok());
-        if ppid != Some(pid) {
+    // a process gone between the listing and its reads is skipped
+    for p in procfs::process::all_processes().expect("/proc").flatten() {
+        if p.stat().ok().map(|s| s.ppid as u32) != Some(pid) {
             continue;
         }
-        let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
-        let args: Vec<String> = cmd
-            .split(|b| *b == 0)
-            .map(|a| String::from_utf8_lossy(a).into_owned())
-            .collect();
+        let args = p.cmdline().unwrap_or_default();
         if words.iter().all(|w| args.iter().any(|a| a == w)) {
-            out.push(p);
+            out.push(p.pid());
         }
     }
     out

@@ -67,7 +67,7 @@ fn faulty(
             est[a].restart(Some(frozen[a].params()));
         }
         let o = est[a].update(i);
-        // fusion's rule (src/stages/fusion.rs): hand back from the
+        // fusion's rule (crates/rlg-fusion): hand back from the
         // worker's second valid output in a row on
         let steady = o.valid && worker_valid[a];
         worker_valid[a] = o.valid;

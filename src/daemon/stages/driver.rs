@@ -19,7 +19,7 @@ use rlg_ipc::{Inbox, IpcContext, Outbox, RawMsg, SourceHealth, RATE, RAW, SOURCE
 use rlg_source::SourceStats;
 use rlg_types::RawSample;
 
-use super::{monotonic_ns, wait_until_ns};
+use crate::daemon::realtime::{monotonic_ns, wait_until_ns};
 use rlg_config::Config;
 use rlg_source::InputFormat;
 
@@ -124,9 +124,9 @@ pub struct Resume {
 /// samples already published; a live bus cannot resume (its counters
 /// restart; the gap is flagged downstream).
 pub fn run(ipc: &IpcContext, cfg: &Config, source: &Source, resume: Option<Resume>) -> Result<()> {
-    let stop = super::stop_flag()?;
+    let stop = crate::daemon::realtime::stop_flag()?;
     let rt = &cfg.realtime[rlg_config::StageKind::Driver as usize];
-    super::apply_realtime("driver", rt);
+    crate::daemon::realtime::apply_realtime("driver", rt);
     let spin = rt.spin;
     let node = ipc.node("rlgd-driver")?;
     let out = Outbox::open(&node, &RAW)?;
@@ -225,7 +225,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, source: &Source, resume: Option<Resum
             fast,
             lenient,
         } => {
-            let o = crate::strip::recording_options(cfg, *format, *lenient);
+            let o = crate::cli::strip::recording_options(cfg, *format, *lenient);
             let mut src =
                 rlg_source::open_recording(input, &o).map_err(|e| InputError(e.into()))?;
             let rate = if *fast {

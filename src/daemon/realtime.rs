@@ -1,21 +1,7 @@
-//! The daemon's stages, each its own process (ARCHITECTURE.md, ICD §7):
-//!
-//! ```text
-//!  sim | csv | candump ──▶ driver ──rlg/raw──▶ estimator x ──rlg/axis/x──▶ fusion ──rlg/rate──▶ subscribers
-//!                                     ├──────▶ estimator y ──rlg/axis/y──▶   │
-//!                                     └──────▶ estimator z ──rlg/axis/z──▶   │
-//! ```
-//!
-//! Every arrow is an iceoryx2 publish-subscribe service with an event service
-//! of the same name; every stage sleeps in a WaitSet until data arrives. The
-//! supervisor (`rlgd run`) starts, restarts and stops them.
-
-pub mod driver;
-pub mod fusion;
-pub mod lifecycle;
-pub mod notify;
-pub mod supervisor;
-pub mod worker;
+//! The daemon's clocks and real-time plumbing, shared by every stage:
+//! CLOCK_MONOTONIC (the clock of every `t_ns` on the wire), absolute-deadline
+//! sleeps and spins, the SIGINT/SIGTERM stop flag, the WaitSet loop, and the
+//! `[realtime.<stage>]` settings (SCHED_FIFO, CPU pinning, mlockall).
 
 /// CLOCK_MONOTONIC now, ns (the clock of every `t_ns` on the wire; it lives
 /// in `rlg-ipc` so that monitors read the same clock).
@@ -28,24 +14,13 @@ pub fn sleep_until_ns(t_ns: u64) {
     if monotonic_ns() >= t_ns {
         return;
     }
-    let ts = libc::timespec {
-        tv_sec: (t_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (t_ns % 1_000_000_000) as libc::c_long,
-    };
-    loop {
-        // SAFETY: a valid absolute timespec; a null remainder is allowed with TIMER_ABSTIME.
-        let r = unsafe {
-            libc::clock_nanosleep(
-                libc::CLOCK_MONOTONIC,
-                libc::TIMER_ABSTIME,
-                &ts,
-                std::ptr::null_mut(),
-            )
-        };
-        if r != libc::EINTR {
-            return;
-        }
-    }
+    use nix::time::{clock_nanosleep, ClockId, ClockNanosleepFlags};
+    let ts = nix::sys::time::TimeSpec::from_duration(std::time::Duration::from_nanos(t_ns));
+    while let Err(nix::errno::Errno::EINTR) = clock_nanosleep(
+        ClockId::CLOCK_MONOTONIC,
+        ClockNanosleepFlags::TIMER_ABSTIME,
+        &ts,
+    ) {}
 }
 
 /// Waits until CLOCK_MONOTONIC reaches `t_ns`: sleeping (absolute
@@ -123,25 +98,23 @@ pub fn spin_idle() {
 pub fn apply_realtime(stage: &str, rt: &rlg_config::Realtime) -> Vec<&'static str> {
     let mut applied = Vec::new();
     if !rt.cpus.is_empty() {
-        // SAFETY: a zeroed cpu_set_t is valid; CPU_SET writes inside it for indices < CPU_SETSIZE.
-        let r = unsafe {
-            let mut set: libc::cpu_set_t = std::mem::zeroed();
-            for &c in &rt.cpus {
-                if c < libc::CPU_SETSIZE as usize {
-                    libc::CPU_SET(c, &mut set);
-                }
+        let mut set = nix::sched::CpuSet::new();
+        for &c in &rt.cpus {
+            // indices >= CPU_SETSIZE are skipped: an empty set is the kernel's to refuse
+            let _ = set.set(c);
+        }
+        match nix::sched::sched_setaffinity(nix::unistd::Pid::from_raw(0), &set) {
+            Ok(()) => applied.push("affinity"),
+            Err(error) => {
+                tracing::warn!(stage, cpus = ?rt.cpus, %error, "CPU affinity not applied; continuing")
             }
-            libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
-        };
-        if r == 0 {
-            applied.push("affinity");
-        } else {
-            tracing::warn!(stage, cpus = ?rt.cpus, error = %std::io::Error::last_os_error(), "CPU affinity not applied; continuing");
         }
     }
     if let Some(p) = rt.priority {
         let param = libc::sched_param { sched_priority: p };
         // SAFETY: plain syscall on the calling process with a valid sched_param.
+        // Kept `unsafe`: neither nix (0.31) nor rustix (1.1, `not_implemented`)
+        // wraps sched_setscheduler.
         let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
         if r == 0 {
             applied.push("sched_fifo");
@@ -150,12 +123,12 @@ pub fn apply_realtime(stage: &str, rt: &rlg_config::Realtime) -> Vec<&'static st
         }
     }
     if rt.mlockall {
-        // SAFETY: plain syscall.
-        let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
-        if r == 0 {
-            applied.push("mlockall");
-        } else {
-            tracing::warn!(stage, error = %std::io::Error::last_os_error(), "mlockall not permitted; continuing unlocked");
+        use nix::sys::mman::{mlockall, MlockAllFlags};
+        match mlockall(MlockAllFlags::MCL_CURRENT | MlockAllFlags::MCL_FUTURE) {
+            Ok(()) => applied.push("mlockall"),
+            Err(error) => {
+                tracing::warn!(stage, %error, "mlockall not permitted; continuing unlocked")
+            }
         }
     }
     if !applied.is_empty() {

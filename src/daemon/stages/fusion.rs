@@ -14,7 +14,7 @@ use rlg_ipc::{
     SOURCE,
 };
 
-use super::monotonic_ns;
+use crate::daemon::realtime::monotonic_ns;
 use rlg_config::Config;
 
 /// Runs fusion until SIGINT/SIGTERM: in a WaitSet woken by the workers'
@@ -25,7 +25,7 @@ use rlg_config::Config;
 /// taken from the internal services' history.
 pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<()> {
     let rt = &cfg.realtime[rlg_config::StageKind::Fusion as usize];
-    super::apply_realtime("fusion", rt);
+    crate::daemon::realtime::apply_realtime("fusion", rt);
     let node = ipc.node("rlgd-fusion")?;
     let rate = Outbox::open(&node, &RATE)?;
     let health_out = Outbox::open(&node, &HEALTH)?;
@@ -80,11 +80,11 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
     if rt.spin {
         let open = |a: usize| Subscription::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
         let axes = [open(0)?, open(1)?, open(2)?];
-        let stop = super::stop_flag()?;
+        let stop = crate::daemon::realtime::stop_flag()?;
         tracing::info!(stage = "fusion", "running (busy-polling)");
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
             if !step([&axes[0], &axes[1], &axes[2]])? {
-                super::spin_idle();
+                crate::daemon::realtime::spin_idle();
             }
         }
         tracing::info!(stage = "fusion", "stopped");
@@ -92,8 +92,8 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
     }
     let open = |a: usize| Inbox::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
     let inboxes = [open(0)?, open(1)?, open(2)?];
-    let stop = super::stop_flag()?;
-    let waitset = super::waitset()?;
+    let stop = crate::daemon::realtime::stop_flag()?;
+    let waitset = crate::daemon::realtime::waitset()?;
     let mut guards = Vec::with_capacity(3);
     for (a, inbox) in inboxes.iter().enumerate() {
         guards.push(
@@ -107,7 +107,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
         .context("interval")?;
     tracing::info!(stage = "fusion", "running");
     let mut failure = None;
-    let r = super::run_waitset(&waitset, &stop, |id| {
+    let r = crate::daemon::realtime::run_waitset(&waitset, &stop, |id| {
         for (g, inbox) in guards.iter().zip(&inboxes) {
             if id.has_event_from(g) {
                 if let Err(e) = inbox.consume_events() {

@@ -31,7 +31,7 @@ use rlg_ipc::{
 use super::lifecycle::{
     Action, Axis, End, Exit, Gate, Published, RawAt, Resume, Stage, Supervisor,
 };
-use super::monotonic_ns;
+use super::realtime::monotonic_ns;
 use rlg_config::Config;
 
 /// One stage's child process (its rules live in [`Supervisor`]).
@@ -70,7 +70,7 @@ impl Proc {
             });
         }
         let name = self.stage.name();
-        let child = super::notify::scrub_child_env(&mut cmd)
+        let child = super::systemd::scrub_child_env(&mut cmd)
             .spawn()
             .with_context(|| format!("starting {name}"))?;
         tracing::info!(stage = name, pid = child.id(), "started");
@@ -251,7 +251,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
         Proc::new(stage, args)
     });
     let period_ns = (1e9 / cfg.rate_hz).round() as u64;
-    let mut sup = Supervisor::new(period_ns, i32::from(super::driver::EXIT_INPUT));
+    let mut sup = Supervisor::new(period_ns, i32::from(super::stages::driver::EXIT_INPUT));
     // the consumers first, and the driver only once all of them subscribe
     // to rlg/raw (`Supervisor::driver_gate`)
     let raw_watch = ServiceWatch::open(&node, &RAW)?;
@@ -294,7 +294,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
     let mut next_status = Instant::now() + Duration::from_secs(1);
     let mut last_msg = Instant::now();
     let t0 = Instant::now();
-    let mut systemd = super::notify::Notifier::from_env();
+    let mut systemd = super::systemd::Notifier::from_env();
     loop {
         if stop.load(Ordering::Relaxed) {
             sup.on_signal();
@@ -366,7 +366,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
             let _ = node.try_cleanup_dead_nodes();
         }
         let last_seq = published.rate_seq.unwrap_or(0);
-        systemd.tick(&super::notify::Progress {
+        systemd.tick(&super::systemd::Progress {
             samples: count,
             seq: last_seq,
             valid,

@@ -43,7 +43,7 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
 pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
     let rt = &cfg.realtime[rlg_config::StageKind::Estimator as usize];
-    super::apply_realtime("estimator", rt);
+    crate::daemon::realtime::apply_realtime("estimator", rt);
     let node = ipc.node(&format!("rlgd-estimator-{name}"))?;
     let out = Outbox::open(&node, &AXIS[axis])?;
     let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
@@ -79,19 +79,19 @@ pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     };
     if rt.spin {
         let sub = Subscription::open(&node, &RAW, RAW.qos().max_buffer)?;
-        let stop = super::stop_flag()?;
+        let stop = crate::daemon::realtime::stop_flag()?;
         tracing::info!(stage = "estimator", axis = name, "running (busy-polling)");
         while !stop.load(std::sync::atomic::Ordering::Relaxed) {
             if !drain(&sub)? {
-                super::spin_idle();
+                crate::daemon::realtime::spin_idle();
             }
         }
         tracing::info!(stage = "estimator", axis = name, "stopped");
         return Ok(());
     }
     let inbox = Inbox::open(&node, &RAW, RAW.qos().max_buffer)?;
-    let stop = super::stop_flag()?;
-    let waitset = super::waitset()?;
+    let stop = crate::daemon::realtime::stop_flag()?;
+    let waitset = crate::daemon::realtime::waitset()?;
     let guard = waitset
         .attach_notification(inbox.listener())
         .context("attach")?;
@@ -100,7 +100,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
         .context("interval")?;
     tracing::info!(stage = "estimator", axis = name, "running");
     let mut failure = None;
-    let r = super::run_waitset(&waitset, &stop, |id| {
+    let r = crate::daemon::realtime::run_waitset(&waitset, &stop, |id| {
         if id.has_event_from(&guard) {
             if let Err(e) = inbox.consume_events() {
                 failure = Some(e.into());
