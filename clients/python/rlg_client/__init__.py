@@ -63,7 +63,7 @@ VALID_ALL = 7
 #: ``flags`` bits (ICD §7 bit 0, the rest rlgd's: docs/icd.md, Extensions).
 FLAG_RESTARTED, FLAG_STAND_IN, FLAG_GAP, FLAG_AMBIGUOUS, FLAG_REPEAT = 1, 2, 4, 8, 16
 
-#: Environment variables rlgd reads (see ``rlg_ipc::iox2_config``).
+#: Environment variables rlgd reads (see ``rlg_ipc::IpcContext::discover``).
 CONFIG_ENV = "RLGD_IOX2_CONFIG"
 PREFIX_ENV = "RLGD_IOX2_PREFIX"
 INSTALLED_CONFIG = "/etc/rlgd/iceoryx2.toml"
@@ -269,7 +269,7 @@ def _user(uid: int) -> str:
 
 def _check_access(cfg) -> None:
     """iceoryx2 0.10 makes its files owner-only: say so before it fails
-    with an internal error (as ``rlg_ipc::check_access`` does)."""
+    with an internal error (as ``rlg_ipc::access::check_access`` does)."""
     root = cfg.global_cfg.root_path.to_string()
     euid = os.geteuid()
     try:

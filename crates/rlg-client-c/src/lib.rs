@@ -261,7 +261,7 @@ pub unsafe extern "C" fn rlg_client_open(
             if let Some(p) = prefix {
                 b = b.prefix(p);
             }
-            let client = b.open().map_err(|e| (status_of(&e), e.to_string()))?;
+            let client = b.open().map_err(|e| (status_of(&e), chain(&e)))?;
             Ok(RlgClient {
                 client,
                 tracker: SeqTracker::new(),
@@ -357,7 +357,7 @@ impl RlgClient {
             }
             Ok(None) => Ok(None),
             Err(e) => {
-                self.error = c_message(&e.to_string());
+                self.error = c_message(&chain(&e));
                 Err(status_of(&e))
             }
         }
@@ -635,6 +635,19 @@ pub extern "C" fn rlg_status_str(status: i32) -> *const c_char {
         _ => c"unknown rlg_client status",
     };
     s.as_ptr()
+}
+
+/// An error and its sources, each said once: `top: cause: cause` (the
+/// wrappers of rlg-client and rlg-ipc do not repeat their source's text).
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        text.push_str(": ");
+        text.push_str(&s.to_string());
+        source = s.source();
+    }
+    text
 }
 
 #[cfg(test)]

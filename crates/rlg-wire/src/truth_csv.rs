@@ -40,7 +40,7 @@ pub fn truth_line(buf: &mut String, t: &TruthRow) {
 #[derive(Debug, thiserror::Error)]
 pub enum TruthError {
     /// The file could not be opened.
-    #[error("{file}: cannot open: {source}")]
+    #[error("{file}: cannot open")]
     Open {
         /// The file.
         file: String,
