@@ -49,9 +49,7 @@ fn assert_no_panic(what: &str, err: &str) {
     assert!(!err.contains("panicked"), "{what} panicked: {err}");
 }
 
-/// `rlgd sim` of the maneuver preset into `dir/rec`; the config gets a
-/// generous late-axis deadline (a VM freeze must not make fusion stand in
-/// for a worker: the daemon is compared with `rlgd strip` bit for bit).
+/// `rlgd sim` of the maneuver preset into `dir/rec`, with its config.
 fn simulate(dir: &Path) -> PathBuf {
     let rec = dir.join("rec");
     let o = Command::new(BIN)
@@ -61,10 +59,6 @@ fn simulate(dir: &Path) -> PathBuf {
         .output()
         .expect("rlgd sim");
     assert!(o.status.success(), "{}", stderr(&o));
-    let cfg = rec.join("config.toml");
-    let mut text = std::fs::read_to_string(&cfg).expect("config");
-    text.push_str("\n[fusion]\nlate_ms = 2000\n");
-    std::fs::write(&cfg, text).expect("config");
     rec
 }
 
@@ -405,11 +399,18 @@ fn run_daemon(tag: &str, cfg: &Path, input: &Path, lenient: bool, expect: usize)
     }
 }
 
-/// The daemon's messages are `rlgd strip`'s rows, bit for bit.
+/// The daemon's messages are `rlgd strip`'s rows, bit for bit, but for the
+/// few samples fusion stood in for (`common::assert_few_stand_ins`), which
+/// are valid only where strip's row is.
 fn assert_daemon_is_strip(msgs: &[StrippedRate], rows: &[(u64, [u64; 3], u16)]) {
     assert_eq!(msgs.len(), rows.len(), "one message per stripped row");
+    common::assert_few_stand_ins(msgs, "daemon");
     for (m, r) in msgs.iter().zip(rows) {
         assert_eq!(m.seq, r.0);
+        if common::stood_in(m) {
+            assert_eq!(m.valid & !r.2, 0, "seq {}: valid", m.seq);
+            continue;
+        }
         assert_eq!(
             m.dtheta_rad.map(f64::to_bits),
             r.1,

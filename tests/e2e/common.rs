@@ -107,6 +107,41 @@ pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
     out
 }
 
+/// The most samples of a run on the shipped defaults that fusion may stand
+/// in for, as a fraction of the run.
+///
+/// The end-to-end tests run the shipped `[fusion] late_ms` (100 ms): fusion
+/// strips an axis itself when its worker's output is later than that
+/// (docs/daemon.md). On this shared 2-core VM a worker is now and then
+/// descheduled that long while the other test thread strips or plots; such
+/// a sample says so (flag `STAND_IN`, the axis not valid) and is within the
+/// stand-in's error, so a test accepts it. Beyond 2 % of a run (0.2 s of a
+/// 10 s run) the pipeline, not the VM, is at fault.
+pub const MAX_STAND_IN_FRACTION: f64 = 0.02;
+
+/// True if fusion stood in for an axis of `m` (flag `STAND_IN`).
+pub fn stood_in(m: &StrippedRate) -> bool {
+    m.flags & rlg_ipc::rate_flags::STAND_IN != 0
+}
+
+/// The samples of `msgs` stood in for, printed, and at most
+/// [`MAX_STAND_IN_FRACTION`] of them.
+pub fn assert_few_stand_ins(msgs: &[StrippedRate], what: &str) -> usize {
+    let n = msgs.iter().filter(|m| stood_in(m)).count();
+    let seqs = msgs.iter().filter(|m| stood_in(m)).map(|m| m.seq);
+    let (first, last) = (seqs.clone().min(), seqs.max());
+    eprintln!(
+        "{what}: {n} of {} samples stood in for (seq {first:?}..={last:?})",
+        msgs.len()
+    );
+    assert!(
+        n as f64 <= MAX_STAND_IN_FRACTION * msgs.len() as f64,
+        "{what}: {n} of {} samples stood in for",
+        msgs.len()
+    );
+    n
+}
+
 /// Collects `rlg/rate` until `n` messages arrived or the child exited.
 pub fn collect(
     inbox: &Inbox<StrippedRate>,

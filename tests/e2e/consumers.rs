@@ -107,15 +107,8 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     let secs = 10.0;
     let n = (secs * 2000.0) as u64;
     let started = Instant::now();
-    // a generous deadline: a VM freeze of a worker must not stand in here
-    let (daemon, _d) = spawn_run(
-        &prefix,
-        secs,
-        &format!(
-            "{}\n[fusion]\nlate_ms = 2000\n",
-            rlg_config::EMBEDDED_DEFAULT
-        ),
-    );
+    // the shipped defaults
+    let (daemon, _d) = spawn_run(&prefix, secs, rlg_config::EMBEDDED_DEFAULT);
     // this test's own subscriber, and rlg/health
     let ctx = IpcContext::with_prefix(&prefix).expect("prefix");
     let node = ctx.node("consumers-test").expect("node");
@@ -156,8 +149,9 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     assert_eq!(got.len() as u64, n, "every sample reached this subscriber");
     for (k, m) in got.iter().enumerate() {
         assert_eq!(m.seq, k as u64, "contiguous");
-        assert_eq!(m.flags & rlg_ipc::rate_flags::STAND_IN, 0, "no stand-in");
     }
+    // the consumers never made a worker late (a stuck one holds no worker)
+    common::assert_few_stand_ins(&got, "with eight consumers");
     // every reading consumer got every sample (the stuck ones lose their
     // own oldest samples only)
     for (k, (_, out)) in kids.iter_mut().enumerate().take(5) {
@@ -168,16 +162,21 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
             .collect();
         assert_eq!(v, vec![n, 0, 0], "consumer {k}: messages gaps duplicates");
     }
+    assert!(rates.len() > 20, "{} health reports", rates.len());
+    let mut sorted = rates.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
     eprintln!(
-        "rate from rlg/health: min {:.1} max {:.1} Hz over {} reports; run took {elapsed:.1} s",
-        rates.iter().cloned().fold(f64::INFINITY, f64::min),
-        rates.iter().cloned().fold(0.0, f64::max),
+        "rate from rlg/health: median {median:.1}, min {:.1}, max {:.1} Hz over {} reports; run took {elapsed:.1} s",
+        sorted[0],
+        sorted[sorted.len() - 1],
         rates.len()
     );
-    assert!(rates.len() > 20, "{} health reports", rates.len());
     // per 100 ms period, ~200 samples: the stuck and killed consumers never
-    // held fusion back for a period (a VM hiccup shifts one period's count
-    // into the next, hence the 25 % band)
+    // held fusion back. docs/faults.md states these bounds: the median
+    // period within 1 % of 2000 Hz, every period within 25 % (a VM hiccup
+    // shifts one period's count into the next)
+    assert!((1980.0..=2020.0).contains(&median), "median rate {median} Hz");
     for r in &rates {
         assert!((1500.0..2500.0).contains(r), "rate {r} Hz");
     }

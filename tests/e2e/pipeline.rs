@@ -32,19 +32,12 @@ fn run_on_the_simulator_matches_truth() {
     let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
     let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
-    // the embedded default with a generous late-axis deadline: a VM freeze of
-    // a worker must not make fusion stand in for it in this test
-    let (mut g, _d) = spawn_run(
-        &p,
-        secs,
-        &format!(
-            "{}\n[fusion]\nlate_ms = 2000\n",
-            rlg_config::EMBEDDED_DEFAULT
-        ),
-    );
+    // the shipped defaults
+    let (mut g, _d) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
     let n = (secs * 2000.0) as usize;
     let msgs = collect(&inbox, &mut g.0, n, Duration::from_secs(60));
     assert_eq!(msgs.len(), n, "one message per sample");
+    common::assert_few_stand_ins(&msgs, "run on the simulator");
     for (k, m) in msgs.iter().enumerate() {
         assert_eq!(m.seq, k as u64, "contiguous seq");
         assert_eq!(m.span, 1);
@@ -61,9 +54,9 @@ fn run_on_the_simulator_matches_truth() {
         for a in 0..3 {
             sum[a] += m.dtheta_rad[a];
             if t.t_s > 5.0 {
-                assert_eq!(
-                    m.valid & (1 << a),
-                    1 << a,
+                // a stood-in axis says so (not valid); the others are valid
+                assert!(
+                    m.valid & (1 << a) != 0 || common::stood_in(m),
                     "axis {a} valid after convergence (t {})",
                     t.t_s
                 );
@@ -123,10 +116,6 @@ fn replayed_recording_matches_rlgd_strip() {
         .expect("sim");
     assert!(ok.success());
     let cfg = rec.join("config.toml");
-    // generous late-axis deadline (see above); `rlgd strip` ignores [fusion]
-    let mut text = std::fs::read_to_string(&cfg).expect("config");
-    text.push_str("\n[fusion]\nlate_ms = 2000\n");
-    std::fs::write(&cfg, text).expect("config");
     let raw = rec.join("raw.csv");
     let stripped = d.path().join("s.csv");
     let ok = Command::new(bin)
@@ -171,8 +160,15 @@ fn replayed_recording_matches_rlgd_strip() {
         .map(|l| l.split(',').map(|v| v.parse().expect("number")).collect())
         .collect();
     assert_eq!(msgs.len(), rows.len(), "one message per recorded sample");
+    common::assert_few_stand_ins(&msgs, "replay");
     for (m, r) in msgs.iter().zip(&rows) {
         assert_eq!(m.seq, r[0] as u64);
+        if common::stood_in(m) {
+            // fusion stripped an axis itself (its worker was late): valid
+            // only where strip's worker was
+            assert_eq!(m.valid & !(r[5] as u16), 0, "seq {}: valid", m.seq);
+            continue;
+        }
         for a in 0..3 {
             assert_eq!(
                 m.dtheta_rad[a].to_bits(),
@@ -276,6 +272,23 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             let pids = child_pids(sup, fault.victim());
             assert_eq!(pids.len(), 1, "one process {:?}: {pids:?}", fault.victim());
             eprintln!("{fault:?} at {t_run:.2} s of samples: pid {}", pids[0]);
+            if fault == Fault::KillWorkerY {
+                // a kill -9 alone races the deadline: the supervisor has a
+                // worker back in 80-200 ms (20 ms back-off, start, warm
+                // start from rlg/health), around `late_ms` (100 ms), so a
+                // stand-in would happen in some runs only. The worker is
+                // stopped until fusion stands in for it, then killed: the
+                // stand-in, the restart and the hand-back happen every run
+                // SAFETY: signalling a process of this test's pipeline.
+                unsafe { libc::kill(pids[0], libc::SIGSTOP) };
+                let c = Instant::now() + Duration::from_secs(5);
+                while Instant::now() < c && !msgs.iter().rev().take(512).any(common::stood_in) {
+                    inbox.wait(Duration::from_millis(20)).expect("wait");
+                    while let Some(m) = inbox.receive().expect("receive") {
+                        msgs.push(m);
+                    }
+                }
+            }
             // SAFETY: signalling a process of this test's pipeline.
             unsafe { libc::kill(pids[0], sig) };
             if let Fault::StallWorkerZ(d) = fault {
@@ -365,11 +378,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         .filter(|(_, m)| m.flags & rlg_ipc::rate_flags::STAND_IN != 0)
         .map(|(k, _)| k)
         .collect();
-    // a killed worker restarted within the deadline replays the history and
-    // delivers every sample itself: no stand-in is needed then (the stand-in
-    // itself is covered by the stall here and by fusion_faults.rs)
-    let stood_in_expected = !(fault == Fault::KillWorkerY && stood.is_empty());
-    match fault.axis().filter(|_| stood_in_expected) {
+    match fault.axis() {
         Some(axis) => {
             let (first, last) = (
                 *stood.first().expect("stood in"),
@@ -392,7 +401,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             assert!(merged.is_empty(), "a worker fault merges no samples");
         }
         None => {
-            eprintln!("stood in for {} samples", stood.len());
+            common::assert_few_stand_ins(&msgs, &format!("{fault:?}"));
             assert_eq!(
                 msgs.last().map(|m| m.valid),
                 Some(0b111),
@@ -567,7 +576,7 @@ fn busy_polling_stages_deliver_every_sample() {
         secs,
         &format!(
             "{}\n[realtime.driver]\nspin = true\n[realtime.estimator]\nspin = true\n\
-             [realtime.fusion]\nspin = true\n[fusion]\nlate_ms = 2000\n",
+             [realtime.fusion]\nspin = true\n",
             rlg_config::EMBEDDED_DEFAULT
         ),
     );
@@ -577,5 +586,7 @@ fn busy_polling_stages_deliver_every_sample() {
     for (k, m) in msgs.iter().enumerate() {
         assert_eq!(m.seq, k as u64, "contiguous seq");
     }
-    assert_eq!(msgs[n - 1].valid, 0b111, "converged");
+    common::assert_few_stand_ins(&msgs, "busy-polling");
+    let last = msgs.iter().rev().find(|m| !common::stood_in(m));
+    assert_eq!(last.map(|m| m.valid), Some(0b111), "converged");
 }

@@ -26,15 +26,6 @@ use gyro_sim::{nominal_config_toml, Scenario, Simulator};
 use rlg_ipc::{monotonic_ns, OpenError, Subscription, HEALTH};
 use serde_json::Value;
 
-/// The embedded default with a generous late-axis deadline: a VM freeze of
-/// a worker must not make fusion stand in for it (that would degrade).
-fn default_config() -> String {
-    format!(
-        "{}\n[fusion]\nlate_ms = 2000\n",
-        rlg_config::EMBEDDED_DEFAULT
-    )
-}
-
 /// `rlgmon --once --json` on prefix `p`: its exit code and document.
 fn once(p: &str, config: Option<&Path>) -> (i32, Value) {
     let mut c = Command::new(common::rlgmon_bin());
@@ -93,7 +84,7 @@ fn no_daemon_then_healthy_then_gone() {
     }
     drop(node);
 
-    let (mut g, _d) = spawn_run(&p, 8.0, &default_config());
+    let (mut g, _d) = spawn_run(&p, 8.0, rlg_config::EMBEDDED_DEFAULT);
     let t0 = Instant::now();
     let (code, v) = once_until(&p, None, Duration::from_secs(15), |c, _| c == 0);
     eprintln!(
@@ -153,11 +144,7 @@ fn stopped_vf_is_degraded_with_its_axis_and_reason() {
         }
         w.flush().expect("flush");
     }
-    std::fs::write(
-        &cfg,
-        format!("{}\n[fusion]\nlate_ms = 2000\n", nominal_config_toml(&sc)),
-    )
-    .expect("config");
+    std::fs::write(&cfg, nominal_config_toml(&sc)).expect("config");
 
     let p = prefix("v");
     let child = Command::new(env!("CARGO_BIN_EXE_rlgd"))
@@ -242,7 +229,7 @@ fn stalled_fusion_is_stale_then_recovers() {
     let _s = common::serial();
     let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("s");
-    let (_g, _d) = spawn_run(&p, 14.0, &default_config());
+    let (_g, _d) = spawn_run(&p, 14.0, rlg_config::EMBEDDED_DEFAULT);
     let (code, v) = once_until(&p, None, Duration::from_secs(12), |c, v| {
         c == 0 && v["stages"]["stages"][0]["pid"].as_u64().unwrap_or(0) > 0
     });
