@@ -42,7 +42,12 @@ pub struct SimFiles {
     pub samples: u64,
 }
 
-/// Epoch of the candump timestamps (the log's t = 0), s.
+/// Time of the candump log's first latch, s (2023-11-14 22:13:20 UTC): the
+/// frames of sample `k` carry `CANDUMP_EPOCH_S + t_s(k) - T`.
+///
+/// A whole second, so that the log survives can-utils' `log2asc` ->
+/// `asc2log` exactly: an ASC file keeps times relative to its first frame
+/// and that frame's time in its `date` line, which has whole seconds only.
 pub const CANDUMP_EPOCH_S: f64 = 1_700_000_000.0;
 
 /// The preset's simulator configuration with the options applied.
@@ -98,6 +103,8 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
     let mut c_rlg = [0u32; 3];
     let mut c_vf = [0u32; 3];
     let mut buf = String::with_capacity(512);
+    // t_s of sample k is (k + 1) T: the first latch lands on the epoch
+    let latch0 = CANDUMP_EPOCH_S - 1.0 / cfg.rate_hz;
     let mut n = 0u64;
     for (s, t) in sim {
         raw.write_sample(&s)?;
@@ -109,7 +116,7 @@ pub fn run(o: &SimOptions) -> Result<SimFiles> {
                 c_vf[a] = c_vf[a].wrapping_add(s.vf[a] as u32);
             }
             // seq wraps in the frame; counters are masked by the encoder
-            w.write_sample(&layout, CANDUMP_EPOCH_S + s.t_s, s.seq as u32, c_rlg, c_vf)?;
+            w.write_sample(&layout, latch0 + s.t_s, s.seq as u32, c_rlg, c_vf)?;
         }
         n += 1;
         if let Some(b) = &bar {

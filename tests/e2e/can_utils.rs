@@ -1,19 +1,23 @@
 //! The CAN tools people already use (issue 14, point 3): a candump log
 //! written by `rlgd sim` goes through can-utils' `log2asc` (candump ->
 //! Vector ASC) and back through `asc2log`, and `rlgd strip` makes the same
-//! stripped output of both.
+//! bytes of both.
 //!
-//! What survives, measured: every frame (order, id, data), every
-//! timestamp up to one constant offset (the ASC keeps times relative to its
-//! `date` line, which holds whole seconds; Debian 12's asc2log 2020.11
-//! cannot even read that line back, it looks for a de_DE date, and falls
-//! back to the current time). So the stripped CSVs are byte for byte the
-//! same in every column but `t_s`, and `t_s` differs by that one constant,
-//! exactly to the microsecond.
+//! What `asc2log` needs for that, measured with can-utils 2020.11 (Debian
+//! 12) and unchanged in can-utils' main: an ASC file keeps frame times
+//! relative to its first frame and that frame's time in its `date` line,
+//! in whole seconds (`rlgd sim`'s first latch is on a whole second); and
+//! `asc2log` reads a `date` line without am/pm only in the locale `de_DE`
+//! (`setlocale(LC_TIME, "de_DE")`), else it says "Not able to determine
+//! original log file date" and takes the current time. The test builds
+//! that locale into a folder of its own (`localedef`, no root) and points
+//! `LOCPATH` at it: then every frame and every stripped byte survives.
+//! Without it, every timestamp moves by one constant (checked too).
 //!
-//! Needs `log2asc` and `asc2log` on PATH: ignored by a plain `cargo test`
-//! (the reason says so); `.ci/run` installs can-utils and runs it with
-//! `--ignored`, where a missing tool fails loudly.
+//! Needs `log2asc`, `asc2log` and `localedef` (glibc's locales) on PATH:
+//! ignored by a plain `cargo test` (the reason says so); `.ci/run`
+//! installs can-utils and runs it with `--ignored`, where a missing tool
+//! fails loudly.
 
 use crate::common;
 use std::path::Path;
@@ -66,14 +70,6 @@ fn frames(log: &Path) -> Vec<(i64, String)> {
         .collect()
 }
 
-/// t_s of a stripped CSV row in µs, exactly (from its decimal text).
-fn micros(t_s: &str) -> i64 {
-    let (s, frac) = t_s.split_once('.').unwrap_or((t_s, ""));
-    assert!(frac.len() <= 6, "µs resolution: {t_s}");
-    let frac = format!("{frac:0<6}");
-    s.parse::<i64>().expect("sec") * 1_000_000 + frac.parse::<i64>().expect("frac")
-}
-
 #[test]
 #[ignore = "needs can-utils (apt-get install can-utils); .ci/run installs it and runs this with --ignored"]
 fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
@@ -99,9 +95,18 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
     );
     let log = rec.join("raw.log");
     let asc = d.path().join("raw.asc");
-    let back = d.path().join("back.log");
+    // asc2log's `de_DE`, built where only this test sees it
+    let locales = d.path().join("locales");
+    std::fs::create_dir(&locales).expect("locales");
+    run(
+        tool("localedef")
+            .args(["-i", "de_DE", "-f", "UTF-8"])
+            .arg(locales.join("de_DE")),
+        "localedef de_DE",
+    );
     run(
         tool("log2asc")
+            .env("TZ", "UTC")
             .arg("-I")
             .arg(&log)
             .arg("-O")
@@ -115,29 +120,46 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
         "an ASC header: {}",
         &asc_text[..80]
     );
-    let warn = run(
-        tool("asc2log").arg("-I").arg(&asc).arg("-O").arg(&back),
-        "asc2log",
-    );
-    if !warn.is_empty() {
-        eprintln!("asc2log said: {}", warn.trim());
-    }
-
-    // every frame, in order, with the same spacing
-    let (a, b) = (frames(&log), frames(&back));
-    assert_eq!(a.len(), 16_000, "frames written by rlgd sim");
-    assert_eq!(a.len(), b.len(), "frames after the round trip");
-    let offset = b[0].0 - a[0].0;
-    for (k, (x, y)) in a.iter().zip(&b).enumerate() {
-        assert_eq!(x.1, y.1, "frame {k}");
-        assert_eq!(
-            y.0 - x.0,
-            offset,
-            "frame {k}: timestamps shifted by one constant"
+    // back, with the locale asc2log needs, and without it
+    let asc2log = |out: &Path, locpath: &Path| {
+        let warn = run(
+            tool("asc2log")
+                .env("TZ", "UTC")
+                .env("LOCPATH", locpath)
+                .arg("-I")
+                .arg(&asc)
+                .arg("-O")
+                .arg(out),
+            "asc2log",
         );
-    }
+        if !warn.is_empty() {
+            eprintln!("asc2log said: {}", warn.trim());
+        }
+    };
+    let back = d.path().join("back.log");
+    asc2log(&back, &locales);
+    let no_de = d.path().join("no-de.log");
+    let empty = d.path().join("no-locales");
+    std::fs::create_dir(&empty).expect("empty");
+    asc2log(&no_de, &empty);
 
-    // strip both
+    // every frame, in order, at its time; without de_DE, at one offset
+    let a = frames(&log);
+    assert_eq!(a.len(), 16_000, "frames written by rlgd sim");
+    assert_eq!(a[0].0 % 1_000_000, 0, "the first latch on a whole second");
+    let offset_of = |b: &[(i64, String)]| -> i64 {
+        assert_eq!(a.len(), b.len(), "frames after the round trip");
+        let offset = b[0].0 - a[0].0;
+        for (k, (x, y)) in a.iter().zip(b).enumerate() {
+            assert_eq!(x.1, y.1, "frame {k}");
+            assert_eq!(y.0 - x.0, offset, "frame {k}: one offset");
+        }
+        offset
+    };
+    assert_eq!(offset_of(&frames(&back)), 0, "timestamps exact");
+    let off_no_de = offset_of(&frames(&no_de));
+
+    // strip both: the same bytes
     let strip = |input: &Path, out: &Path| {
         run(
             rlgd()
@@ -149,47 +171,19 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
                 .arg(out),
             "rlgd strip",
         );
-        std::fs::read_to_string(out).expect("stripped")
+        std::fs::read(out).expect("stripped")
     };
     let sa = strip(&log, &d.path().join("a.csv"));
     let sb = strip(&back, &d.path().join("b.csv"));
-    let (la, lb): (Vec<&str>, Vec<&str>) = (sa.lines().collect(), sb.lines().collect());
-    assert_eq!(la.len(), lb.len());
-    assert_eq!(
-        la.len(),
-        8_000,
-        "header + one row per sample after the first"
-    );
-    assert_eq!(la[0], lb[0], "header");
-    for (k, (x, y)) in la.iter().zip(&lb).enumerate().skip(1) {
-        let (xs, ys): (Vec<&str>, Vec<&str>) = (x.split(',').collect(), y.split(',').collect());
-        assert_eq!(xs[0], ys[0], "row {k}: seq");
-        assert_eq!(xs[2..], ys[2..], "row {k}: dtheta and valid, byte for byte");
-        assert_eq!(
-            micros(ys[1]) - micros(xs[1]),
-            offset,
-            "row {k}: t_s shifted by the same constant"
-        );
-    }
-    let cut = |s: &str| -> String {
-        s.lines()
-            .map(|l| {
-                let mut f: Vec<&str> = l.split(',').collect();
-                f.remove(1);
-                f.join(",")
-            })
-            .collect::<Vec<_>>()
-            .join("\n")
-    };
-    assert!(
-        cut(&sa) == cut(&sb),
-        "without t_s the two outputs are the same bytes"
-    );
+    let rows = sa.iter().filter(|&&b| b == b'\n').count();
+    assert_eq!(rows, 8_000, "header + one row per sample after the first");
+    assert!(sa == sb, "the stripped outputs are the same bytes");
     eprintln!(
-        "{} frames through log2asc -> asc2log: all equal, timestamps offset {:.6} s; \
-         stripped {} rows: seq, dtheta, valid byte-identical, t_s offset by the same constant",
+        "{} frames through log2asc -> asc2log: all equal at their times; stripped \
+         {} rows, byte-identical. Without the de_DE locale: every frame at {:.6} s \
+         from its time",
         a.len(),
-        offset as f64 * 1e-6,
-        la.len() - 1
+        rows - 1,
+        off_no_de as f64 * 1e-6
     );
 }

@@ -176,7 +176,10 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     // held fusion back. docs/faults.md states these bounds: the median
     // period within 1 % of 2000 Hz, every period within 25 % (a VM hiccup
     // shifts one period's count into the next)
-    assert!((1980.0..=2020.0).contains(&median), "median rate {median} Hz");
+    assert!(
+        (1980.0..=2020.0).contains(&median),
+        "median rate {median} Hz"
+    );
     for r in &rates {
         assert!((1500.0..2500.0).contains(r), "rate {r} Hz");
     }
