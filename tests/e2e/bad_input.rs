@@ -274,10 +274,10 @@ fn corrupt_candump(rec: &Path) -> Corrupted {
     }
 }
 
-/// One test's start: the daemon lock, a watchdog, a folder with a fresh
+/// One test's start: a turn, a watchdog, a folder with a fresh
 /// simulated recording (`rec`) and its config.
 struct Start {
-    _serial: std::sync::MutexGuard<'static, ()>,
+    _turn: common::Turn,
     _watchdog: common::Watchdog,
     dir: tempfile::TempDir,
     rec: PathBuf,
@@ -285,13 +285,13 @@ struct Start {
 }
 
 fn start() -> Start {
-    let serial = common::serial();
+    let turn = common::turn();
     let watchdog = watchdog(Duration::from_secs(150));
     let dir = tempfile::tempdir().expect("tmp");
     let rec = simulate(dir.path());
     let cfg = rec.join("config.toml");
     Start {
-        _serial: serial,
+        _turn: turn,
         _watchdog: watchdog,
         dir,
         rec,

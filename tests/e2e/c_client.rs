@@ -6,7 +6,8 @@
 //! C program's integrated angle must match the simulator's case angle
 //! within a few RLG pulses while the input carries ~100 deg/s of dither,
 //! at 2000 Hz, without a gap. Also: a clear error when no daemon runs, and
-//! (as root) when the daemon belongs to another user.
+//! when the daemon belongs to another user (`#[ignore]`d: it needs root;
+//! `.ci/run` runs it).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -82,6 +83,18 @@ fn compile(compiler: &str, std: &str, src: &Path, exe: &Path, shared: bool) {
     );
 }
 
+/// `examples/c/attitude.c` built into `exe`, on the static or the shared
+/// library.
+fn compile_attitude(exe: &Path, shared: bool) {
+    compile(
+        "cc",
+        "-std=c11",
+        &repo().join("examples/c/attitude.c"),
+        exe,
+        shared,
+    );
+}
+
 fn text(o: &Output) -> (String, String) {
     (
         String::from_utf8_lossy(&o.stdout).into_owned(),
@@ -154,7 +167,7 @@ fn raw_rlg_rms(raw: &Path, from: u64, to: u64, pulse_arcsec: [f64; 3], rate_hz: 
 
 #[test]
 fn c_and_cpp_clients_read_a_running_daemon() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let _watchdog = watchdog(Duration::from_secs(240));
     let d = tempfile::tempdir().expect("tmp");
     let rec = d.path().join("rec");
@@ -181,20 +194,8 @@ fn c_and_cpp_clients_read_a_running_daemon() {
     let attitude = d.path().join("attitude");
     let attitude_so = d.path().join("attitude_shared");
     let receive = d.path().join("receive");
-    compile(
-        "cc",
-        "-std=c11",
-        &repo().join("examples/c/attitude.c"),
-        &attitude,
-        false,
-    );
-    compile(
-        "cc",
-        "-std=c11",
-        &repo().join("examples/c/attitude.c"),
-        &attitude_so,
-        true,
-    );
+    compile_attitude(&attitude, false);
+    compile_attitude(&attitude_so, true);
     compile(
         "c++",
         "-std=c++17",
@@ -254,8 +255,6 @@ fn c_and_cpp_clients_read_a_running_daemon() {
     let c = c.wait_with_output().expect("attitude output");
     let cpp = cpp.wait_with_output().expect("receive output");
 
-    // as another user (root only): the daemon's files are owner-only
-    let denied = access_denied(&attitude, &p, d.path());
     drop(daemon);
 
     let (out, err) = text(&c);
@@ -312,35 +311,41 @@ fn c_and_cpp_clients_read_a_running_daemon() {
     }
     let att = numbers(&out, "attitude");
     assert!(att.iter().all(|x| x.abs() < 0.05), "attitude {att:?} deg");
-
-    if let Some((code, err)) = denied {
-        eprintln!("as nobody: {err}");
-        assert_eq!(code, Some(3), "{err}");
-        assert!(
-            err.contains("permission denied") && err.contains("RLG_STATUS_ACCESS_DENIED"),
-            "{err}"
-        );
-    }
 }
 
-/// Runs a copy of `exe` as `nobody` against the daemon on prefix `p`:
-/// `None` (and `SKIPPED` printed) unless root with `setpriv`.
-fn access_denied(exe: &Path, p: &str, dir: &Path) -> Option<(Option<i32>, String)> {
-    use std::os::unix::fs::PermissionsExt;
+#[test]
+#[ignore = "needs root and setpriv (util-linux) to run a client as nobody; .ci/run runs it as root with --ignored"]
+fn a_client_without_access_is_refused_naming_it() {
+    let _turn = common::turn();
+    let _watchdog = watchdog(Duration::from_secs(120));
     // SAFETY: geteuid has no preconditions.
-    let root = unsafe { libc::geteuid() } == 0;
-    let setpriv = Command::new("setpriv").arg("--version").output().is_ok();
-    if !root || !setpriv {
-        eprintln!("SKIPPED access-denied check: needs root and setpriv (util-linux)");
-        return None;
-    }
+    assert_eq!(unsafe { libc::geteuid() }, 0, "run as root");
+    let d = tempfile::tempdir().expect("tmp");
+    let attitude = d.path().join("attitude");
+    compile_attitude(&attitude, false);
+    let p = common::prefix("cd");
+    let (_daemon, _cfg) = common::spawn_run(&p, 10.0, rlg_config::EMBEDDED_DEFAULT);
+    wait_for_daemon(&p, Duration::from_secs(30));
+    // the daemon's files are owner-only: nobody cannot open rlg/rate
+    let (code, err) = as_nobody(&attitude, &p);
+    eprintln!("as nobody: {err}");
+    assert_eq!(code, Some(3), "{err}");
+    assert!(
+        err.contains("permission denied") && err.contains("RLG_STATUS_ACCESS_DENIED"),
+        "{err}"
+    );
+}
+
+/// Runs a copy of `exe` as `nobody` against the daemon on prefix `p` (as
+/// root, with `setpriv`): its exit code and stderr.
+fn as_nobody(exe: &Path, p: &str) -> (Option<i32>, String) {
+    use std::os::unix::fs::PermissionsExt;
     // a copy another user may execute (the test folder may be private)
     let public = tempfile::Builder::new()
         .prefix("rlgd-c-client")
         .tempdir_in("/tmp")
         .expect("tmp");
-    let _ = dir;
-    std::fs::set_permissions(public.path(), std::fs::Permissions::from_mode(0o755)).ok()?;
+    std::fs::set_permissions(public.path(), std::fs::Permissions::from_mode(0o755)).expect("chmod");
     let copy = public.path().join("attitude");
     std::fs::copy(exe, &copy).expect("copy");
     let o = Command::new("setpriv")
@@ -357,9 +362,9 @@ fn access_denied(exe: &Path, p: &str, dir: &Path) -> Option<(Option<i32>, String
         .current_dir("/")
         .env("HOME", "/nonexistent")
         .output()
-        .expect("setpriv");
-    Some((
+        .expect("setpriv (util-linux) runs");
+    (
         o.status.code(),
         String::from_utf8_lossy(&o.stderr).into_owned(),
-    ))
+    )
 }

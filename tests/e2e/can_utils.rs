@@ -12,7 +12,11 @@
 //! original log file date" and takes the current time. The test builds
 //! that locale into a folder of its own (`localedef`, no root) and points
 //! `LOCPATH` at it: then every frame and every stripped byte survives.
-//! Without it, every timestamp moves by one constant (checked too).
+//! Without it, every timestamp moves by one constant (checked too). And
+//! asc2log hands `mktime` a `struct tm` whose `tm_isdst` it never set: in
+//! some runs (stack contents) the date comes back an hour early, even with
+//! `TZ=UTC`. Both tools run with [`TZ`], whose summer time is its standard
+//! time, so that the guess cannot matter.
 //!
 //! Needs `log2asc`, `asc2log` and `localedef` (glibc's locales) on PATH:
 //! ignored by a plain `cargo test` (the reason says so); `.ci/run`
@@ -22,6 +26,10 @@
 use crate::common;
 use std::path::Path;
 use std::process::{Command, Stdio};
+
+/// UTC, with a "summer time" of offset 0 all year (POSIX TZ): asc2log's
+/// uninitialised `tm_isdst` then maps to the same instant either way.
+const TZ: &str = "UTC0DST0,J1/0,J365/25";
 
 fn rlgd() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rlgd"))
@@ -73,7 +81,7 @@ fn frames(log: &Path) -> Vec<(i64, String)> {
 #[test]
 #[ignore = "needs can-utils (apt-get install can-utils); .ci/run installs it and runs this with --ignored"]
 fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let d = tempfile::tempdir().expect("tmp");
     let rec = d.path().join("rec");
     // motion and dither on all axes, 4 s at 2 kHz: 16000 frames
@@ -106,7 +114,7 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
     );
     run(
         tool("log2asc")
-            .env("TZ", "UTC")
+            .env("TZ", TZ)
             .arg("-I")
             .arg(&log)
             .arg("-O")
@@ -124,7 +132,7 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
     let asc2log = |out: &Path, locpath: &Path| {
         let warn = run(
             tool("asc2log")
-                .env("TZ", "UTC")
+                .env("TZ", TZ)
                 .env("LOCPATH", locpath)
                 .arg("-I")
                 .arg(&asc)

@@ -86,7 +86,7 @@ fn max_error_pulses(
 
 #[test]
 fn sim_then_strip_csv_and_candump_match_truth() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let d = tmp();
     let out = d.path().join("rec");
     let o = rlgd(&[
@@ -133,7 +133,7 @@ fn sim_then_strip_csv_and_candump_match_truth() {
 
 #[test]
 fn strip_writes_shortest_round_trip_floats_and_diagnostics() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let d = tmp();
     let cfg = write(d.path(), "c.toml", CONFIG);
     let raw = write(d.path(), "r.csv", RAW);
@@ -198,35 +198,35 @@ fn strip_with(cfg_text: &str, raw_text: &str) -> (tempfile::TempDir, Output) {
 
 #[test]
 fn bad_csv_number_names_file_line_and_column() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(CONFIG, &RAW.replace("10,20,30", "10,2x0,30"));
     assert_fails_naming(&o, &["r.csv", "line 3", "rlg_y"]);
 }
 
 #[test]
 fn bad_csv_column_count_names_the_line() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(CONFIG, &RAW.replace("10,20,30,11,21,31", "10,20,30,11,21"));
     assert_fails_naming(&o, &["r.csv", "line 3"]);
 }
 
 #[test]
 fn bad_csv_without_header_fails() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(CONFIG, "0,0.0005,118,-37,12,117,-36,12\n");
     assert_fails_naming(&o, &["r.csv", "line 1"]);
 }
 
 #[test]
 fn bad_csv_nan_time_fails() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(CONFIG, &RAW.replace("1,0.001,", "1,NaN,"));
     assert_fails_naming(&o, &["r.csv", "line 3", "t_s"]);
 }
 
 #[test]
 fn bad_config_unknown_key_names_it_and_its_line() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(
         &CONFIG.replace("rate_hz = 2000.0", "rate_hz = 2000.0\nrate_hx = 1"),
         RAW,
@@ -236,7 +236,7 @@ fn bad_config_unknown_key_names_it_and_its_line() {
 
 #[test]
 fn bad_config_dither_at_or_above_nyquist() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     for f in ["1000.0", "1200.0"] {
         let (_d, o) = strip_with(
             &CONFIG.replace("dither_hz = 617.0", &format!("dither_hz = {f}")),
@@ -248,7 +248,7 @@ fn bad_config_dither_at_or_above_nyquist() {
 
 #[test]
 fn bad_config_window_shorter_than_two_cycles() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let cfg = format!("{CONFIG}\n[estimator]\nwindow_s = 0.003\n");
     let (_d, o) = strip_with(&cfg, RAW);
     assert_fails_naming(&o, &["c.toml:20", "estimator.window_s", "2 dither cycles"]);
@@ -256,7 +256,7 @@ fn bad_config_window_shorter_than_two_cycles() {
 
 #[test]
 fn bad_config_nan_anywhere() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     for (from, to, key, line) in [
         (
             "rate_hz = 2000.0",
@@ -280,7 +280,7 @@ fn bad_config_nan_anywhere() {
 
 #[test]
 fn bad_config_wrong_type_and_missing_axis() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(
         &CONFIG.replace("dither_hz = 412.0", "dither_hz = \"412\""),
         RAW,
@@ -293,7 +293,7 @@ fn bad_config_wrong_type_and_missing_axis() {
 
 #[test]
 fn bad_config_realtime_priority_out_of_range() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let cfg = format!("{CONFIG}\n[realtime.driver]\npriority = 0\n");
     let (_d, o) = strip_with(&cfg, RAW);
     assert_fails_naming(&o, &["c.toml:20", "realtime.driver.priority"]);
@@ -304,7 +304,7 @@ fn bad_config_realtime_priority_out_of_range() {
 
 #[test]
 fn bad_config_equal_dither_frequencies() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_with(
         &CONFIG.replace("dither_hz = 523.0", "dither_hz = 414.0"),
         RAW,
@@ -314,14 +314,14 @@ fn bad_config_equal_dither_frequencies() {
 
 #[test]
 fn unknown_input_extension_is_refused() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (_d, o) = strip_file(CONFIG, "r.dat", RAW);
     assert_fails_naming(&o, &["r.dat", "--format"]);
 }
 
 #[test]
 fn truncated_candump_line_names_the_line() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let log = "(1700000000.000500) can0 100#0000760012000C00\n(1700000000.000500) can0 101#0000760012000C00\n(1700000000.001000) can0 100#01007\n";
     let (_d, o) = strip_file(CONFIG, "r.log", log);
     assert_fails_naming(&o, &["r.log", "line 3"]);
@@ -329,7 +329,7 @@ fn truncated_candump_line_names_the_line() {
 
 #[test]
 fn check_config_prints_effective_settings() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let o = rlgd(&["check-config"]);
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
@@ -341,7 +341,7 @@ fn check_config_prints_effective_settings() {
 
 #[test]
 fn check_config_fills_in_every_default_of_a_file() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let d = tmp();
     let f = write(
         d.path(),
@@ -376,7 +376,7 @@ fn check_config_fills_in_every_default_of_a_file() {
 
 #[test]
 fn bad_log_level_names_file_line_and_key() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let d = tmp();
     let f = write(
         d.path(),
@@ -394,7 +394,7 @@ fn bad_log_level_names_file_line_and_key() {
 
 #[test]
 fn help_teaches() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let o = rlgd(&["strip", "--help"]);
     assert!(o.status.success());
     let out = String::from_utf8_lossy(&o.stdout);
@@ -460,7 +460,7 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
 
 #[test]
 fn run_refuses_every_invalid_config_without_starting_a_stage() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let p = common::prefix("cli");
     let node = rlg_ipc::IpcContext::with_prefix(&p)
         .expect("prefix")

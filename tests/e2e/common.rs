@@ -4,25 +4,49 @@
 //! children of a process and collecting `rlg/rate`.
 
 use std::process::{Child, Command, Stdio};
-use std::sync::Mutex;
+use std::sync::{Condvar, Mutex, Once};
 use std::time::{Duration, Instant};
 
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use rlg_ipc::{Inbox, StrippedRate};
 
-/// Serialises the tests that start processes or use iceoryx2 (they share 2
-/// cores). Each passes its prefix explicitly: to its own nodes through an
-/// `rlg_ipc::IpcContext`, to its children through their environment. Take
-/// it before the watchdog.
-pub static SERIAL: Mutex<()> = Mutex::new(());
+/// At most this many tests that start processes or use iceoryx2 run at once.
+///
+/// Two at a time on this 2-core VM: a pipeline's stages use a few percent
+/// of a core (they sleep between samples), so two pipelines and a
+/// CPU-bound test beside them still meet the shipped `[fusion] late_ms`
+/// (the tests count the samples stood in for: `assert_few_stand_ins`).
+/// Each test passes its prefix explicitly: to its own nodes through an
+/// `rlg_ipc::IpcContext`, to its children through their environment.
+pub const TURNS: usize = 2;
 
-/// This test's turn: [`SERIAL`] held, and `RLGD_IOX2_PREFIX` unset (one in
-/// the caller's shell must not reach a child that was given none).
-pub fn serial() -> std::sync::MutexGuard<'static, ()> {
-    let turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
-    std::env::remove_var("RLGD_IOX2_PREFIX");
-    turn
+static TAKEN: Mutex<usize> = Mutex::new(0);
+static FREED: Condvar = Condvar::new();
+static CLEAN_ENV: Once = Once::new();
+
+/// A test's turn (see [`TURNS`]), given back when dropped.
+pub struct Turn(());
+
+impl Drop for Turn {
+    fn drop(&mut self) {
+        let mut n = TAKEN.lock().unwrap_or_else(|e| e.into_inner());
+        *n -= 1;
+        FREED.notify_one();
+    }
+}
+
+/// Waits for a turn (take it before the watchdog). The first also unsets
+/// `RLGD_IOX2_PREFIX`: one in the caller's shell must not reach a child
+/// that was given none.
+pub fn turn() -> Turn {
+    CLEAN_ENV.call_once(|| std::env::remove_var("RLGD_IOX2_PREFIX"));
+    let mut n = TAKEN.lock().unwrap_or_else(|e| e.into_inner());
+    while *n >= TURNS {
+        n = FREED.wait(n).unwrap_or_else(|e| e.into_inner());
+    }
+    *n += 1;
+    Turn(())
 }
 
 /// A child process, stopped when dropped: SIGTERM, SIGKILL after 5 s.

@@ -101,7 +101,7 @@ fn wait_line(out: &mut BufReader<std::process::ChildStdout>, want: &str) -> Stri
 
 #[test]
 fn stuck_and_killed_consumers_do_not_block_the_daemon() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let _watchdog = watchdog(Duration::from_secs(120));
     let prefix = common::prefix("cons");
     let secs = 10.0;

@@ -16,8 +16,8 @@
 //!   `--uninstall`.
 //!
 //! The tests that create users or mount namespaces need root and the tools
-//! (`useradd`, `setpriv`, `unshare`): without them they print `SKIPPED` and
-//! the reason on stderr and pass. `helper_*` are not tests of their own: the
+//! (`useradd`, `setpriv`, `unshare`): they are `#[ignore]`d, saying so, and
+//! `.ci/run` (root) runs them with `--ignored`, where a missing tool fails. `helper_*` are not tests of their own: the
 //! access test runs this binary again as another user with
 //! `RLGD_DEPLOY_HELPER` set, and they do the work there.
 
@@ -52,21 +52,15 @@ fn have(tool: &str) -> bool {
         .is_ok_and(|s| s.success())
 }
 
-/// `Some(reason)` when this test cannot run here (it then passes, loudly).
-fn skip_unless_root_with(tools: &[&str]) -> Option<String> {
-    if !is_root() {
-        return Some("not root".into());
-    }
-    tools
-        .iter()
-        .find(|t| !have(t))
-        .map(|t| format!("`{t}` not found"))
-}
-
-fn skipped(test: &str, reason: &str) {
-    eprintln!(
-        "SKIPPED {test}: {reason} (needs root and the tools; run it as root to check this point)"
+/// Fails, naming what is missing, unless root with every one of `tools`.
+fn require_root_with(tools: &[&str]) {
+    assert!(
+        is_root(),
+        "run as root (an #[ignore]d test: cargo test -- --ignored)"
     );
+    if let Some(t) = tools.iter().find(|t| !have(t)) {
+        panic!("`{t}` not found on PATH");
+    }
 }
 
 // ---------------------------------------------------------------- notify
@@ -148,7 +142,7 @@ fn spawn_notified(p: &str, secs: f64, sock: &Path, watchdog_usec: Option<u64>) -
 
 #[test]
 fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let mut sd = FakeSystemd::bind(d.path());
@@ -232,7 +226,7 @@ fn notify_ready_after_samples_and_watchdog_only_while_they_flow() {
 
 #[test]
 fn notify_without_watchdog_usec_sends_no_watchdog() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(90));
     let d = tempfile::tempdir().expect("tmp");
     let mut sd = FakeSystemd::bind(d.path());
@@ -411,14 +405,10 @@ fn walk(dir: &Path, out: &mut Vec<PathBuf>) {
 }
 
 #[test]
+#[ignore = "needs root with useradd, groupadd, userdel and setpriv; .ci/run runs it as root with --ignored"]
 fn outsider_is_refused_and_cannot_write_the_pipelines_memory() {
-    let _s = common::serial();
-    if let Some(why) = skip_unless_root_with(&["useradd", "groupadd", "userdel", "setpriv"]) {
-        return skipped(
-            "outsider_is_refused_and_cannot_write_the_pipelines_memory",
-            &why,
-        );
-    }
+    let _s = common::turn();
+    require_root_with(&["useradd", "groupadd", "userdel", "setpriv"]);
     let _watchdog = watchdog(Duration::from_secs(180));
     let _users = Users::create();
     // the installed layout in miniature: iceoryx2's root path in a
@@ -600,17 +590,14 @@ fn parse_journal(d: &[u8]) -> BTreeMap<String, String> {
 }
 
 #[test]
+#[ignore = "needs root with unshare and mount, and /run/systemd; .ci/run runs it as root with --ignored"]
 fn journald_gets_structured_entries_under_systemd() {
-    let _s = common::serial();
-    if let Some(why) = skip_unless_root_with(&["unshare", "mount"]) {
-        return skipped("journald_gets_structured_entries_under_systemd", &why);
-    }
-    if !Path::new("/run/systemd").is_dir() {
-        return skipped(
-            "journald_gets_structured_entries_under_systemd",
-            "no /run/systemd to mount over",
-        );
-    }
+    let _s = common::turn();
+    require_root_with(&["unshare", "mount"]);
+    assert!(
+        Path::new("/run/systemd").is_dir(),
+        "no /run/systemd to mount over"
+    );
     let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let jsock = d.path().join("journal.sock");
@@ -696,7 +683,7 @@ fn journald_gets_structured_entries_under_systemd() {
 
 #[test]
 fn install_is_idempotent_and_uninstalls() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let dest = d.path().join("root");

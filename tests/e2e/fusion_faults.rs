@@ -111,7 +111,7 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
 /// the V/F bias of these simulated gyros wanders at ~1e-3 counts/s.
 #[test]
 fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let (none, n) = run(Fault::None, 1, 8.0);
     assert_eq!(n, 0);
     eprintln!("no fault: {none:?}");
@@ -143,7 +143,7 @@ fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
 /// and its own integrity check starts anew and holds.
 #[test]
 fn a_restarted_fusion_continues_from_the_history() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let cfg = Config::embedded_default();
     let mut sc = Scenario::Demo.config(1);
     sc.drift_horizon_s = Some(sc.duration_s);

@@ -3,8 +3,8 @@
 //! module of it, e.g. `cargo test --release --test e2e -- pipeline::`.
 //!
 //! The tests that start `rlgd` processes or open iceoryx2 take
-//! their turn first ([`common::serial`]): they would otherwise share 2 cores
-//! with each other's real-time stages. Each uses a prefix of its own, passed
+//! their turn first ([`common::turn`], at most [`common::TURNS`] at once):
+//! they share 2 cores with each other's real-time stages. Each uses a prefix of its own, passed
 //! to its nodes in an `rlg_ipc::IpcContext` and to its children in `RLGD_IOX2_PREFIX`.
 //! `tests/alloc_stages.rs` stays a binary of its own (its counting global
 //! allocator would count every other test's allocations).

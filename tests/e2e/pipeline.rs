@@ -22,7 +22,7 @@ use rlg_ipc::{Inbox, StrippedRate, HEALTH, RATE};
 
 #[test]
 fn run_on_the_simulator_matches_truth() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(120));
     let p = prefix("a");
     let node = rlg_ipc::IpcContext::with_prefix(&p)
@@ -94,7 +94,7 @@ fn run_on_the_simulator_matches_truth() {
 
 #[test]
 fn replayed_recording_matches_rlgd_strip() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(120));
     let d = tempfile::tempdir().expect("tmp");
     let rec = d.path().join("rec");
@@ -538,31 +538,31 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
 
 #[test]
 fn a_killed_worker_is_stood_in_for_restarted_and_no_pulse_is_lost() {
-    let _s = common::serial();
+    let _s = common::turn();
     run_with_fault(Fault::KillWorkerY, 8.0, "k");
 }
 
 #[test]
 fn a_stalled_worker_is_stood_in_for_and_no_pulse_is_lost() {
-    let _s = common::serial();
+    let _s = common::turn();
     run_with_fault(Fault::StallWorkerZ(1.0), 8.0, "s");
 }
 
 #[test]
 fn a_killed_driver_resumes_and_no_pulse_is_lost() {
-    let _s = common::serial();
+    let _s = common::turn();
     run_with_fault(Fault::KillDriver, 8.0, "d");
 }
 
 #[test]
 fn a_killed_fusion_resumes_from_the_history_and_no_pulse_is_lost() {
-    let _s = common::serial();
+    let _s = common::turn();
     run_with_fault(Fault::KillFusion, 8.0, "f");
 }
 
 #[test]
 fn busy_polling_stages_deliver_every_sample() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(90));
     let p = prefix("p");
     let node = rlg_ipc::IpcContext::with_prefix(&p)

@@ -227,7 +227,7 @@ fn rlg_arcsec(rec: &Path) -> [f64; 3] {
 
 #[test]
 fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -368,7 +368,7 @@ fn png_stats(p: &Path) -> (u32, u32, usize, f64) {
 
 #[test]
 fn figures_are_nontrivial_pngs_of_their_size() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -400,7 +400,7 @@ fn figures_are_nontrivial_pngs_of_their_size() {
 
 #[test]
 fn scenario_in_memory_gives_the_numbers_of_its_recording() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let from_files = dir.path().join("files");
@@ -439,7 +439,7 @@ fn scenario_in_memory_gives_the_numbers_of_its_recording() {
 
 #[test]
 fn without_truth_errors_are_against_trapping_and_the_oracle_is_left_out() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     let out = dir.path().join("report");
@@ -465,7 +465,7 @@ fn without_truth_errors_are_against_trapping_and_the_oracle_is_left_out() {
 
 #[test]
 fn bad_truth_names_the_file_and_fails() {
-    let _serial = common::serial();
+    let _turn = common::turn();
     let dir = tempfile::tempdir().expect("temp dir");
     let rec = simulate(dir.path());
     // drop truth rows 1000.. : the recording outruns its truth

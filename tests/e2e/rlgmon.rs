@@ -63,7 +63,7 @@ fn once_until(
 
 #[test]
 fn no_daemon_then_healthy_then_gone() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("h");
     let (code, v) = once(&p, None);
@@ -125,7 +125,7 @@ fn no_daemon_then_healthy_then_gone() {
 
 #[test]
 fn stopped_vf_is_degraded_with_its_axis_and_reason() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(60));
     // the embedded default's gyro, whose x V/F counter stops at 3.5 s
     let mut sc = Scenario::Demo.config(1);
@@ -226,7 +226,7 @@ fn stopped_vf_is_degraded_with_its_axis_and_reason() {
 
 #[test]
 fn stalled_fusion_is_stale_then_recovers() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("s");
     let (_g, _d) = spawn_run(&p, 14.0, rlg_config::EMBEDDED_DEFAULT);
