@@ -1,7 +1,8 @@
 //! The daemon's clocks and real-time plumbing, shared by every stage:
 //! CLOCK_MONOTONIC (the clock of every `t_ns` on the wire), absolute-deadline
-//! sleeps and spins, the SIGINT/SIGTERM stop flag, the WaitSet loop, and the
-//! `[realtime.<stage>]` settings (SCHED_FIFO, CPU pinning, mlockall).
+//! sleeps and spins, the SIGINT/SIGTERM stop flag, and the
+//! `[realtime.<stage>]` settings (SCHED_FIFO, CPU pinning, mlockall). The
+//! loop of the consuming stages is [`event_loop`](super::stages::event_loop).
 
 /// CLOCK_MONOTONIC now, ns (the clock of every `t_ns` on the wire; it lives
 /// in `rlg-ipc` so that monitors read the same clock).
@@ -35,7 +36,9 @@ pub fn wait_until_ns(t_ns: u64, spin: bool) {
     }
 }
 
-/// A flag set by SIGINT or SIGTERM (for loops that do not sleep in a WaitSet).
+/// A flag set by SIGINT or SIGTERM (its handler does nothing else). A
+/// loop reads it before every wait: a signal that arrives while it is not
+/// blocked ends no wait.
 pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
     let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
@@ -43,45 +46,6 @@ pub fn stop_flag() -> anyhow::Result<std::sync::Arc<std::sync::atomic::AtomicBoo
             .map_err(|e| anyhow::anyhow!("signal handler: {e}"))?;
     }
     Ok(stop)
-}
-
-/// Runs `waitset` until `stop` is set (SIGINT/SIGTERM, see [`stop_flag`]) or
-/// the callback asks to stop. The WaitSet must be built with signal
-/// handling disabled: an interrupted wait (a signal, or a `SIGSTOP`/`SIGCONT`
-/// pair, which makes `epoll_wait` fail with EINTR) is resumed unless `stop`
-/// is set, so a stalled and continued stage carries on.
-pub fn run_waitset<F>(
-    waitset: &iceoryx2::prelude::WaitSet<iceoryx2::prelude::ipc::Service>,
-    stop: &std::sync::atomic::AtomicBool,
-    mut callback: F,
-) -> anyhow::Result<iceoryx2::waitset::WaitSetRunResult>
-where
-    F: FnMut(
-        iceoryx2::prelude::WaitSetAttachmentId<iceoryx2::prelude::ipc::Service>,
-    ) -> iceoryx2::prelude::CallbackProgression,
-{
-    use iceoryx2::waitset::WaitSetRunResult;
-    loop {
-        let r = waitset
-            .wait_and_process(&mut callback)
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let stopping = stop.load(std::sync::atomic::Ordering::Relaxed);
-        match r {
-            WaitSetRunResult::Interrupt | WaitSetRunResult::TerminationRequest if !stopping => {
-                continue
-            }
-            other => return Ok(other),
-        }
-    }
-}
-
-/// A WaitSet for [`run_waitset`] (iceoryx2's signal handling disabled).
-pub fn waitset() -> anyhow::Result<iceoryx2::prelude::WaitSet<iceoryx2::prelude::ipc::Service>> {
-    use iceoryx2::prelude::*;
-    WaitSetBuilder::new()
-        .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))
 }
 
 /// The idle step of a busy-polling loop: yield the CPU (returns at once when

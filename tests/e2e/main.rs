@@ -23,3 +23,4 @@ mod golden;
 mod pipeline;
 mod report;
 mod rlgmon;
+mod stop;

@@ -20,6 +20,12 @@
 //! * the integrity check ([`Integrity`]): trapping beside stripping, the
 //!   difference of the integrated angles at whole dither cycles.
 //!
+//! Increments are RLG counts throughout (the workers' [`AxisMsg`]
+//! `dtheta_counts`, the stand-in's, the integrity check's); each axis'
+//! `dtheta_rad` is made once, `dtheta_counts * rlg_pulse_rad`, the product
+//! the estimator makes, so that an axis its worker stripped is published
+//! with the estimator's `dtheta_rad` bit for bit (as `rlgd strip` writes it).
+//!
 //! Every [`HEALTH_MS`] the stage publishes [`HealthState::take`]'s
 //! [`HealthMsg`]: per-axis state, K, bias, frequency, phase, residual,
 //! dither amplitudes, stand-in and integrity; the driver's source counters;
@@ -42,14 +48,15 @@ const LATENCY_MIN_NS: u64 = 1;
 const LATENCY_MAX_NS: u64 = 10_000_000_000;
 
 /// The message a worker publishes for one estimator output of `raw`: the
-/// estimator's output, and valid only if the estimator says so and the
+/// estimator's output (the increment in RLG counts, as the estimator made
+/// it), and valid only if the estimator says so and the
 /// sample's counters were unambiguous ([`AxisOutput::valid_for`], the rule
 /// `rlgd strip` applies too).
 pub fn axis_msg(axis: usize, raw: &RawMsg, o: &AxisOutput) -> AxisMsg {
     AxisMsg {
         seq: raw.seq,
         t_ns: raw.t_ns,
-        dtheta_rad: o.dtheta_rad,
+        dtheta_counts: o.dtheta_counts,
         k_gain: o.k_gain,
         bias_counts: o.bias_counts,
         freq_hz: o.freq_hz,
@@ -216,8 +223,7 @@ impl Fusion {
                 Some(_) if st.active() && !steady => (st.strip(i), false),
                 Some(m) => {
                     st.release();
-                    let counts = m.dtheta_rad / self.pulse_rad[a];
-                    st.observe(i, counts);
+                    st.observe(i, m.dtheta_counts);
                     if m.valid != 0 {
                         st.set_params(WarmStart {
                             k_gain: m.k_gain,
@@ -226,13 +232,14 @@ impl Fusion {
                             phase_rad: m.phase_rad,
                         });
                     }
-                    out.dtheta_rad[a] = m.dtheta_rad;
-                    (counts, m.valid != 0)
+                    (m.dtheta_counts, m.valid != 0)
                 }
                 None => (st.strip(i), false),
             };
+            // the one conversion to rad: for the worker's counts the product
+            // the estimator made (`AxisOutput::dtheta_rad`), bit for bit
+            out.dtheta_rad[a] = counts * self.pulse_rad[a];
             let source = if st.active() {
-                out.dtheta_rad[a] = counts * self.pulse_rad[a];
                 out.flags |= rate_flags::STAND_IN;
                 self.stand_in_samples[a] += 1;
                 AxisSource::StandIn
@@ -505,7 +512,7 @@ mod tests {
             axis,
             seq,
             t_ns: 1000,
-            dtheta_rad: 1.0 + axis as f64,
+            dtheta_counts: 1.0 + axis as f64,
             span: 1,
             valid: 1,
             ..Default::default()
@@ -534,7 +541,8 @@ mod tests {
 
     #[test]
     fn aligns_three_axes_by_seq() {
-        let mut sut = Fusion::new(&cfgs(), 16, None);
+        let c = cfgs();
+        let mut sut = Fusion::new(&c, 16, None);
         sut.push_raw(raw(5), 1000);
         sut.push(m(0, 5));
         sut.push(m(1, 5));
@@ -542,9 +550,56 @@ mod tests {
         sut.push(m(2, 5));
         let r = sut.pop(1000).expect("complete");
         assert_eq!((r.seq, r.valid, r.flags), (5, 0b111, 0));
-        assert_eq!(r.dtheta_rad, [1.0, 2.0, 3.0]);
-        assert_eq!(r.rate_rad_s[0], 1.0 / 0.0005);
+        let p = c.each_ref().map(|c| c.rlg_pulse_rad);
+        assert_eq!(r.dtheta_rad, [p[0], 2.0 * p[1], 3.0 * p[2]]);
+        assert_eq!(r.rate_rad_s[0], p[0] / 0.0005);
         assert!(sut.pop(u64::MAX).is_none(), "one message per raw sample");
+    }
+
+    #[test]
+    fn a_worker_stripped_axis_is_published_with_the_estimators_rad_bit_for_bit() {
+        // dither plus a slow rate, the V/F following the dither: the
+        // estimator warms up and converges; every output's rad is its own
+        let c = cfgs();
+        let mut est = c.clone().map(rlg_estimator::AxisEstimator::new);
+        let mut sut = Fusion::new(&c, 16, None);
+        let angle = |k: u64, a: usize| -> (f64, f64) {
+            let t = k as f64 / 2000.0;
+            let f = [412.0, 467.0, 523.0][a];
+            let dither = 900.0 * (std::f64::consts::TAU * f * t).sin();
+            // K = 2.0 / 1.5 RLG counts per V/F count, the nominal one
+            (dither + 37.3 * t, dither * 0.75)
+        };
+        let mut last = [(0.0f64, 0.0f64); 3];
+        let mut valid = 0;
+        for k in 1..=6000u64 {
+            let mut r = raw(k);
+            for (a, last) in last.iter_mut().enumerate() {
+                let (rlg, vf) = angle(k, a);
+                r.rlg[a] = (rlg.floor() - last.0.floor()) as i32;
+                r.vf[a] = (vf.floor() - last.1.floor()) as i32;
+                *last = (rlg, vf);
+            }
+            sut.push_raw(r, 1000);
+            let sample = r.sample();
+            let o: [_; 3] = std::array::from_fn(|a| {
+                est[a].update(AxisInput::from_sample(&sample, rlg_types::Axis::ALL[a]))
+            });
+            for (a, o) in o.iter().enumerate() {
+                sut.push(axis_msg(a, &r, o));
+            }
+            let out = sut.pop(1000).expect("complete");
+            assert_eq!(out.flags & rate_flags::STAND_IN, 0);
+            for (a, o) in o.iter().enumerate() {
+                assert_eq!(
+                    out.dtheta_rad[a].to_bits(),
+                    o.dtheta_rad.to_bits(),
+                    "{k} {a}"
+                );
+            }
+            valid += u32::from(out.valid == 0b111);
+        }
+        assert!(valid > 1000, "converged: {valid} valid samples");
     }
 
     #[test]
@@ -592,7 +647,7 @@ mod tests {
         assert_eq!(sut.source(2), AxisSource::StandIn);
         let r = sut.pop(1000).expect("all there");
         assert_eq!((r.valid, r.flags), (0b111, 0));
-        assert_eq!(r.dtheta_rad[2], 3.0);
+        assert_eq!(r.dtheta_rad[2], 3.0 * c[2].rlg_pulse_rad);
         assert_eq!(sut.source(2), AxisSource::Worker);
     }
 

@@ -140,8 +140,10 @@ pub struct AxisMsg {
     pub seq: u64,
     /// Latch time, CLOCK_MONOTONIC ns.
     pub t_ns: u64,
-    /// Stripped increment, rad.
-    pub dtheta_rad: f64,
+    /// Stripped increment, RLG counts (the estimator's `dtheta_counts`; its
+    /// `dtheta_rad` is `dtheta_counts * rlg_pulse_rad`, the one product
+    /// fusion makes when it writes `rlg/rate`).
+    pub dtheta_counts: f64,
     /// Gain K, RLG counts per V/F count.
     pub k_gain: f64,
     /// V/F bias, counts per period.
@@ -347,6 +349,7 @@ mod tests {
     fn internal_layouts_are_unchanged() {
         assert_eq!(size_of::<RawMsg>(), 64);
         assert_eq!(size_of::<AxisMsg>(), 96);
+        assert_eq!(offset_of!(AxisMsg, dtheta_counts), 16);
     }
 
     #[test]

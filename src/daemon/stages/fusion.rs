@@ -1,24 +1,25 @@
 //! `rlgd fusion`: the stage around [`rlg_fusion::Fusion`]. Subscribes to
-//! `rlg/raw` beside the workers' `rlg/axis/{x,y,z}` and the driver's
-//! `rlg/source`, publishes one [`StrippedRate`] per raw sample on `rlg/rate`
-//! (ICD §7), notifying its event service after every publish, and every
-//! [`rlg_fusion::HEALTH_MS`] a [`HealthMsg`] on `rlg/health`.
+//! `rlg/raw` beside the workers' `rlg/axis/{x,y,z}` (increments in RLG
+//! counts, made rad here once) and the driver's `rlg/source`, publishes one
+//! [`StrippedRate`] per raw sample on `rlg/rate` (ICD §7), notifying its
+//! event service after every publish, and every [`rlg_fusion::HEALTH_MS`] a
+//! [`HealthMsg`] on `rlg/health`.
 
 use std::time::Duration;
 
-use anyhow::{Context, Result};
-use iceoryx2::prelude::*;
+use anyhow::Result;
+use rlg_config::Config;
 use rlg_fusion::{Fusion, HealthState, Pacer};
 use rlg_ipc::{
-    AxisMsg, Inbox, IpcContext, Outbox, Qos, SourceHealth, Subscription, AXIS, HEALTH, RATE, RAW,
-    SOURCE,
+    AxisMsg, IpcContext, Outbox, Qos, SourceHealth, Subscription, AXIS, HEALTH, RATE, RAW, SOURCE,
 };
 
+use super::event_loop::{self, Wake};
 use crate::daemon::realtime::monotonic_ns;
-use rlg_config::Config;
 
-/// Runs fusion until SIGINT/SIGTERM: in a WaitSet woken by the workers'
-/// output, or busy-polling with `[realtime.fusion] spin = true`.
+/// Runs fusion until SIGINT/SIGTERM in the [`event_loop`](super::event_loop):
+/// in a WaitSet woken by the workers' output and a 50 ms tick, or
+/// busy-polling with `[realtime.fusion] spin = true`.
 ///
 /// `resume_after`: the last sample a predecessor published (the supervisor
 /// restarting fusion passes it); publishing continues with the next one,
@@ -49,7 +50,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
     // sample), the axes, the source counters; publish what is complete or
     // late (ICD §7: notify after every publish), health every HEALTH_MS;
     // true if anything arrived
-    let mut step = |axes: [&Subscription<AxisMsg>; 3]| -> Result<bool, rlg_ipc::IpcError> {
+    let step = |axes: [&Subscription<AxisMsg>; 3]| -> Result<bool, rlg_ipc::IpcError> {
         let mut any = false;
         while let Some(m) = raw_in.receive()? {
             fusion.push_raw(m, monotonic_ns());
@@ -77,59 +78,11 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
         }
         Ok(any)
     };
-    if rt.spin {
-        let open = |a: usize| Subscription::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
-        let axes = [open(0)?, open(1)?, open(2)?];
-        let stop = crate::daemon::realtime::stop_flag()?;
-        tracing::info!(stage = "fusion", "running (busy-polling)");
-        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            if !step([&axes[0], &axes[1], &axes[2]])? {
-                crate::daemon::realtime::spin_idle();
-            }
-        }
-        tracing::info!(stage = "fusion", "stopped");
-        return Ok(());
-    }
-    let open = |a: usize| Inbox::open(&node, &AXIS[a], AXIS[a].qos().max_buffer);
-    let inboxes = [open(0)?, open(1)?, open(2)?];
-    let stop = crate::daemon::realtime::stop_flag()?;
-    let waitset = crate::daemon::realtime::waitset()?;
-    let mut guards = Vec::with_capacity(3);
-    for (a, inbox) in inboxes.iter().enumerate() {
-        guards.push(
-            waitset
-                .attach_notification(inbox.listener())
-                .with_context(|| format!("attach {}", AXIS[a].name()))?,
-        );
-    }
-    let _tick = waitset
-        .attach_interval(Duration::from_millis(50))
-        .context("interval")?;
-    tracing::info!(stage = "fusion", "running");
-    let mut failure = None;
-    let r = crate::daemon::realtime::run_waitset(&waitset, &stop, |id| {
-        for (g, inbox) in guards.iter().zip(&inboxes) {
-            if id.has_event_from(g) {
-                if let Err(e) = inbox.consume_events() {
-                    failure = Some(e.into());
-                    return CallbackProgression::Stop;
-                }
-            }
-        }
-        let subs = [
-            inboxes[0].subscription(),
-            inboxes[1].subscription(),
-            inboxes[2].subscription(),
-        ];
-        if let Err(e) = step(subs) {
-            failure = Some(e);
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    })?;
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
-    tracing::info!(stage = "fusion", result = ?r, "stopped");
-    Ok(())
+    let how = Wake {
+        stage: "fusion",
+        axis: None,
+        spin: rt.spin,
+        tick: Duration::from_millis(50),
+    };
+    event_loop::run(&node, [&AXIS[0], &AXIS[1], &AXIS[2]], how, step)
 }

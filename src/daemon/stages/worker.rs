@@ -1,18 +1,19 @@
-//! `rlgd estimator --axis x|y|z`: one axis' estimator over iceoryx2. Waits
-//! in a WaitSet on `rlg/raw`, drains every pending sample, runs exactly the
-//! estimator of `rlgd strip`, publishes one [`AxisMsg`] per sample on
-//! `rlg/axis/<axis>` and notifies once per batch.
+//! `rlgd estimator --axis x|y|z`: one axis' estimator over iceoryx2. In the
+//! [`event_loop`](super::event_loop), woken by `rlg/raw`, it drains every
+//! pending sample, runs exactly the estimator of `rlgd strip`, publishes one
+//! [`AxisMsg`](rlg_ipc::AxisMsg) per sample on `rlg/axis/<axis>` (the
+//! increment in RLG counts) and notifies once per batch.
 
 use std::time::Duration;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use iceoryx2::prelude::*;
-use rlg_estimator::WarmStart;
-use rlg_estimator::{AxisEstimator, AxisInput};
+use rlg_config::Config;
+use rlg_estimator::{AxisEstimator, AxisInput, WarmStart};
 use rlg_fusion::axis_msg;
 use rlg_ipc::{Inbox, IpcContext, Outbox, RawMsg, Subscription, AXIS, HEALTH, RAW};
 
-use rlg_config::Config;
+use super::event_loop::{self, Wake};
 
 /// The axis' parameters from the newest `rlg/health` message within ~300 ms,
 /// if the axis was valid then.
@@ -38,8 +39,9 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
     None
 }
 
-/// Runs the worker of `axis` until SIGINT/SIGTERM: in a WaitSet, or
-/// busy-polling with `[realtime.estimator] spin = true`.
+/// Runs the worker of `axis` until SIGINT/SIGTERM in the
+/// [`event_loop`](super::event_loop) (a WaitSet with a 100 ms tick, or
+/// busy-polling with `[realtime.estimator] spin = true`).
 pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
     let rt = &cfg.realtime[rlg_config::StageKind::Estimator as usize];
@@ -60,9 +62,9 @@ pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
         );
         est.restart(Some(w));
     }
-    // drains every pending sample, publishes one message each and notifies
-    // once per batch; true if there was any
-    let mut drain = |sub: &Subscription<RawMsg>| -> Result<bool, rlg_ipc::IpcError> {
+    // drains every pending sample (decoded once: `sample()`), publishes one
+    // message each and notifies once per batch; true if there was any
+    let drain = |[sub]: [&Subscription<RawMsg>; 1]| -> Result<bool, rlg_ipc::IpcError> {
         let mut any = false;
         while let Some(raw) = sub.receive()? {
             let o = est.update(AxisInput::from_sample(
@@ -77,46 +79,11 @@ pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
         }
         Ok(any)
     };
-    if rt.spin {
-        let sub = Subscription::open(&node, &RAW, RAW.qos().max_buffer)?;
-        let stop = crate::daemon::realtime::stop_flag()?;
-        tracing::info!(stage = "estimator", axis = name, "running (busy-polling)");
-        while !stop.load(std::sync::atomic::Ordering::Relaxed) {
-            if !drain(&sub)? {
-                crate::daemon::realtime::spin_idle();
-            }
-        }
-        tracing::info!(stage = "estimator", axis = name, "stopped");
-        return Ok(());
-    }
-    let inbox = Inbox::open(&node, &RAW, RAW.qos().max_buffer)?;
-    let stop = crate::daemon::realtime::stop_flag()?;
-    let waitset = crate::daemon::realtime::waitset()?;
-    let guard = waitset
-        .attach_notification(inbox.listener())
-        .context("attach")?;
-    let _tick = waitset
-        .attach_interval(Duration::from_millis(100))
-        .context("interval")?;
-    tracing::info!(stage = "estimator", axis = name, "running");
-    let mut failure = None;
-    let r = crate::daemon::realtime::run_waitset(&waitset, &stop, |id| {
-        if id.has_event_from(&guard) {
-            if let Err(e) = inbox.consume_events() {
-                failure = Some(e.into());
-                return CallbackProgression::Stop;
-            }
-        }
-        // drain on events and on ticks alike (a lost wake-up costs at most 100 ms)
-        if let Err(e) = drain(inbox.subscription()) {
-            failure = Some(e);
-            return CallbackProgression::Stop;
-        }
-        CallbackProgression::Continue
-    })?;
-    if let Some(e) = failure {
-        return Err(e.into());
-    }
-    tracing::info!(stage = "estimator", axis = name, result = ?r, "stopped");
-    Ok(())
+    let how = Wake {
+        stage: "estimator",
+        axis: Some(name),
+        spin: rt.spin,
+        tick: Duration::from_millis(100),
+    };
+    event_loop::run(&node, [&RAW], how, drain)
 }
