@@ -38,7 +38,7 @@ fn flowing<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy>(
 
 #[test]
 fn a_worker_or_fusion_under_load_exits_within_a_second_of_sigterm() {
-    let _s = common::serial();
+    let _s = common::turn();
     let _w = watchdog(Duration::from_secs(150));
     let p = prefix("term");
     let node = IpcContext::with_prefix(&p)
