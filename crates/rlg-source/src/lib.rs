@@ -1,5 +1,7 @@
-//! rlgd sample sources: everything that turns recordings (and, later, the
-//! live bus) into a stream of [`RawSample`]s, with no estimation.
+//! rlgd sample sources: everything that turns recordings, the live bus and
+//! the simulated gyro into a stream of [`RawSample`]s, with no estimation
+//! and no pacing (when a sample is published is the caller's: the daemon's
+//! driver runs one loop over any [`SampleSource`]).
 //!
 //! * [`SampleSource`]: the trait every source implements, with
 //!   [`SourceStats`] counters.
@@ -9,6 +11,9 @@
 //!   [`CounterAssembler`].
 //! * [`SocketCanSource`]: live SocketCAN bus (ICD §6), receive thread +
 //!   [`CounterAssembler`].
+//! * [`SimSource`]: the simulated gyro ([`gyro_sim::Simulator`]) on a
+//!   [`SimTimebase`], resumable after a restart (the periods latched while
+//!   no driver ran come out as one sample covering them).
 //! * [`CounterAssembler`]: pure frame pairing and counter unwrapping,
 //!   shared with the live SocketCAN source.
 //!
@@ -29,12 +34,14 @@
 
 mod assembler;
 mod recording;
+mod sim;
 pub mod socketcan;
 mod sources;
 
 pub use assembler::{AssemblerConfig, CounterAssembler};
 pub use recording::{checked_assembler, open_recording, InputFormat, OpenError, RecordingOptions};
 pub use rlg_types::{RawSample, SourceStats};
+pub use sim::{SimSource, SimTimebase};
 pub use socketcan::SocketCanSource;
 pub use sources::{CandumpSource, CsvSource};
 
@@ -79,7 +86,7 @@ pub enum SourceError {
     },
 }
 
-/// A source of raw samples (file or bus).
+/// A source of raw samples (file, bus or simulator).
 pub trait SampleSource {
     /// The next sample; `None` at end of input (and after a fatal error).
     fn next_sample(&mut self) -> Option<Result<RawSample, SourceError>>;
