@@ -82,8 +82,8 @@ fn sim_samples(cfg: &Config, seed: u64, duration_s: Option<f64>) -> Result<Simul
     Simulator::new(&s).context("simulated gyro")
 }
 
-/// Publishes the source counters every [`STATS_MS`] (checked per sample: one
-/// clock read).
+/// Publishes the source counters every [`STATS_MS`] (checked per sample
+/// against its latch time: no clock read).
 struct StatsOut {
     out: Outbox<SourceHealth>,
     next_ns: u64,
