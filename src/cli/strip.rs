@@ -93,7 +93,7 @@ enum ReadMsg {
 }
 
 /// Runs `rlgd strip`: three threads joined by bounded crossbeam channels
-/// (parse -> strip -> format/write), batches of [`BATCH`] samples recycled
+/// (parse -> strip -> format/write), batches of `BATCH` (4096) samples recycled
 /// through return channels. The stripping itself stays on one thread and in
 /// sample order, exactly as in the daemon.
 pub fn run(cfg: &Config, o: &StripOptions) -> Result<StripSummary> {

@@ -1,9 +1,9 @@
 //! `rlgd fusion`: the stage around [`rlg_fusion::Fusion`]. Subscribes to
 //! `rlg/raw` beside the workers' `rlg/axis/{x,y,z}` (increments in RLG
 //! counts, made rad here once) and the driver's `rlg/source`, publishes one
-//! [`StrippedRate`] per raw sample on `rlg/rate` (ICD §7), notifying its
+//! [`StrippedRate`](rlg_ipc::StrippedRate) per raw sample on `rlg/rate` (ICD §7), notifying its
 //! event service after every publish, and every [`rlg_fusion::HEALTH_MS`] a
-//! [`HealthMsg`] on `rlg/health`.
+//! [`HealthMsg`](rlg_ipc::HealthMsg) on `rlg/health`.
 
 use std::time::Duration;
 
@@ -17,7 +17,7 @@ use rlg_ipc::{
 use super::event_loop::{self, Wake};
 use crate::daemon::realtime::monotonic_ns;
 
-/// Runs fusion until SIGINT/SIGTERM in the [`event_loop`](super::event_loop):
+/// Runs fusion until SIGINT/SIGTERM in the [`super::event_loop`]:
 /// in a WaitSet woken by the workers' output and a 50 ms tick, or
 /// busy-polling with `[realtime.fusion] spin = true`.
 ///

@@ -1,5 +1,5 @@
 //! `rlgd estimator --axis x|y|z`: one axis' estimator over iceoryx2. In the
-//! [`event_loop`](super::event_loop), woken by `rlg/raw`, it drains every
+//! [`super::event_loop`], woken by `rlg/raw`, it drains every
 //! pending sample, runs exactly the estimator of `rlgd strip`, publishes one
 //! [`AxisMsg`](rlg_ipc::AxisMsg) per sample on `rlg/axis/<axis>` (the
 //! increment in RLG counts) and notifies once per batch.
@@ -40,7 +40,7 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
 }
 
 /// Runs the worker of `axis` until SIGINT/SIGTERM in the
-/// [`event_loop`](super::event_loop) (a WaitSet with a 100 ms tick, or
+/// [`super::event_loop`] (a WaitSet with a 100 ms tick, or
 /// busy-polling with `[realtime.estimator] spin = true`).
 pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     let name = ["x", "y", "z"][axis];
