@@ -9,6 +9,7 @@
 //!   workers, fusion), [`daemon::systemd`] and [`daemon::realtime`];
 //! * [`logging`]: `tracing` to journald under systemd, else to stderr;
 
+#![forbid(unsafe_code)]
 // Textbook index loops over the three axes read closer to the equations.
 #![allow(clippy::needless_range_loop)]
 

@@ -1,5 +1,7 @@
 //! `rlgd`: dither stripping for mechanically dithered ring laser gyros.
 
+#![forbid(unsafe_code)]
+
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -230,7 +232,10 @@ struct StageArgs {
 }
 
 impl StageArgs {
+    /// Every stage starts here: it follows its supervisor (dies with it),
+    /// then loads its configuration.
     fn load(&self) -> Result<Config> {
+        rlgd::daemon::supervisor::follow_supervisor()?;
         let cfg = match &self.config {
             Some(p) => Config::load(p)?,
             None => Config::embedded_default(),

@@ -75,15 +75,34 @@ pub fn apply_realtime(stage: &str, rt: &rlg_config::Realtime) -> Vec<&'static st
         }
     }
     if let Some(p) = rt.priority {
-        let param = libc::sched_param { sched_priority: p };
-        // SAFETY: plain syscall on the calling process with a valid sched_param.
-        // Kept `unsafe`: neither nix (0.31) nor rustix (1.1, `not_implemented`)
-        // wraps sched_setscheduler.
-        let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-        if r == 0 {
-            applied.push("sched_fifo");
-        } else {
-            tracing::warn!(stage, priority = p, error = %std::io::Error::last_os_error(), "SCHED_FIFO not permitted; continuing with the default scheduler");
+        // the calling thread (a stage is one thread; threads it starts
+        // later inherit the policy): sched_setscheduler(0, SCHED_FIFO, p)
+        use thread_priority::{
+            set_thread_priority_and_policy, thread_native_id, RealtimeThreadSchedulePolicy,
+            ThreadPriority, ThreadPriorityValue, ThreadSchedulePolicy,
+        };
+        // the config keeps p in 1..=99 (rlg-config)
+        let r = u8::try_from(p)
+            .map_err(|_| thread_priority::Error::Priority("outside 1..=99"))
+            .and_then(|p| {
+                ThreadPriorityValue::try_from(p)
+                    .map_err(|_| thread_priority::Error::Priority("outside 1..=99"))
+            })
+            .and_then(|v| {
+                set_thread_priority_and_policy(
+                    thread_native_id(),
+                    ThreadPriority::Crossplatform(v),
+                    ThreadSchedulePolicy::Realtime(RealtimeThreadSchedulePolicy::Fifo),
+                )
+            });
+        match r {
+            Ok(()) => applied.push("sched_fifo"),
+            Err(error) => tracing::warn!(
+                stage,
+                priority = p,
+                ?error,
+                "SCHED_FIFO not permitted; continuing with the default scheduler"
+            ),
         }
     }
     if rt.mlockall {

@@ -43,6 +43,32 @@ struct Proc {
     cpu: CpuMeter,
 }
 
+/// The variable that gives a stage its supervisor's pid.
+pub const SUPERVISOR_PID_ENV: &str = "RLGD_SUPERVISOR_PID";
+
+/// Makes a stage started by the supervisor die with it: the parent-death
+/// signal SIGTERM (`prctl(PR_SET_PDEATHSIG)`: a stage whose supervisor was
+/// killed shuts down instead of running on as an orphan), then a check that
+/// the parent is still the supervisor named in [`SUPERVISOR_PID_ENV`] (it
+/// may have died between the fork and the prctl, and the signal would then
+/// never come). A stage started by hand (no variable) is left alone.
+pub fn follow_supervisor() -> Result<()> {
+    let Some(v) = std::env::var_os(SUPERVISOR_PID_ENV) else {
+        return Ok(());
+    };
+    let pid: u32 = v
+        .to_str()
+        .and_then(|s| s.parse().ok())
+        .with_context(|| format!("{SUPERVISOR_PID_ENV}={v:?} is not a pid"))?;
+    nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).context("prctl(PR_SET_PDEATHSIG)")?;
+    let parent = std::os::unix::process::parent_id();
+    anyhow::ensure!(
+        parent == pid,
+        "the supervisor (pid {pid}) is gone: the parent is pid {parent}"
+    );
+    Ok(())
+}
+
 impl Proc {
     fn new(stage: Stage, args: Vec<String>) -> Self {
         Self {
@@ -54,21 +80,14 @@ impl Proc {
     }
 
     fn start(&mut self, resume: Option<Resume>) -> Result<()> {
-        use std::os::unix::process::CommandExt;
         let exe = std::env::current_exe().context("own executable")?;
         let mut cmd = Command::new(exe);
         cmd.args(&self.args);
         if let Some(r) = resume {
             cmd.args(r.args());
         }
-        // SAFETY: prctl is async-signal-safe; it only sets this child's
-        // parent-death signal: a stage whose supervisor died (kill -9) gets
-        // SIGTERM and shuts down instead of running on as an orphan
-        unsafe {
-            cmd.pre_exec(|| {
-                nix::sys::prctl::set_pdeathsig(Signal::SIGTERM).map_err(std::io::Error::from)
-            });
-        }
+        // the stage dies with its supervisor (follow_supervisor)
+        cmd.env(SUPERVISOR_PID_ENV, std::process::id().to_string());
         let name = self.stage.name();
         let child = super::systemd::scrub_child_env(&mut cmd)
             .spawn()

@@ -77,3 +77,60 @@ fn a_worker_or_fusion_under_load_exits_within_a_second_of_sigterm() {
         }
     }
 }
+
+/// True while `pid` runs (gone or a zombie waiting for its reaper: false).
+fn alive(pid: i32) -> bool {
+    procfs::process::Process::new(pid)
+        .and_then(|p| p.stat())
+        .is_ok_and(|s| s.state != 'Z' && s.state != 'X')
+}
+
+#[test]
+fn the_stages_of_a_killed_supervisor_shut_down() {
+    let _s = common::turn();
+    let _w = watchdog(Duration::from_secs(60));
+    let p = prefix("orphan");
+    let (mut g, _d) = common::spawn_run(&p, 30.0, rlg_config::EMBEDDED_DEFAULT);
+    let sup = g.0.id();
+    let t = Instant::now();
+    let mut stages = Vec::new();
+    while stages.len() < 5 && t.elapsed() < Duration::from_secs(20) {
+        std::thread::sleep(Duration::from_millis(100));
+        stages = common::child_pids(sup, &[]);
+    }
+    assert_eq!(stages.len(), 5, "five stages: {stages:?}");
+    // SAFETY: signalling this test's own child.
+    unsafe { libc::kill(sup as i32, libc::SIGKILL) };
+    let _ = g.0.wait();
+    // each stage's parent-death signal is SIGTERM: it stops on its own
+    let t = Instant::now();
+    while stages.iter().any(|&s| alive(s)) && t.elapsed() < Duration::from_secs(5) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let left: Vec<_> = stages.iter().filter(|&&s| alive(s)).collect();
+    eprintln!(
+        "stages {stages:?} after the supervisor's kill -9: {} left after {:.2} s",
+        left.len(),
+        t.elapsed().as_secs_f64()
+    );
+    for &&s in &left {
+        // SAFETY: an orphan of this test's pipeline (a failing run).
+        unsafe { libc::kill(s, libc::SIGKILL) };
+    }
+    assert!(left.is_empty(), "orphaned stages still running: {left:?}");
+}
+
+#[test]
+fn a_stage_whose_supervisor_is_already_gone_does_not_start() {
+    // RLGD_SUPERVISOR_PID names a process that is not the parent: the
+    // supervisor died between the fork and the stage's prctl
+    let o = Command::new(env!("CARGO_BIN_EXE_rlgd"))
+        .args(["fusion"])
+        .env("RLGD_SUPERVISOR_PID", "1")
+        .env("RLGD_IOX2_PREFIX", prefix("gone"))
+        .output()
+        .expect("rlgd fusion");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("the supervisor (pid 1) is gone"), "{err}");
+}
