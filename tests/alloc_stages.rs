@@ -117,7 +117,7 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
             }
             let now = if dead { m.t_ns + 1_000_000_000 } else { m.t_ns };
             r = fusion.pop(now).expect("aligned");
-            assert_eq!(r.flags & rlg_ipc::rate_flags::STAND_IN != 0, dead);
+            assert_eq!(r.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN), dead);
         });
         tally.0 += count(|| rate_out.publish(r).expect("publish rate"));
         tally.1 += count(|| {

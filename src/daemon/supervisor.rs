@@ -286,8 +286,6 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
     let raw_view = Subscription::open(&node, &RAW, 16)?;
     let mut published = Published::default();
     let mut last_axis = [AxisMsg::default(); 3];
-    // pulse weights and rate for the status line's deg/h, as rlgmon has them
-    let nominal = rlgmon::Nominal::from_config(cfg);
     let (mut count, mut valid) = (0u64, 0u16);
     let mut lat_us =
         Histogram::<u64>::new_with_bounds(1, LATENCY_MAX_US, 3).context("latency histogram")?;
@@ -306,7 +304,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
         // 10 ms: a crashed stage is noticed (and restarted) within a few periods
         rate.wait(Duration::from_millis(10))?;
         while let Some(m) = rate.receive()? {
-            if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
+            if m.rate_flags().contains(rlg_ipc::RateFlags::REPEAT) {
                 // a restarted fusion's republished samples: seen before
                 continue;
             }
@@ -334,7 +332,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
             let stage = p.stage;
             // where its successor resumes: what the dead stage published last
             while let Some(m) = rate.receive()? {
-                if m.flags & rlg_ipc::rate_flags::REPEAT == 0 {
+                if !m.rate_flags().contains(rlg_ipc::RateFlags::REPEAT) {
                     count += 1;
                     published.rate_seq = Some(m.seq);
                 }
@@ -418,12 +416,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
                         " | {} K {:.5} b {:+.1} deg/h",
                         a.as_str(),
                         m.k_gain,
-                        rlgmon::model::bias_deg_h(
-                            m.bias_counts,
-                            m.k_gain,
-                            cfg.rate_hz,
-                            &nominal.axes[a.index()]
-                        )
+                        cfg.axes[a.index()].bias_deg_h(m.bias_counts, m.k_gain, cfg.rate_hz)
                     );
                 }
                 let restarts = sup.total_restarts();

@@ -31,7 +31,7 @@ use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
 use common::{collect_with, prefix, watchdog, Guard};
-use rlg_ipc::{rate_flags, HealthMsg, Inbox, StrippedRate, HEALTH, RATE};
+use rlg_ipc::{HealthMsg, Inbox, RateFlags, StrippedRate, HEALTH, RATE};
 use rlg_types::SourceStats;
 use rlg_wire::{CandumpReader, CandumpWriter, EncodedFrame, FrameKind, FrameLayout};
 
@@ -468,12 +468,12 @@ fn corrupted_candump_log_is_counted_exactly_by_strip_and_the_daemon() {
     assert_eq!(spans, bad.spans, "span > 1 exactly where frames were lost");
     let ambiguous: Vec<u64> = msgs
         .iter()
-        .filter(|m| m.flags & rate_flags::AMBIGUOUS != 0)
+        .filter(|m| m.rate_flags().contains(RateFlags::AMBIGUOUS))
         .map(|m| m.seq)
         .collect();
     assert_eq!(ambiguous, bad.ambiguous);
     assert!(
-        msgs.iter().all(|m| m.flags & rate_flags::GAP == 0),
+        msgs.iter().all(|m| !m.rate_flags().contains(RateFlags::GAP)),
         "latched counters: no pulse is missing"
     );
     let h = run.health.expect("rlg/health");
@@ -573,7 +573,7 @@ fn raw_csv_with_garbage_mid_file_is_counted_by_strip_and_the_daemon() {
     let gaps: Vec<u64> = run
         .msgs
         .iter()
-        .filter(|m| m.flags & rate_flags::GAP != 0)
+        .filter(|m| m.rate_flags().contains(RateFlags::GAP))
         .map(|m| m.seq)
         .collect();
     assert_eq!(

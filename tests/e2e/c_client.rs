@@ -288,7 +288,7 @@ fn c_and_cpp_clients_read_a_running_daemon() {
 
     // the dither is gone: per-sample rate RMS against the raw RLG channel's
     let rms = numbers(&out, "rate rms");
-    let pulse = cfg.axes.clone().map(|a| a.rlg_pulse_arcsec);
+    let pulse = cfg.axes.map(|a| a.rlg_pulse_arcsec);
     let raw = raw_rlg_rms(&rec.join("raw.csv"), seq0 + 1, seq1, pulse, cfg.rate_hz);
     eprintln!(
         "rate RMS deg/s: raw RLG {raw:.1?}, stripped {:.3?}",

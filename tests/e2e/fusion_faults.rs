@@ -10,7 +10,7 @@ use gyro_sim::{Scenario, Simulator};
 use rlg_config::Config;
 use rlg_estimator::{AxisEstimator, AxisInput, WarmStart};
 use rlg_fusion::{axis_msg, Fusion};
-use rlg_ipc::{rate_flags, AxisHealth, RawMsg};
+use rlg_ipc::{AxisHealth, RateFlags, RawMsg};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Fault {
@@ -91,7 +91,7 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
         while let Some(r) = fusion.pop(now) {
             let t = truth.pop_front().expect("truth of every sample");
             assert_eq!(t.seq, r.seq, "one output per raw sample, in order");
-            if r.flags & rate_flags::STAND_IN != 0 {
+            if r.rate_flags().contains(RateFlags::STAND_IN) {
                 stood += 1;
             }
             for a in 0..3 {
@@ -190,7 +190,7 @@ fn a_restarted_fusion_continues_from_the_history() {
             }
         }
         while let Some(r) = fusion.pop(now) {
-            if r.flags & rate_flags::REPEAT != 0 {
+            if r.rate_flags().contains(RateFlags::REPEAT) {
                 // the predecessor's last samples again, as they were
                 let p = published[r.seq as usize];
                 assert!(r.seq <= last_published, "seq {} repeated", r.seq);
@@ -205,7 +205,7 @@ fn a_restarted_fusion_continues_from_the_history() {
             }
             published.push(r);
             assert_eq!(r.seq, next, "every sample once, in order");
-            assert_eq!(r.flags & rate_flags::GAP, 0);
+            assert!(!r.rate_flags().contains(RateFlags::GAP));
             next += 1;
             while truth.front().is_some_and(|t| t.seq < r.seq) {
                 truth.pop_front();

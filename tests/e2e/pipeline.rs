@@ -306,7 +306,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let mut deduped: Vec<StrippedRate> = Vec::with_capacity(msgs.len());
     let mut repeats = 0;
     for m in msgs {
-        if m.flags & rlg_ipc::rate_flags::REPEAT != 0 {
+        if m.rate_flags().contains(rlg_ipc::RateFlags::REPEAT) {
             assert_eq!(fault, Fault::KillFusion, "repeated seq {}", m.seq);
             if repeats == 0 {
                 let had = deduped.last().map(|d| d.seq);
@@ -318,7 +318,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             Some(d) => {
                 assert_eq!(fault, Fault::KillFusion, "repeated seq {}", m.seq);
                 let unflagged = StrippedRate {
-                    flags: m.flags & !rlg_ipc::rate_flags::REPEAT,
+                    flags: m.flags & !rlg_ipc::RateFlags::REPEAT.bits(),
                     ..m
                 };
                 assert_eq!(*d, unflagged, "a repeated sample is the same sample");
@@ -342,9 +342,8 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             "seq {} covers the periods since the last",
             m.seq
         );
-        assert_eq!(
-            m.flags & rlg_ipc::rate_flags::GAP,
-            0,
+        assert!(
+            !m.rate_flags().contains(rlg_ipc::RateFlags::GAP),
             "seq {}: no pulses lost",
             m.seq
         );
@@ -362,7 +361,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let stood: Vec<usize> = msgs
         .iter()
         .enumerate()
-        .filter(|(_, m)| m.flags & rlg_ipc::rate_flags::STAND_IN != 0)
+        .filter(|(_, m)| m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN))
         .map(|(k, _)| k)
         .collect();
     // a killed worker restarted within the deadline replays the history and

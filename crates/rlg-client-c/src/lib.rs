@@ -548,7 +548,7 @@ pub unsafe extern "C" fn rlg_client_stats(c: *const RlgClient, out: *mut RlgStat
                 periods: t.periods(),
                 last_seq: t.last_seq().unwrap_or(0),
                 has_last_seq: u16::from(t.last_seq().is_some()),
-                flags_seen: t.flags_seen(),
+                flags_seen: t.flags_seen().bits(),
                 reserved: 0,
             };
             RlgStatus::Ok
@@ -764,7 +764,7 @@ mod tests {
         let g = v(m(9, 0));
         assert_eq!((g.kind, g.missing, g.previous_seq), (RlgSeqKind::Gap, 2, 6));
         assert_eq!(v(m(9, 0)).kind, RlgSeqKind::Duplicate);
-        let r = v(m(1, rlg_client::rate_flags::GAP));
+        let r = v(m(1, rlg_client::RateFlags::GAP.bits()));
         assert_eq!((r.kind, r.previous_seq), (RlgSeqKind::Reset, 9));
     }
 }

@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 use nalgebra::{UnitQuaternion, Vector3};
 use rlg_client::{
-    rate_flags, ClientError, RateClient, SeqEvent, SeqTracker, DEFAULT_BUFFER, VALID_ALL,
+    ClientError, RateClient, RateFlags, SeqEvent, SeqTracker, DEFAULT_BUFFER, VALID_ALL,
 };
 
 const USAGE: &str = "usage: navigate [--seconds N] [--buffer SAMPLES] [--name NODE_NAME]";
@@ -80,19 +80,8 @@ fn mask(valid: u16) -> String {
         .collect()
 }
 
-fn flag_names(flags: u16) -> String {
-    let names = [
-        (rate_flags::RESTARTED, "RESTARTED"),
-        (rate_flags::STAND_IN, "STAND_IN"),
-        (rate_flags::GAP, "GAP"),
-        (rate_flags::AMBIGUOUS, "AMBIGUOUS"),
-        (rate_flags::REPEAT, "REPEAT"),
-    ];
-    let v: Vec<&str> = names
-        .iter()
-        .filter(|(b, _)| flags & b != 0)
-        .map(|(_, n)| *n)
-        .collect();
+fn flag_names(flags: RateFlags) -> String {
+    let v: Vec<&str> = flags.iter_names().map(|(n, _)| n).collect();
     if v.is_empty() {
         "-".into()
     } else {
@@ -138,7 +127,7 @@ impl Attitude {
 struct Window {
     messages: u64,
     valid_and: u16,
-    flags_or: u16,
+    flags_or: RateFlags,
 }
 
 impl Window {
@@ -146,7 +135,7 @@ impl Window {
         Self {
             messages: 0,
             valid_and: VALID_ALL,
-            flags_or: 0,
+            flags_or: RateFlags::empty(),
         }
     }
 }
@@ -237,7 +226,7 @@ fn run(args: Args) -> Result<(), ClientError> {
                 att.update(msg.dtheta_rad, adjacent);
                 win.messages += 1;
                 win.valid_and &= msg.valid;
-                win.flags_or |= msg.flags;
+                win.flags_or |= msg.rate_flags();
                 last_valid = Some(msg.valid);
             }
             // Timed out or a signal cut the wait short: look for Ctrl-C now.

@@ -7,7 +7,7 @@
 //! arrives, without busy polling. [`SeqTracker`] finds the messages a slow
 //! consumer lost (gaps in `seq`: its buffer overflowed) and sums `dtheta_rad`
 //! into the integrated case angle; [`all_valid`], [`axis_valid`] and
-//! [`rate_flags`] read the validity mask and the flags. The client opens the
+//! [`has_flag`] ([`RateFlags`]) read the validity mask and the flags. The client opens the
 //! service through rlg-ipc (one open path for daemon, monitor and client):
 //! [`RateClient::builder`] builds the [`rlg_ipc::IpcContext`] from
 //! `RLGD_IOX2_CONFIG` and `RLGD_IOX2_PREFIX` exactly as the daemon does
@@ -49,7 +49,7 @@ use rlg_ipc::{
     WaitError, Wake, RATE,
 };
 
-pub use rlg_ipc::{rate_flags, StrippedRate};
+pub use rlg_ipc::{RateFlags, StrippedRate};
 
 /// `rlg/rate` (ICD §7).
 pub const RATE_SERVICE: &str = RATE.name();
@@ -85,10 +85,11 @@ pub const fn axis_valid(msg: &StrippedRate, axis: usize) -> bool {
     axis < 3 && msg.valid & (1 << axis) != 0
 }
 
-/// True if every bit of `flag` (a [`rate_flags`] constant) is set in the message.
+/// True if every bit of `flag` is set in the message
+/// (`msg.rate_flags().contains(flag)`).
 #[inline]
-pub const fn has_flag(msg: &StrippedRate, flag: u16) -> bool {
-    msg.flags & flag == flag
+pub const fn has_flag(msg: &StrippedRate, flag: RateFlags) -> bool {
+    msg.rate_flags().contains(flag)
 }
 
 /// Errors of the client; rlg-ipc's error, where there is one, is the source.
@@ -416,7 +417,7 @@ pub struct SeqTracker {
     missing_periods: u64,
     resets: u64,
     periods: u64,
-    flags_seen: u16,
+    flags_seen: RateFlags,
     sum: [f64; 3],
     comp: [f64; 3],
 }
@@ -434,8 +435,8 @@ impl SeqTracker {
             None => SeqEvent::First,
             Some(last)
                 if msg.seq <= last
-                    && (msg.flags & rate_flags::REPEAT != 0
-                        || msg.flags & rate_flags::GAP == 0) =>
+                    && (msg.rate_flags().contains(RateFlags::REPEAT)
+                        || !msg.rate_flags().contains(RateFlags::GAP)) =>
             {
                 self.duplicates += 1;
                 return SeqEvent::Duplicate { seq: msg.seq };
@@ -462,7 +463,7 @@ impl SeqTracker {
         self.last_seq = Some(msg.seq);
         self.messages += 1;
         self.periods += span;
-        self.flags_seen |= msg.flags;
+        self.flags_seen |= msg.rate_flags();
         for i in 0..3 {
             let (s, x) = (self.sum[i], msg.dtheta_rad[i]);
             let t = s + x;
@@ -511,8 +512,8 @@ impl SeqTracker {
         self.last_seq
     }
 
-    /// Union of the `flags` of all messages observed ([`rate_flags`] bits).
-    pub fn flags_seen(&self) -> u16 {
+    /// Union of the `flags` of all messages observed.
+    pub fn flags_seen(&self) -> RateFlags {
         self.flags_seen
     }
 
@@ -553,12 +554,12 @@ mod tests {
         assert_eq!(t.observe(&msg(17, 1, 1.0)), SeqEvent::Duplicate { seq: 17 });
         // republished by a restarted fusion, GAP and all: still a repeat
         let again = StrippedRate {
-            flags: rate_flags::GAP | rate_flags::REPEAT,
+            flags: (RateFlags::GAP | RateFlags::REPEAT).bits(),
             ..msg(16, 1, 1.0)
         };
         assert_eq!(t.observe(&again), SeqEvent::Duplicate { seq: 16 });
         let restart = StrippedRate {
-            flags: rate_flags::GAP,
+            flags: RateFlags::GAP.bits(),
             ..msg(3, 1, 1.0)
         };
         assert_eq!(t.observe(&restart), SeqEvent::Reset { from: 17, to: 3 });
@@ -592,7 +593,7 @@ mod tests {
     fn validity_and_flags() {
         let mut m = StrippedRate {
             valid: VALID_X | VALID_Z,
-            flags: rate_flags::GAP,
+            flags: RateFlags::GAP.bits(),
             ..Default::default()
         };
         assert!(!all_valid(&m));
@@ -600,7 +601,7 @@ mod tests {
         assert!(!axis_valid(&m, 3) && !axis_valid(&m, usize::MAX));
         m.valid = VALID_ALL | 0x8000;
         assert!(all_valid(&m));
-        assert!(has_flag(&m, rate_flags::GAP) && !has_flag(&m, rate_flags::RESTARTED));
+        assert!(has_flag(&m, RateFlags::GAP) && !has_flag(&m, RateFlags::RESTARTED));
     }
 
     #[test]

@@ -129,7 +129,7 @@ pub struct CanConfig {
 }
 
 /// One axis as configured.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisConfig {
     /// Nominal dither frequency, Hz.
     pub dither_hz: f64,
@@ -137,6 +137,33 @@ pub struct AxisConfig {
     pub rlg_pulse_arcsec: f64,
     /// Nominal V/F pulse weight, arcsec.
     pub vf_pulse_arcsec: f64,
+}
+
+impl AxisConfig {
+    /// Nominal gain K, RLG counts per V/F count: `vf_pulse_arcsec /
+    /// rlg_pulse_arcsec`.
+    pub fn k_nominal(&self) -> f64 {
+        self.vf_pulse_arcsec / self.rlg_pulse_arcsec
+    }
+
+    /// The deg/h equivalent of a V/F bias of `bias_counts` V/F counts per
+    /// sample period at `rate_hz`: the rate error it would make if it were
+    /// not removed (the daemon's status line and rlgmon show it).
+    ///
+    /// Math note: `b` [V/F counts / period] x `w_vf` [arcsec / V/F count] x
+    /// `f_s` [periods / s] = arcsec/s, and 1 arcsec/s = (1/3600 deg) /
+    /// (1/3600 h) = 1 deg/h, so `deg/h = b * w_vf * f_s`. The V/F pulse
+    /// weight is the estimated one, `w_vf = K * rlg_pulse_arcsec` (K: RLG
+    /// counts per V/F count, the weight the stripping applies), or the
+    /// nominal `vf_pulse_arcsec` while K is not a finite positive number.
+    pub fn bias_deg_h(&self, bias_counts: f64, k_gain: f64, rate_hz: f64) -> f64 {
+        let w_vf = if k_gain.is_finite() && k_gain > 0.0 {
+            k_gain * self.rlg_pulse_arcsec
+        } else {
+            self.vf_pulse_arcsec
+        };
+        bias_counts * w_vf * rate_hz
+    }
 }
 
 /// The validated configuration.

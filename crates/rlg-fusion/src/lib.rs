@@ -31,7 +31,7 @@ use std::collections::VecDeque;
 use hdrhistogram::Histogram;
 use rlg_estimator::{AxisInput, AxisOutput, EstimatorConfig, FrozenStrip, Integrity, WarmStart};
 use rlg_ipc::{
-    rate_flags, AxisHealth, AxisMsg, HealthMsg, RawMsg, SourceHealth, StrippedRate,
+    AxisHealth, AxisMsg, HealthMsg, RateFlags, RawMsg, SourceHealth, StrippedRate,
     INTEGRITY_ALARM_PULSES,
 };
 use rlg_types::SampleFlags;
@@ -233,7 +233,7 @@ impl Fusion {
             };
             let source = if st.active() {
                 out.dtheta_rad[a] = counts * self.pulse_rad[a];
-                out.flags |= rate_flags::STAND_IN;
+                out.insert_flags(RateFlags::STAND_IN);
                 self.stand_in_samples[a] += 1;
                 AxisSource::StandIn
             } else {
@@ -257,7 +257,7 @@ impl Fusion {
                 out.valid |= 1 << a;
             }
             if std::mem::take(&mut self.restarted[a]) {
-                out.flags |= rate_flags::RESTARTED;
+                out.insert_flags(RateFlags::RESTARTED);
             }
             self.integrity[a].update(i, counts, valid);
         }
@@ -266,7 +266,7 @@ impl Fusion {
                 .flags
                 .intersects(SampleFlags::GAP | SampleFlags::RESYNC)
         {
-            out.flags |= rate_flags::GAP;
+            out.insert_flags(RateFlags::GAP);
         }
         // raw samples that never reached fusion (its own input overflowed
         // during a stall): their periods are covered by no message
@@ -274,14 +274,14 @@ impl Fusion {
             let expected = last + u64::from(r.span.max(1)) + u64::from(r.missing);
             if r.seq > expected {
                 self.raw_dropped += r.seq - expected;
-                out.flags |= rate_flags::GAP;
+                out.insert_flags(RateFlags::GAP);
             }
         }
         self.last_seq = Some(r.seq);
         let first = self.floor.take().is_some();
         if let Some(last) = self.resumed {
             if r.seq <= last {
-                out.flags |= rate_flags::REPEAT;
+                out.insert_flags(RateFlags::REPEAT);
             } else {
                 self.resumed = None;
                 // (a later first: the check of `last_seq` above has seen it)
@@ -292,12 +292,12 @@ impl Fusion {
                         first = r.seq,
                         "resumed: the samples between are not in the history (pulses lost)"
                     );
-                    out.flags |= rate_flags::GAP;
+                    out.insert_flags(RateFlags::GAP);
                 }
             }
         }
         if sample.flags.intersects(SampleFlags::COUNTER_AMBIGUITY) {
-            out.flags |= rate_flags::AMBIGUOUS;
+            out.insert_flags(RateFlags::AMBIGUOUS);
             out.valid = 0;
         }
         let dt = out.span as f64 * self.period_s;
@@ -384,20 +384,20 @@ impl HealthState {
     /// Notes a published message at `now_ns` (a `REPEAT` is not new: each
     /// `seq` counts once, in the process that published it first).
     pub fn published(&mut self, r: &StrippedRate, now_ns: u64) {
-        if r.flags & rate_flags::REPEAT != 0 {
+        if r.rate_flags().contains(RateFlags::REPEAT) {
             // republished after a restart: the predecessor counted it
             return;
         }
         self.published += 1;
         self.period_published += 1;
         self.last_seq = r.seq;
-        if r.flags & rate_flags::STAND_IN != 0 {
+        if r.rate_flags().contains(RateFlags::STAND_IN) {
             self.stand_ins += 1;
         }
-        if r.flags & rate_flags::RESTARTED != 0 {
+        if r.rate_flags().contains(RateFlags::RESTARTED) {
             self.restarts += 1;
         }
-        if r.flags & rate_flags::GAP != 0 {
+        if r.rate_flags().contains(RateFlags::GAP) {
             self.gaps += 1;
         }
         self.latency_ns
@@ -560,7 +560,7 @@ mod tests {
             .pop(1000 + LATE_MS * 1_000_000)
             .expect("deadline passed");
         assert_eq!(r.valid, 0b011);
-        assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+        assert!(r.rate_flags().contains(RateFlags::STAND_IN));
         assert_eq!(sut.source(2), AxisSource::StandIn);
         // nominal parameters, no phase lag: rlg - K (vf - 0)
         let k = c[2].k_nominal;
@@ -577,8 +577,8 @@ mod tests {
         });
         let r = sut.pop(1000).expect("all there");
         assert_eq!(r.valid, 0b011);
-        assert_ne!(r.flags & rate_flags::STAND_IN, 0);
-        assert_ne!(r.flags & rate_flags::RESTARTED, 0);
+        assert!(r.rate_flags().contains(RateFlags::STAND_IN));
+        assert!(r.rate_flags().contains(RateFlags::RESTARTED));
         // valid once: still stood in (the worker's switch to converged);
         // valid twice in a row: handed back
         for seq in [3, 4] {
@@ -607,7 +607,7 @@ mod tests {
         sut.push(m(2, 8)); // a restarted worker began after 7
         let r = sut.pop(1000).expect("no wait");
         assert_eq!((r.seq, r.valid), (7, 0b011));
-        assert_ne!(r.flags & rate_flags::STAND_IN, 0);
+        assert!(r.rate_flags().contains(RateFlags::STAND_IN));
     }
 
     #[test]
@@ -622,7 +622,7 @@ mod tests {
         assert_eq!(sut.pop(1000).expect("1").flags, 0);
         assert_eq!(sut.pop(1000).expect("2").flags, 0);
         let r = sut.pop(1000).expect("6");
-        assert_ne!(r.flags & rate_flags::GAP, 0, "3, 4, 5 never arrived");
+        assert!(r.rate_flags().contains(RateFlags::GAP), "3, 4, 5 never arrived");
         assert_eq!(sut.raw_dropped(), 3);
     }
 
@@ -642,7 +642,7 @@ mod tests {
             }
             for seq in from.max(first)..=last {
                 let r = sut.pop(1000).expect("a repeat");
-                assert_eq!((r.seq, r.flags), (seq, rate_flags::REPEAT), "from {from}");
+                assert_eq!((r.seq, r.rate_flags()), (seq, RateFlags::REPEAT), "from {from}");
             }
             let r = sut.pop(1000).expect("the next");
             assert_eq!((r.seq, r.flags), (last + 1, 0));
@@ -657,7 +657,7 @@ mod tests {
             sut.push(m(a, 9));
         }
         let r = sut.pop(1000).expect("9");
-        assert_ne!(r.flags & rate_flags::GAP, 0);
+        assert!(r.rate_flags().contains(RateFlags::GAP));
     }
 
     #[test]
@@ -697,7 +697,7 @@ mod tests {
             let r = StrippedRate {
                 seq: k,
                 t_ns: k * 1_000_000,
-                flags: if k == 3 { rate_flags::GAP } else { 0 },
+                flags: if k == 3 { RateFlags::GAP.bits() } else { 0 },
                 ..Default::default()
             };
             sut.published(&r, k * 1_000_000 + (k + 1) * 1_000); // latency 1..10 us

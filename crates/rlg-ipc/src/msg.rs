@@ -9,6 +9,7 @@
 #![allow(unsafe_code)]
 
 use iceoryx2::prelude::ZeroCopySend;
+pub use rlg_types::RateFlags;
 
 /// ICD §7 navigation output: one message per INS sample on `rlg/rate`.
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
@@ -27,8 +28,22 @@ pub struct StrippedRate {
     pub span: u32,
     /// Bit i: axis i converged and healthy ([`valid_bits`]).
     pub valid: u16,
-    /// [`rate_flags`] bits.
+    /// [`RateFlags`] bits (read them with [`StrippedRate::rate_flags`]).
     pub flags: u16,
+}
+
+impl StrippedRate {
+    /// [`flags`](Self::flags) as [`RateFlags`] (every bit kept, known or not).
+    #[inline]
+    pub const fn rate_flags(&self) -> RateFlags {
+        RateFlags::from_bits_retain(self.flags)
+    }
+
+    /// Sets the bits of `flags` in [`flags`](Self::flags).
+    #[inline]
+    pub fn insert_flags(&mut self, flags: RateFlags) {
+        self.flags |= flags.bits();
+    }
 }
 
 /// The iceoryx2 payload type name of [`StrippedRate`] (its
@@ -47,27 +62,8 @@ pub mod valid_bits {
     pub const ALL: u16 = X | Y | Z;
 }
 
-/// Bits of [`StrippedRate::flags`] (bit 0 from ICD §7, the rest rlgd's:
-/// docs/icd.md §8).
-pub mod rate_flags {
-    /// An axis estimator (re)started.
-    pub const RESTARTED: u16 = 1 << 0;
-    /// An axis was stripped by fusion with frozen parameters (its worker was late or dead).
-    pub const STAND_IN: u16 = 1 << 1;
-    /// Pulses of earlier samples are missing (a CSV gap or a resync).
-    pub const GAP: u16 = 1 << 2;
-    /// A counter increment was ambiguous (CAN gap too long).
-    pub const AMBIGUOUS: u16 = 1 << 3;
-    /// Republished by a restarted fusion: this `seq` was published before,
-    /// with the same increments (the predecessor's last
-    /// [`REPUBLISH`](crate::msg::REPUBLISH) samples, which a subscriber that had
-    /// not read them lost with the dead publisher's memory). Sum it only if
-    /// this `seq` was never received; never a reset.
-    pub const REPEAT: u16 = 1 << 4;
-}
-
 /// Samples a restarted fusion publishes again before its predecessor's last
-/// one (flag [`rate_flags::REPEAT`]): a killed publisher's samples that a
+/// one (flag [`RateFlags::REPEAT`]): a killed publisher's samples that a
 /// subscriber had not read yet vanish from its buffer with the publisher's
 /// shared memory. 64 (32 ms at 2 kHz) covers a subscriber that lags the
 /// supervisor by up to that much, and leaves room in a 256-sample buffer for

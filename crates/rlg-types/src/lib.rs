@@ -5,8 +5,9 @@
 //! * [`RawSample`] ([`SampleFlags`]): one INS-rate latch of the three RLG
 //!   and three V/F counter increments, as every source produces it and the
 //!   estimator consumes it;
-//! * [`StrippedRow`]: one stripped output row (ICD §4); [`TruthRow`]: one
-//!   row of a simulation's truth;
+//! * [`StrippedRow`]: one stripped output row (ICD §4); [`RateFlags`]: the
+//!   flags of its `rlg/rate` twin (ICD §7); [`TruthRow`]: one row of a
+//!   simulation's truth;
 //! * [`SourceStats`]: a source's event counters (an iceoryx2 payload with
 //!   the `iox2` feature);
 //! * [`Axis`]: x, y, z, the index of every `[T; 3]`;
@@ -36,5 +37,5 @@ mod stats;
 
 pub use axis::{Axis, UnknownAxis};
 pub use health::{Reason, State};
-pub use sample::{RawSample, SampleFlags, StrippedRow, TruthRow};
+pub use sample::{RateFlags, RawSample, SampleFlags, StrippedRow, TruthRow};
 pub use stats::SourceStats;

@@ -46,6 +46,32 @@ bitflags::bitflags! {
     }
 }
 
+bitflags::bitflags! {
+    /// Flags of a stripped rate message (`rlg_ipc::StrippedRate::flags`, a
+    /// `u16` on the wire): bit 0 from ICD §7, the rest rlgd's (docs/icd.md
+    /// §8.3). The bit values are the wire's and those of `RLG_RATE_FLAG_*`
+    /// in `include/rlg_rate.h` and of the Python client: they never change.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+    #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+    pub struct RateFlags: u16 {
+        /// An axis estimator (re)started.
+        const RESTARTED = 1 << 0;
+        /// An axis was stripped by fusion with frozen parameters (its
+        /// worker was late or dead).
+        const STAND_IN = 1 << 1;
+        /// Pulses of earlier samples are missing (a CSV gap or a resync).
+        const GAP = 1 << 2;
+        /// A counter increment was ambiguous (CAN gap too long).
+        const AMBIGUOUS = 1 << 3;
+        /// Republished by a restarted fusion: this `seq` was published
+        /// before, with the same increments (the predecessor's last
+        /// `rlg_ipc::REPUBLISH` samples, which a subscriber that had not
+        /// read them lost with the dead publisher's memory). Sum it only if
+        /// this `seq` was never received; never a reset.
+        const REPEAT = 1 << 4;
+    }
+}
+
 impl SampleFlags {
     /// The implausible bit of `axis`' RLG counter.
     #[inline]

@@ -14,15 +14,17 @@
 //! * [`app`]: the modes [`app::once`], [`app::watch`], [`app::tui`].
 //!
 //! Units: counts are pulses per sample period unless named otherwise; the
-//! V/F bias's rate equivalent is deg/h ([`model::bias_deg_h`]); times are
+//! V/F bias's rate equivalent is deg/h ([`rlg_config::AxisConfig::bias_deg_h`]); times are
 //! CLOCK_MONOTONIC ns, the clock of every `t_ns` on the wire.
 //!
 //! ```no_run
 //! use rlgmon::{app, AxisNominal, Nominal};
 //! let axis = |dither_hz| AxisNominal {
-//!     dither_hz,
-//!     rlg_pulse_arcsec: 1.5,
-//!     vf_pulse_arcsec: 1.2,
+//!     config: rlg_config::AxisConfig {
+//!         dither_hz,
+//!         rlg_pulse_arcsec: 1.5,
+//!         vf_pulse_arcsec: 1.2,
+//!     },
 //!     min_dither_fraction: 0.3,
 //! };
 //! let o = app::Options {

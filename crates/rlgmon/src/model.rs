@@ -24,6 +24,7 @@
 use std::collections::VecDeque;
 
 use hdrhistogram::Histogram;
+use rlg_config::AxisConfig;
 use rlg_ipc::{AxisHealth, HealthMsg, StagesMsg, INTEGRITY_ALARM_PULSES, STAGE_NAMES};
 use rlg_types::SourceStats;
 use rlg_types::{Reason, State};
@@ -54,22 +55,12 @@ const AXES: [&str; 3] = ["x", "y", "z"];
 /// One axis as configured (what the monitor compares against).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct AxisNominal {
-    /// Nominal dither frequency, Hz.
-    pub dither_hz: f64,
-    /// RLG pulse weight, arcsec.
-    pub rlg_pulse_arcsec: f64,
-    /// Nominal V/F pulse weight, arcsec.
-    pub vf_pulse_arcsec: f64,
+    /// Nominal dither frequency and pulse weights (with the gain and
+    /// bias-rate conversions, [`AxisConfig::bias_deg_h`]).
+    pub config: AxisConfig,
     /// The estimator's `min_dither_fraction`: a dither amplitude below this
     /// fraction of its usual level has collapsed.
     pub min_dither_fraction: f64,
-}
-
-impl AxisNominal {
-    /// Nominal gain K, RLG counts per V/F count.
-    pub fn k_nominal(&self) -> f64 {
-        self.vf_pulse_arcsec / self.rlg_pulse_arcsec
-    }
 }
 
 /// The configuration the daemon runs with, as far as the monitor needs it.
@@ -81,24 +72,6 @@ pub struct Nominal {
     pub rate_hz: f64,
     /// Axes x, y, z.
     pub axes: [AxisNominal; 3],
-}
-
-/// The deg/h equivalent of a V/F bias of `bias_counts` V/F counts per sample
-/// period: the rate error it would make if it were not removed.
-///
-/// Math note: `b` [V/F counts / period] x `w_vf` [arcsec / V/F count] x `f_s`
-/// [periods / s] = arcsec/s, and 1 arcsec/s = (1/3600 deg) / (1/3600 h) =
-/// 1 deg/h, so `deg/h = b * w_vf * f_s`. The V/F pulse weight is the
-/// estimated one, `w_vf = K * rlg_pulse_arcsec` (K: RLG counts per V/F
-/// count, the weight the stripping applies), or the nominal
-/// `vf_pulse_arcsec` while K is not a finite positive number.
-pub fn bias_deg_h(bias_counts: f64, k_gain: f64, rate_hz: f64, a: &AxisNominal) -> f64 {
-    let w_vf = if k_gain.is_finite() && k_gain > 0.0 {
-        k_gain * a.rlg_pulse_arcsec
-    } else {
-        a.vf_pulse_arcsec
-    };
-    bias_counts * w_vf * rate_hz
 }
 
 /// Peak dither rate, deg/s, from the per-sample dither amplitude `amp_counts`
@@ -226,7 +199,7 @@ pub struct AxisView {
     pub k_error_pct: Option<f64>,
     /// V/F bias, V/F counts per sample period.
     pub bias_counts: Option<f64>,
-    /// Its rate equivalent, deg/h (see [`bias_deg_h`]).
+    /// Its rate equivalent, deg/h (see [`AxisConfig::bias_deg_h`]).
     pub bias_deg_h: Option<f64>,
     /// Tracked dither frequency, Hz.
     pub freq_hz: Option<f64>,
@@ -572,7 +545,9 @@ impl Monitor {
                     let h = &m.axes[a];
                     v(
                         a,
-                        bias_deg_h(h.bias_counts, h.k_gain, rate, &self.nominal.axes[a]),
+                        self.nominal.axes[a]
+                            .config
+                            .bias_deg_h(h.bias_counts, h.k_gain, rate),
                     )
                 }),
                 k_gain: std::array::from_fn(|a| v(a, m.axes[a].k_gain)),
@@ -754,7 +729,7 @@ impl Monitor {
         let freq = if h.freq_hz.is_finite() && h.freq_hz > 0.0 {
             h.freq_hz
         } else {
-            n.dither_hz
+            n.config.dither_hz
         };
         AxisView {
             axis: AXES[a],
@@ -763,20 +738,20 @@ impl Monitor {
             valid: h.valid != 0,
             stand_in: h.stand_in != 0,
             k_gain: fin(h.k_gain),
-            k_nominal: n.k_nominal(),
-            k_error_pct: fin((h.k_gain / n.k_nominal() - 1.0) * 100.0),
+            k_nominal: n.config.k_nominal(),
+            k_error_pct: fin((h.k_gain / n.config.k_nominal() - 1.0) * 100.0),
             bias_counts: fin(h.bias_counts),
-            bias_deg_h: fin(bias_deg_h(h.bias_counts, h.k_gain, rate, n)),
+            bias_deg_h: fin(n.config.bias_deg_h(h.bias_counts, h.k_gain, rate)),
             freq_hz: fin(h.freq_hz),
-            nominal_hz: n.dither_hz,
-            freq_offset_hz: fin(h.freq_hz - n.dither_hz),
+            nominal_hz: n.config.dither_hz,
+            freq_offset_hz: fin(h.freq_hz - n.config.dither_hz),
             phase_rad: fin(h.phase_rad),
             residual_counts: fin(h.residual_counts),
             amp_rlg_counts: fin(h.amp_rlg_counts),
             amp_vf_counts: fin(h.amp_vf_counts),
             dither_peak_dps: fin(dither_peak_dps(
                 h.amp_rlg_counts,
-                n.rlg_pulse_arcsec,
+                n.config.rlg_pulse_arcsec,
                 freq,
                 rate,
             )),

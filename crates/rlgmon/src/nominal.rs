@@ -11,14 +11,9 @@ impl Nominal {
         Self {
             source: cfg.source.clone(),
             rate_hz: cfg.rate_hz,
-            axes: std::array::from_fn(|a| {
-                let s = &cfg.estimators[a].settings;
-                AxisNominal {
-                    dither_hz: s.dither_hz,
-                    rlg_pulse_arcsec: s.rlg_pulse_arcsec,
-                    vf_pulse_arcsec: s.vf_pulse_arcsec,
-                    min_dither_fraction: s.min_dither_fraction,
-                }
+            axes: std::array::from_fn(|a| AxisNominal {
+                config: cfg.axes[a],
+                min_dither_fraction: cfg.estimators[a].settings.min_dither_fraction,
             }),
         }
     }
@@ -32,8 +27,8 @@ mod tests {
     fn embedded_default_gives_the_configured_axes() {
         let n = Nominal::from_config(&rlg_config::Config::embedded_default());
         assert_eq!(n.rate_hz, 2000.0);
-        assert_eq!(n.axes.map(|a| a.dither_hz), [412.0, 523.0, 617.0]);
-        assert_eq!(n.axes[2].rlg_pulse_arcsec, 1.2);
-        assert_eq!(n.axes[2].vf_pulse_arcsec, 1.0);
+        assert_eq!(n.axes.map(|a| a.config.dither_hz), [412.0, 523.0, 617.0]);
+        assert_eq!(n.axes[2].config.rlg_pulse_arcsec, 1.2);
+        assert_eq!(n.axes[2].config.vf_pulse_arcsec, 1.0);
     }
 }

@@ -8,6 +8,7 @@
 //!   sparklines).
 
 use rlg_ipc::{AxisHealth, HealthMsg, StageHealth, StagesMsg};
+use rlg_config::AxisConfig;
 use rlgmon::{AxisNominal, Monitor, Nominal};
 
 const S: u64 = 1_000_000_000;
@@ -16,9 +17,11 @@ const T0: u64 = 1_000 * S;
 
 fn nominal() -> Nominal {
     let axis = |dither_hz, rlg, vf| AxisNominal {
-        dither_hz,
-        rlg_pulse_arcsec: rlg,
-        vf_pulse_arcsec: vf,
+        config: AxisConfig {
+            dither_hz,
+            rlg_pulse_arcsec: rlg,
+            vf_pulse_arcsec: vf,
+        },
         min_dither_fraction: 0.3,
     };
     Nominal {
@@ -124,7 +127,7 @@ fn feed(secs: f64, mut edit: impl FnMut(f64, &mut HealthMsg)) -> (Monitor, u64) 
 
 mod verdict {
     use super::*;
-    use rlgmon::model::{bias_deg_h, dither_peak_dps, Daemon, DitherWarning};
+    use rlgmon::model::{dither_peak_dps, Daemon, DitherWarning};
     use rlgmon::Status;
 
     #[test]
@@ -146,12 +149,12 @@ mod verdict {
 
     #[test]
     fn bias_rate_is_counts_times_estimated_weight_times_rate() {
-        let a = nominal().axes[0];
+        let a = nominal().axes[0].config;
         // 0.5 counts/period x (0.8 x 1.5 arcsec) x 2000/s = 1200 arcsec/s = 1200 deg/h
-        assert!((bias_deg_h(0.5, 0.8, 2000.0, &a) - 1200.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, 0.8, 2000.0) - 1200.0).abs() < 1e-9);
         // without a usable K: the nominal V/F weight (1.2 arcsec)
-        assert!((bias_deg_h(0.5, f64::NAN, 2000.0, &a) - 1200.0).abs() < 1e-9);
-        assert!((bias_deg_h(0.5, 0.0, 1000.0, &a) - 600.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, f64::NAN, 2000.0) - 1200.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, 0.0, 1000.0) - 600.0).abs() < 1e-9);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use iceoryx2::prelude::ZeroCopySend;
-use rlg_client::{rate_flags, StrippedRate, MAX_BUFFER, RATE_SERVICE, TYPE_NAME, VALID_ALL};
+use rlg_client::{RateFlags, StrippedRate, MAX_BUFFER, RATE_SERVICE, TYPE_NAME, VALID_ALL};
 
 const PROGRAM: &str = r#"
 #include <stdio.h>
@@ -138,11 +138,9 @@ fn rust_side() -> BTreeMap<String, String> {
     m.insert("type".into(), registered.into());
     m.insert("max_buffer".into(), MAX_BUFFER.to_string());
     m.insert("valid_all".into(), VALID_ALL.to_string());
-    m.insert("flag RESTARTED".into(), rate_flags::RESTARTED.to_string());
-    m.insert("flag STAND_IN".into(), rate_flags::STAND_IN.to_string());
-    m.insert("flag GAP".into(), rate_flags::GAP.to_string());
-    m.insert("flag AMBIGUOUS".into(), rate_flags::AMBIGUOUS.to_string());
-    m.insert("flag REPEAT".into(), rate_flags::REPEAT.to_string());
+    for (name, bit) in RateFlags::all().iter_names() {
+        m.insert(format!("flag {name}"), bit.bits().to_string());
+    }
     m
 }
 

@@ -10,7 +10,7 @@ use std::thread;
 use std::time::{Duration, Instant};
 
 use rlg_client::{
-    rate_flags, ClientError, RateClient, SeqEvent, SeqTracker, StrippedRate, VALID_ALL,
+    ClientError, RateClient, RateFlags, SeqEvent, SeqTracker, StrippedRate, VALID_ALL,
 };
 use rlg_ipc::{IpcContext, Outbox, RATE};
 
@@ -34,7 +34,7 @@ fn message(seq: u64) -> StrippedRate {
         rate_rad_s: d.map(|x| x * 2000.0),
         span: 1,
         valid: VALID_ALL,
-        flags: if seq == 1 { rate_flags::RESTARTED } else { 0 },
+        flags: if seq == 1 { RateFlags::RESTARTED.bits() } else { 0 },
     }
 }
 
@@ -177,7 +177,7 @@ fn roundtrip_over_shared_memory() {
         (tracker.resets(), tracker.periods(), tracker.last_seq()),
         (0, 1000, Some(1000))
     );
-    assert_eq!(tracker.flags_seen(), rate_flags::RESTARTED);
+    assert_eq!(tracker.flags_seen(), RateFlags::RESTARTED);
     // sum 1..=1000 = 500500: exact with dyadic increments.
     assert_eq!(
         tracker.angle_rad(),
