@@ -45,6 +45,7 @@ use iceoryx2::prelude::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use rlg_ipc::{AxisMsg, Inbox, Outbox, Qos, RawMsg, Service, StrippedRate};
+use rlg_types::Axis;
 
 /// First argument of a re-executed stage.
 const ROLE: &str = "__pipeline_role";
@@ -138,7 +139,11 @@ fn run_role(args: &[String]) -> i32 {
             let service = if arg(3) == "hop" { HOP } else { RAW };
             role_source(rate, count, service, arg(4) != "0", arg(5) == "spin")
         }
-        "relay" => role_relay(arg(1).parse().unwrap_or_else(|e| die("relay axis", e))),
+        "relay" => role_relay(
+            arg(1)
+                .parse::<Axis>()
+                .unwrap_or_else(|e| die("relay axis", e)),
+        ),
         "merge" => role_merge(),
         "consumer" => role_consumer(arg(1) == "stuck"),
         other => die("unknown role", other),
@@ -247,11 +252,11 @@ fn role_source(rate: f64, count: u64, service: Service<RawMsg>, notify: bool, sp
 }
 
 /// `bench/raw` -> `bench/axis/<axis>`, one `AxisMsg` per `RawMsg`, nothing computed.
-fn role_relay(axis: usize) {
-    let name = format!("bench-relay-{}", ["x", "y", "z"][axis % 3]);
+fn role_relay(axis: Axis) {
+    let name = format!("bench-relay-{axis}");
     let node = node(&name).unwrap_or_else(|e| die("node", e));
     let inbox = Inbox::open(&node, &RAW, INTERNAL_BUFFER).unwrap_or_else(|e| die("inbox", e));
-    let out = Outbox::open(&node, &AXES[axis % 3]).unwrap_or_else(|e| die("outbox", e));
+    let out = Outbox::open(&node, &AXES[axis.index()]).unwrap_or_else(|e| die("outbox", e));
     let ws = waitset();
     let guard = ws
         .attach_notification(inbox.listener())
@@ -269,7 +274,7 @@ fn role_relay(axis: usize) {
                         seq: m.seq,
                         t_ns: m.t_ns,
                         span: m.span,
-                        axis: axis as u8,
+                        axis: axis.index() as u8,
                         ..AxisMsg::default()
                     };
                     out.publish(a).unwrap_or_else(|e| die("publish", e));
@@ -914,11 +919,11 @@ fn run_bare(prefix: &str, rate: f64, secs: f64) -> Result<Outcome, String> {
     let mut kids = Kids::default();
     let merge = kids.spawn_role(prefix, "merge", &["merge".into()])?;
     let mut stages = vec![merge];
-    for (i, a) in ["x", "y", "z"].iter().enumerate() {
+    for a in Axis::ALL {
         stages.push(kids.spawn_role(
             prefix,
             &format!("relay-{a}"),
-            &["relay".into(), i.to_string()],
+            &["relay".into(), a.to_string()],
         )?);
     }
     kids.await_ready(&stages, Duration::from_secs(15))?;

@@ -8,6 +8,7 @@ use clap::{Parser, Subcommand};
 use rlg_config::Config;
 use rlg_report::{ReportInput, ReportOptions};
 use rlg_source::InputFormat;
+use rlg_types::Axis;
 use rlgd::cli::sim::SimOptions;
 use rlgd::cli::strip::{Method, StripOptions};
 
@@ -197,8 +198,8 @@ enum Cmd {
         #[command(flatten)]
         common: StageArgs,
         /// The axis: x, y or z.
-        #[arg(long, value_parser = ["x", "y", "z"])]
-        axis: String,
+        #[arg(long)]
+        axis: Axis,
     },
     /// Stage: align the axes and publish `rlg/rate` (ICD §7).
     Fusion {
@@ -507,8 +508,7 @@ fn run(cli: Cli) -> Result<()> {
         }
         Cmd::Estimator { common, axis } => {
             let cfg = common.load()?;
-            let a = ["x", "y", "z"].iter().position(|n| *n == axis).unwrap_or(0);
-            rlgd::daemon::stages::worker::run(&ipc_context()?, &cfg, a)?;
+            rlgd::daemon::stages::worker::run(&ipc_context()?, &cfg, axis.index())?;
         }
         Cmd::Fusion {
             common,

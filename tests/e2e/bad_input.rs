@@ -473,7 +473,8 @@ fn corrupted_candump_log_is_counted_exactly_by_strip_and_the_daemon() {
         .collect();
     assert_eq!(ambiguous, bad.ambiguous);
     assert!(
-        msgs.iter().all(|m| !m.rate_flags().contains(RateFlags::GAP)),
+        msgs.iter()
+            .all(|m| !m.rate_flags().contains(RateFlags::GAP)),
         "latched counters: no pulse is missing"
     );
     let h = run.health.expect("rlg/health");

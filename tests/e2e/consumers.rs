@@ -156,7 +156,10 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     assert_eq!(got.len() as u64, n, "every sample reached this subscriber");
     for (k, m) in got.iter().enumerate() {
         assert_eq!(m.seq, k as u64, "contiguous");
-        assert!(!m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN), "no stand-in");
+        assert!(
+            !m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN),
+            "no stand-in"
+        );
     }
     // every reading consumer got every sample (the stuck ones lose their
     // own oldest samples only)

@@ -8,6 +8,7 @@
 //! * `without_truth_*`, `bad_*`: the reference without truth, bad input.
 
 use crate::common;
+use rlg_types::Axis;
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -161,7 +162,7 @@ fn recompute(stripped: &Path, truth: &Path, arcsec: [f64; 3], offset: [f64; 3]) 
         assert_eq!(sr[col(&sh, "seq")], tr[col(&th, "seq")]);
         let t = sr[col(&sh, "t_s")];
         for a in 0..3 {
-            let ax = ["x", "y", "z"][a];
+            let ax = Axis::ALL[a];
             let d = sr[col(&sh, &format!("dtheta_{ax}"))];
             sum[a] += d;
             if t >= WARMUP_S {
@@ -236,7 +237,7 @@ fn numbers_match_errors_recomputed_from_each_methods_strip_output() {
     let md = std::fs::read_to_string(out.join("report.md")).expect("report.md");
     let arcsec = rlg_arcsec(&rec);
     let get = |method: &str, a: usize, c: &str| -> f64 {
-        m[&(method.to_string(), ["x", "y", "z"][a].to_string())][c]
+        m[&(method.to_string(), Axis::ALL[a].to_string())][c]
     };
     for method in [
         "estimator",
@@ -452,7 +453,7 @@ fn without_truth_errors_are_against_trapping_and_the_oracle_is_left_out() {
     assert!(md.contains("| trapping, held at INS rate | reference |"));
     let m = metrics(&out.join("metrics.csv"));
     assert!(m.keys().all(|(method, _)| method != "oracle"));
-    for a in ["x", "y", "z"] {
+    for a in Axis::ALL {
         let e = &m[&("estimator".to_string(), a.to_string())];
         // trapping's own error at its cycle ends is part of this
         assert!(e["max_pulses"] < 4.0, "axis {a}: {}", e["max_pulses"]);

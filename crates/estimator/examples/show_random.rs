@@ -7,7 +7,7 @@ fn main() {
         .unwrap_or(1);
     let cfg = gyro_sim::Scenario::Random.config(seed);
     println!("rate {} Hz", cfg.rate_hz);
-    for (n, a) in ["x", "y", "z"].iter().zip(&cfg.axes) {
+    for (n, a) in rlg_types::Axis::ALL.into_iter().zip(&cfg.axes) {
         println!(
             "{n}: dither {} (+{:.2} Hz, drift {:.2}) gain {:.3} drift {:.3} lag {:.2} deg offset {:.3}->{:.3} dps pulses {}/{} c0 {:.2}/{:.2}",
             a.nominal_dither_hz, a.freq_offset_hz, a.freq_drift_hz, a.vf_gain, a.gain_drift, a.vf_phase_lag_deg,

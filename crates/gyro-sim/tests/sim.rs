@@ -299,8 +299,8 @@ fn nominal_config_is_nominal_and_parses() {
     let text = nominal_config_toml(&cfg);
     let v: toml::Table = toml::from_str(&text).expect("valid TOML");
     assert_eq!(v["sampling"]["rate_hz"].as_float(), Some(2000.0));
-    for (name, a) in ["x", "y", "z"].iter().zip(&cfg.axes) {
-        let ax = &v["axis"][*name];
+    for (axis, a) in rlg_types::Axis::ALL.into_iter().zip(&cfg.axes) {
+        let ax = &v["axis"][axis.name()];
         assert_eq!(ax["dither_hz"].as_float(), Some(a.nominal_dither_hz));
         assert_eq!(ax["rlg_pulse_arcsec"].as_float(), Some(a.rlg_pulse_arcsec));
         assert_eq!(ax["vf_pulse_arcsec"].as_float(), Some(a.vf_pulse_arcsec));

@@ -11,7 +11,7 @@ use std::ptr::{null, null_mut};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 use rlg_client_c::*;
-use rlg_ipc::{IpcContext, Outbox, StrippedRate, RATE, RateFlags};
+use rlg_ipc::{IpcContext, Outbox, RateFlags, StrippedRate, RATE};
 
 static ALLOCS: AtomicU64 = AtomicU64::new(0);
 
@@ -142,7 +142,8 @@ fn abi_against_a_real_publisher() {
     // a gap of 10, a duplicate, a reset with flag GAP
     rate.publish(msg(4110, 0)).expect("publish");
     rate.publish(msg(4110, 0)).expect("publish");
-    rate.publish(msg(7, RateFlags::GAP.bits())).expect("publish");
+    rate.publish(msg(7, RateFlags::GAP.bits()))
+        .expect("publish");
     rate.notify().expect("notify");
     let got = drain(c);
     assert_eq!(

@@ -6,8 +6,10 @@
 use std::path::{Path, PathBuf};
 
 use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
+use rlg_types::Axis;
 use rlg_wire::FrameLayout;
 use serde::Deserialize;
+use serde_path_to_error::Segment;
 use toml::Spanned;
 
 /// A configuration error: `file:line: key: message`.
@@ -222,19 +224,17 @@ pub enum StageKind {
 /// simulated gyro at 2 kHz.
 pub const EMBEDDED_DEFAULT: &str = include_str!("../../../config/default.toml");
 
-/// Axis names in order.
-pub const AXES: [&str; 3] = ["x", "y", "z"];
-
 /// A valid mask (bit i: axis i) as the status lines show it: `xyz`, `x-z`, `---`.
 pub fn valid_axes(mask: u16) -> String {
-    AXES.iter()
-        .enumerate()
-        .map(|(a, n)| if mask >> a & 1 == 1 { *n } else { "-" })
+    Axis::ALL
+        .into_iter()
+        .map(|a| if mask & a.bit() != 0 { a.name() } else { "-" })
         .collect()
 }
 
-/// The dotted key at byte `offset`: the nearest `[table]` header above it
-/// and, if the line is `key = value`, that key.
+/// The dotted key at byte `offset` of a document that does not parse (no
+/// deserialiser path to it): the nearest `[table]` header above it and, if
+/// the line is `key = value`, that key.
 fn key_at(text: &str, offset: usize) -> String {
     let offset = offset.min(text.len());
     let line_start = text[..offset].rfind('\n').map(|i| i + 1).unwrap_or(0);
@@ -273,24 +273,74 @@ fn line_of(text: &str, offset: usize) -> usize {
         + 1
 }
 
+/// The raw document of `text`: a syntax error is named at the key the
+/// scanner ([`key_at`]) finds at its span; a deserialisation error (a wrong
+/// type, an unknown or missing key) at the key path that
+/// `serde_path_to_error` tracked, on the line of toml's span.
+fn parse_raw(text: &str, file: &str) -> Result<RawConfig, ConfigError> {
+    let error = |e: &toml::de::Error, key: String| ConfigError {
+        file: file.to_string(),
+        line: e.span().map(|s| line_of(text, s.start)).unwrap_or(0),
+        key,
+        message: e.message().trim().to_string(),
+    };
+    let de = toml::Deserializer::parse(text).map_err(|e| {
+        // an empty span at 0 or one over the whole document: the root table
+        let key = match e.span() {
+            Some(s) if !(s.start == 0 && (s.end == 0 || s.end >= text.trim_end().len())) => {
+                key_at(text, s.start)
+            }
+            _ => "-".into(),
+        };
+        error(&e, key)
+    })?;
+    serde_path_to_error::deserialize(de).map_err(|e| {
+        // the path through `Spanned`'s private fields: only the config's keys
+        let mut key: Vec<&str> = e
+            .path()
+            .iter()
+            .filter_map(|s| match s {
+                Segment::Map { key } if !key.starts_with("$__serde_spanned_private") => {
+                    Some(key.as_str())
+                }
+                _ => None,
+            })
+            .collect();
+        // a missing key is named in the message, the path ends at its table
+        let msg = e.inner().message();
+        if let Some(f) = msg
+            .strip_prefix("missing field `")
+            .and_then(|m| m.split('`').next())
+        {
+            key.push(f);
+        }
+        let key = if key.is_empty() {
+            "-".into()
+        } else {
+            key.join(".")
+        };
+        error(e.inner(), key)
+    })
+}
+
 /// The config key of [`EstimatorSettings`] field `key` for axis `axis`:
 /// `sampling.rate_hz`, `axis.<a>.{dither_hz, rlg_pulse_arcsec,
 /// vf_pulse_arcsec}`, else `estimator.<key>` (one table for all axes).
-fn settings_key(axis: usize, key: &str) -> String {
+fn settings_key(axis: Axis, key: &str) -> String {
     match key {
         "rate_hz" => "sampling.rate_hz".into(),
         "dither_hz" | "rlg_pulse_arcsec" | "vf_pulse_arcsec" => {
-            format!("axis.{}.{key}", AXES[axis])
+            format!("axis.{axis}.{key}")
         }
         k => format!("estimator.{k}"),
     }
 }
 
 /// The reason of a settings error, with the axis where the key does not name it.
-fn settings_message(axis: usize, se: rlg_estimator::SettingError) -> String {
+fn settings_message(axis: Axis, se: rlg_estimator::SettingError) -> String {
     match se.key {
         "dither_hz" | "rlg_pulse_arcsec" | "vf_pulse_arcsec" => se.reason,
-        _ => format!("{} (axis {})", se.reason, AXES[axis]),
+        _ => format!("{} (axis {axis})", se.reason),
     }
 }
 
@@ -320,34 +370,7 @@ impl Config {
             key: key.to_string(),
             message,
         };
-        let raw: RawConfig = toml::from_str(text).map_err(|e| {
-            let line = e.span().map(|s| line_of(text, s.start)).unwrap_or(0);
-            let msg = e.message().trim().to_string();
-            // an empty span at 0 or one over the whole document: the root table
-            let key = match e.span() {
-                Some(s) if !(s.start == 0 && (s.end == 0 || s.end >= text.trim_end().len())) => {
-                    key_at(text, s.start)
-                }
-                _ => "-".into(),
-            };
-            // a missing field is named in the message, not at the span
-            let key = match msg.split('`').nth(1) {
-                Some(f) if msg.starts_with("missing field") => {
-                    if key == "-" {
-                        f.to_string()
-                    } else {
-                        format!("{key}.{f}")
-                    }
-                }
-                _ => key,
-            };
-            ConfigError {
-                file: file.to_string(),
-                line,
-                key,
-                message: msg,
-            }
-        })?;
+        let raw = parse_raw(text, file)?;
         let finite_pos = |v: &Spanned<f64>, key: &str| -> Result<f64, ConfigError> {
             let x = *v.get_ref();
             if x.is_finite() && x > 0.0 {
@@ -372,7 +395,7 @@ impl Config {
         // a missing axis is named here: serde would report it at the first
         // `[axis.*]` header as if a key of that axis were missing
         let mut raw_axes = Vec::with_capacity(3);
-        for (name, a) in AXES.iter().zip([&ax.x, &ax.y, &ax.z]) {
+        for (name, a) in Axis::ALL.into_iter().zip([&ax.x, &ax.y, &ax.z]) {
             match a {
                 Some(a) => raw_axes.push(a.get_ref()),
                 None => {
@@ -387,7 +410,7 @@ impl Config {
             }
         }
         let mut axes = Vec::with_capacity(3);
-        for (name, a) in AXES.iter().zip(raw_axes.iter().copied()) {
+        for (name, a) in Axis::ALL.into_iter().zip(raw_axes.iter().copied()) {
             axes.push(AxisConfig {
                 dither_hz: finite_pos(&a.dither_hz, &format!("axis.{name}.dither_hz"))?,
                 rlg_pulse_arcsec: finite_pos(
@@ -471,7 +494,11 @@ impl Config {
                     "rate_hz" => raw.sampling.get_ref().rate_hz.span(),
                     k => span_of(k),
                 };
-                err(span, &settings_key(i, se.key), settings_message(i, se))
+                err(
+                    span,
+                    &settings_key(Axis::ALL[i], se.key),
+                    settings_message(Axis::ALL[i], se),
+                )
             })?;
             estimators.push(c);
         }
@@ -482,11 +509,11 @@ impl Config {
                 if (axes[i].dither_hz - axes[j].dither_hz).abs() <= sep {
                     return Err(err(
                         raw_axes[j].dither_hz.span(),
-                        &format!("axis.{}.dither_hz", AXES[j]),
+                        &format!("axis.{}.dither_hz", Axis::ALL[j]),
                         format!(
                             "{} Hz is within {sep} Hz of axis {} ({} Hz): the three axes' dither \
                              frequencies must differ by more than twice estimator.max_freq_offset_hz",
-                            axes[j].dither_hz, AXES[i], axes[i].dither_hz
+                            axes[j].dither_hz, Axis::ALL[i], axes[i].dither_hz
                         ),
                     ));
                 }
@@ -624,11 +651,11 @@ impl Config {
         }
         let mut c = self.clone();
         c.rate_hz = rate_hz;
-        for (i, e) in c.estimators.iter_mut().enumerate() {
+        for (a, e) in Axis::ALL.into_iter().zip(c.estimators.iter_mut()) {
             let mut s = e.settings.clone();
             s.rate_hz = rate_hz;
             *e = EstimatorConfig::new(s)
-                .map_err(|se| err(&settings_key(i, se.key), settings_message(i, se)))?;
+                .map_err(|se| err(&settings_key(a, se.key), settings_message(a, se)))?;
         }
         Ok(c)
     }
@@ -651,7 +678,7 @@ impl Config {
             "# effective configuration of {}\n[sampling]\nrate_hz = {}\n",
             self.source, self.rate_hz
         );
-        for (name, a) in AXES.iter().zip(&self.axes) {
+        for (name, a) in Axis::ALL.into_iter().zip(&self.axes) {
             s += &format!(
                 "\n[axis.{name}]\ndither_hz = {}\nrlg_pulse_arcsec = {}\nvf_pulse_arcsec = {}\n",
                 a.dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec
@@ -751,13 +778,16 @@ mod tests {
     /// `axis.x.rate_hz` that does not exist.
     #[test]
     fn settings_errors_name_their_own_key() {
-        assert_eq!(settings_key(0, "rate_hz"), "sampling.rate_hz");
+        assert_eq!(settings_key(Axis::X, "rate_hz"), "sampling.rate_hz");
         assert_eq!(
-            settings_key(1, "rlg_pulse_arcsec"),
+            settings_key(Axis::Y, "rlg_pulse_arcsec"),
             "axis.y.rlg_pulse_arcsec"
         );
-        assert_eq!(settings_key(2, "vf_pulse_arcsec"), "axis.z.vf_pulse_arcsec");
-        assert_eq!(settings_key(2, "window_s"), "estimator.window_s");
+        assert_eq!(
+            settings_key(Axis::Z, "vf_pulse_arcsec"),
+            "axis.z.vf_pulse_arcsec"
+        );
+        assert_eq!(settings_key(Axis::Z, "window_s"), "estimator.window_s");
         // --rate-hz too low for the dither: the rate's key, not a per-axis one
         let c = Config::embedded_default();
         let e = c
@@ -804,6 +834,38 @@ mod tests {
                 (s.nominal_dither_hz, s.rlg_pulse_arcsec, s.vf_pulse_arcsec)
             );
         }
+    }
+
+    /// A document that parses but does not deserialise: the key path
+    /// `serde_path_to_error` tracked (through the `Spanned` wrappers), the
+    /// line of toml's span.
+    #[test]
+    fn deserialisation_errors_name_the_key_path_and_its_line() {
+        for (from, to, line, key) in [
+            (
+                "rate_hz = 2000.0",
+                "rate_hz = 2000.0\nrate_hx = 1",
+                7,
+                "sampling.rate_hx",
+            ),
+            (
+                "dither_hz = 523.0",
+                "dither_hz = \"523\"",
+                14,
+                "axis.y.dither_hz",
+            ),
+            ("vf_pulse_arcsec = 1.0", "", 18, "axis.z.vf_pulse_arcsec"),
+        ] {
+            let text = EMBEDDED_DEFAULT.replace(from, to);
+            let e = Config::parse(&text, "f.toml").expect_err("refused");
+            assert_eq!((e.line, e.key.as_str()), (line, key), "{e}");
+        }
+        let text = format!("{EMBEDDED_DEFAULT}\n[realtime.driver]\ncpus = [\"a\"]\n");
+        let e = Config::parse(&text, "f.toml").expect_err("refused");
+        assert_eq!(e.key, "realtime.driver.cpus", "{e}");
+        // a missing table at the root: the path is empty
+        let e = Config::parse("[log]\nlevel = \"warn\"\n", "f.toml").expect_err("refused");
+        assert_eq!(e.key, "sampling", "{e}");
     }
 
     /// Found by `fuzz/run.sh` (target `config`): a syntax error on a line

@@ -622,7 +622,10 @@ mod tests {
         assert_eq!(sut.pop(1000).expect("1").flags, 0);
         assert_eq!(sut.pop(1000).expect("2").flags, 0);
         let r = sut.pop(1000).expect("6");
-        assert!(r.rate_flags().contains(RateFlags::GAP), "3, 4, 5 never arrived");
+        assert!(
+            r.rate_flags().contains(RateFlags::GAP),
+            "3, 4, 5 never arrived"
+        );
         assert_eq!(sut.raw_dropped(), 3);
     }
 
@@ -642,7 +645,11 @@ mod tests {
             }
             for seq in from.max(first)..=last {
                 let r = sut.pop(1000).expect("a repeat");
-                assert_eq!((r.seq, r.rate_flags()), (seq, RateFlags::REPEAT), "from {from}");
+                assert_eq!(
+                    (r.seq, r.rate_flags()),
+                    (seq, RateFlags::REPEAT),
+                    "from {from}"
+                );
             }
             let r = sut.pop(1000).expect("the next");
             assert_eq!((r.seq, r.flags), (last + 1, 0));

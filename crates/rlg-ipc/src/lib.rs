@@ -56,8 +56,8 @@ pub use context::{
     ContextError, Discovery, IpcContext, NodeError, CONFIG_ENV, INSTALLED_CONFIG, PREFIX_ENV,
 };
 pub use msg::{
-    valid_bits, AxisHealth, AxisMsg, HealthMsg, RawMsg, SourceHealth, StageHealth,
-    RateFlags, StagesMsg, StrippedRate, INTEGRITY_ALARM_PULSES, REPUBLISH, STAGE_NAMES,
+    valid_bits, AxisHealth, AxisMsg, HealthMsg, RateFlags, RawMsg, SourceHealth, StageHealth,
+    StagesMsg, StrippedRate, INTEGRITY_ALARM_PULSES, REPUBLISH, STAGE_NAMES,
     STRIPPED_RATE_TYPE_NAME,
 };
 pub use port::{

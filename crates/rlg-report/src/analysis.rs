@@ -20,7 +20,7 @@ use std::collections::VecDeque;
 
 use rlg_estimator::baselines::{AxisStripper, OracleStrip, Trapping, TrueParams};
 use rlg_estimator::AxisInput;
-use rlg_types::RawSample;
+use rlg_types::{Axis, RawSample};
 
 use super::metrics::{
     add_hann_spectrum, spectrum_offsets_hz, Bucket, Decimator, OffsetErrors, PeakCapture,
@@ -177,8 +177,8 @@ pub struct ErrorSummary {
 pub struct MethodRow {
     /// The method.
     pub method: MethodId,
-    /// Axis 0, 1, 2 = x, y, z.
-    pub axis: usize,
+    /// The axis.
+    pub axis: Axis,
     /// Errors against the reference (`None`: the row is the reference).
     pub errors: Option<ErrorSummary>,
     /// Mean Goertzel amplitude at the dither frequency over 1 s blocks, RLG counts.
@@ -264,7 +264,7 @@ pub struct RunResult {
 
 impl RunResult {
     /// The row of `method` at `axis`.
-    pub fn row(&self, method: MethodId, axis: usize) -> Option<&MethodRow> {
+    pub fn row(&self, method: MethodId, axis: Axis) -> Option<&MethodRow> {
         self.rows
             .iter()
             .find(|r| r.method == method && r.axis == axis)
@@ -731,7 +731,7 @@ impl Analyzer {
                 let min_std = LAG_MIN_RATE_DPS * 3600.0 / self.arcsec[a];
                 rows.push(MethodRow {
                     method: m,
-                    axis: a,
+                    axis: Axis::ALL[a],
                     errors,
                     residual_counts: lane
                         .filter(|_| self.blocks > 0)

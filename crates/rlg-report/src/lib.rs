@@ -31,7 +31,7 @@ use std::time::Instant;
 use gyro_sim::{nominal_config_toml, Scenario, SimError, Simulator};
 use rlg_config::{Config, ConfigError};
 use rlg_source::{InputFormat, OpenError, RecordingOptions, SourceError};
-use rlg_types::{RawSample, TruthRow};
+use rlg_types::{Axis, RawSample, TruthRow};
 use rlg_wire::{TruthError, TruthReader};
 
 pub use analysis::{Analyzer, ErrorSummary, MethodId, MethodRow, RunResult};
@@ -572,7 +572,7 @@ pub fn table(r: &RunResult) -> String {
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for m in MethodId::ALL {
-        let rows: Vec<&MethodRow> = (0..3).filter_map(|a| r.row(m, a)).collect();
+        let rows: Vec<&MethodRow> = Axis::ALL.into_iter().filter_map(|a| r.row(m, a)).collect();
         if rows.len() != 3 {
             continue;
         }
@@ -682,7 +682,7 @@ fn figure_text(r: &ReportRun, file: &str) -> String {
                 let _ = write!(
                     s,
                     " {} at t = {:.3} s ({} deg/s){}",
-                    ["x", "y", "z"][a],
+                    Axis::ALL[a],
                     t,
                     fmt_num(w.rate_dps),
                     if a < 2 { ";" } else { "." }
@@ -753,14 +753,7 @@ pub fn markdown(o: &ReportOptions, runs: &[ReportRun]) -> String {
             .rows
             .iter()
             .filter(|x| x.invalid > 0 && x.method != MethodId::TrappingCycles)
-            .map(|x| {
-                format!(
-                    "{} {}: {}",
-                    x.method.label(),
-                    ["x", "y", "z"][x.axis],
-                    x.invalid
-                )
-            })
+            .map(|x| format!("{} {}: {}", x.method.label(), x.axis, x.invalid))
             .collect();
         if !invalid.is_empty() {
             let _ = writeln!(
@@ -787,7 +780,8 @@ fn trapping_offsets(res: &RunResult) -> Option<String> {
     } else {
         MethodId::Estimator
     };
-    let v: Vec<String> = (0..3)
+    let v: Vec<String> = Axis::ALL
+        .into_iter()
         .filter_map(|a| res.row(m, a)?.errors.map(|e| fmt_num(e.offset_pulses)))
         .collect();
     (v.len() == 3).then(|| {
@@ -868,7 +862,7 @@ pub fn metrics_csv_text(runs: &[ReportRun]) -> String {
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                 r.name,
                 row.method.key(),
-                ["x", "y", "z"][row.axis],
+                row.axis,
                 e.map_or(0, |x| x.n),
                 opt(e.map(|x| x.max_pulses)),
                 opt(e.map(|x| x.rms_pulses)),

@@ -21,6 +21,8 @@ use plotters_backend::{
     BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingErrorKind,
 };
 
+use rlg_types::Axis;
+
 use super::analysis::{Frame, MethodId, RunResult};
 use super::metrics::Bucket;
 
@@ -262,7 +264,6 @@ pub fn color_of(m: MethodId) -> RGBColor {
 }
 
 const TRUTH: RGBColor = RGBColor(0, 0, 0);
-const AXES: [&str; 3] = ["x", "y", "z"];
 
 /// One curve.
 #[derive(Debug, Clone)]
@@ -587,7 +588,7 @@ pub fn angle_panels(r: &RunResult) -> Vec<Panel> {
     let mut bottom = Vec::new();
     for a in 0..3 {
         let mut p = Panel::new(
-            format!("axis {}: integrated angle", AXES[a]),
+            format!("axis {}: integrated angle", Axis::ALL[a]),
             "time (s)",
             "angle (deg)",
         );
@@ -612,7 +613,7 @@ pub fn angle_panels(r: &RunResult) -> Vec<Panel> {
         ));
         top.push(p);
         let mut q = Panel::new(
-            format!("axis {}: error vs {}", AXES[a], reference_name(r)),
+            format!("axis {}: error vs {}", Axis::ALL[a], reference_name(r)),
             "time (s)",
             "error (RLG pulses)",
         );
@@ -736,7 +737,7 @@ pub fn start_end_panels(r: &RunResult) -> Vec<Panel> {
             let mut p = Panel::new(
                 format!(
                     "axis {}: {name}, from t = {:.1} s{}",
-                    AXES[a],
+                    Axis::ALL[a],
                     t0,
                     if minus {
                         format!(" (minus {reference})")
@@ -777,7 +778,7 @@ pub fn rapid_panels(r: &RunResult) -> Vec<Panel> {
         let mut p = Panel::new(
             format!(
                 "axis {}: t = {:.3} s, |rate| {} deg/s",
-                AXES[a],
+                Axis::ALL[a],
                 t_peak,
                 super::fmt_num(rw.rate_dps)
             ),
@@ -802,12 +803,13 @@ pub fn rapid_panels(r: &RunResult) -> Vec<Panel> {
         top.push(p);
         let arcsec = 648_000.0 / std::f64::consts::PI;
         let (title, reference): (String, &dyn Fn(&Frame) -> f64) = if r.has_truth {
-            (format!("axis {}: error vs truth", AXES[a]), &|f: &Frame| {
-                f.truth[a]
-            })
+            (
+                format!("axis {}: error vs truth", Axis::ALL[a]),
+                &|f: &Frame| f.truth[a],
+            )
         } else {
             (
-                format!("axis {}: trapped - stripped", AXES[a]),
+                format!("axis {}: trapped - stripped", Axis::ALL[a]),
                 &|f: &Frame| f.stripped[a],
             )
         };
@@ -852,7 +854,7 @@ pub fn estimate_panels(r: &RunResult) -> Vec<Panel> {
     for &q in &order {
         for a in 0..3 {
             let (what, unit) = names[q];
-            let mut p = Panel::new(format!("axis {}: {what}", AXES[a]), "time (s)", unit);
+            let mut p = Panel::new(format!("axis {}: {what}", Axis::ALL[a]), "time (s)", unit);
             p.legend = a == 0;
             let e = &r.figures.estimates;
             p.curves.push(Curve::band(
@@ -888,7 +890,9 @@ pub fn spectrum_panels(r: &RunResult) -> Vec<Panel> {
         let mut p = Panel::new(
             format!(
                 "axis {}: around {:.2} Hz ({} blocks of 1 s)",
-                AXES[a], s.center_hz[a], s.blocks
+                Axis::ALL[a],
+                s.center_hz[a],
+                s.blocks
             ),
             "frequency - dither frequency (Hz)",
             "amplitude (RLG counts)",

@@ -27,7 +27,7 @@ use hdrhistogram::Histogram;
 use rlg_config::AxisConfig;
 use rlg_ipc::{AxisHealth, HealthMsg, StagesMsg, INTEGRITY_ALARM_PULSES, STAGE_NAMES};
 use rlg_types::SourceStats;
-use rlg_types::{Reason, State};
+use rlg_types::{Axis, Reason, State};
 use serde::Serialize;
 
 /// Health older than this is stale (default of `--stale-s`), s.
@@ -50,7 +50,6 @@ pub const DITHER_FLOOR_COUNTS: f64 = 1.0;
 pub const SCHEMA: &str = "rlgmon-health/1";
 
 const NS: f64 = 1e9;
-const AXES: [&str; 3] = ["x", "y", "z"];
 
 /// One axis as configured (what the monitor compares against).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -148,7 +147,7 @@ pub struct Problem {
     /// `stages-stale`).
     pub code: &'static str,
     /// The axis it is about, if any.
-    pub axis: Option<&'static str>,
+    pub axis: Option<Axis>,
     /// What a person reads.
     pub text: String,
 }
@@ -158,7 +157,7 @@ impl Problem {
         Self {
             level,
             code,
-            axis: axis.and_then(|a| AXES.get(a).copied()),
+            axis: axis.and_then(Axis::from_index),
             text,
         }
     }
@@ -180,7 +179,7 @@ pub enum DitherWarning {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct AxisView {
     /// `x`, `y` or `z`.
-    pub axis: &'static str,
+    pub axis: Axis,
     /// `warming`, `converged`, `degraded` (or `unknown-<code>`).
     pub state: String,
     /// The estimator's reason (`ok`, `window-filling`, `settling`,
@@ -732,7 +731,7 @@ impl Monitor {
             n.config.dither_hz
         };
         AxisView {
-            axis: AXES[a],
+            axis: Axis::ALL[a],
             state: state_name(h.state),
             reason: reason_name(h.reason),
             valid: h.valid != 0,

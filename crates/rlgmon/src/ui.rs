@@ -23,6 +23,8 @@ use ratatui::text::{Line, Span};
 use ratatui::widgets::{Block, Borders, Cell, Paragraph, Row, Sparkline, Table, Wrap};
 use ratatui::{Frame, Terminal};
 
+use rlg_types::Axis;
+
 use crate::model::{AxisView, Daemon, DitherWarning, HistPoint, Monitor, Snapshot, Status};
 use crate::text::{fixed, signed, utc_now};
 
@@ -40,11 +42,20 @@ pub enum Key {
 }
 
 /// What the user chose: the axis in detail, and a frozen view while paused.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct UiState {
-    /// Axis shown in detail (0 x, 1 y, 2 z).
-    pub selected: usize,
+    /// Axis shown in detail.
+    pub selected: Axis,
     frozen: Option<Frozen>,
+}
+
+impl Default for UiState {
+    fn default() -> Self {
+        Self {
+            selected: Axis::X,
+            frozen: None,
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -80,8 +91,8 @@ impl UiState {
                     }),
                 }
             }
-            Key::Prev => self.selected = (self.selected + 2) % 3,
-            Key::Next => self.selected = (self.selected + 1) % 3,
+            Key::Prev => self.selected = Axis::ALL[(self.selected.index() + 2) % 3],
+            Key::Next => self.selected = Axis::ALL[(self.selected.index() + 1) % 3],
         }
         false
     }
@@ -368,10 +379,10 @@ fn axis_rows(axes: Option<&[AxisView]>) -> Vec<(String, [Cell<'static>; 3])> {
         .collect()
 }
 
-fn axes(f: &mut Frame, area: Rect, s: &Snapshot, selected: usize) {
-    let header = Row::new(std::iter::once(Cell::from("")).chain(
-        ["x", "y", "z"].iter().enumerate().map(|(k, n)| {
-            if k == selected {
+fn axes(f: &mut Frame, area: Rect, s: &Snapshot, selected: Axis) {
+    let header = Row::new(
+        std::iter::once(Cell::from("")).chain(Axis::ALL.into_iter().map(|n| {
+            if n == selected {
                 Cell::from(format!("▶ axis {n}")).style(
                     Style::default()
                         .fg(Color::Cyan)
@@ -381,8 +392,8 @@ fn axes(f: &mut Frame, area: Rect, s: &Snapshot, selected: usize) {
                 Cell::from(format!("  axis {n}"))
                     .style(Style::default().add_modifier(Modifier::BOLD))
             }
-        }),
-    ));
+        })),
+    );
     let rows = axis_rows(s.axes.as_deref())
         .into_iter()
         .map(|(label, cells)| Row::new(std::iter::once(Cell::from(label)).chain(cells)));
@@ -507,8 +518,8 @@ fn scaled(values: &[f64]) -> (Vec<Option<u64>>, Option<(f64, f64)>) {
     (bars, Some((lo, hi)))
 }
 
-fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], a: usize) {
-    let name = ["x", "y", "z"][a.min(2)];
+fn detail(f: &mut Frame, area: Rect, s: &Snapshot, history: &[HistPoint], axis: Axis) {
+    let (name, a) = (axis, axis.index());
     let width = area.width.saturating_sub(2) as usize;
     let pts = &history[history.len().saturating_sub(width)..];
     let span_s = match (pts.first(), pts.last()) {

@@ -7,8 +7,8 @@
 //!   content asserted (values, reasons, banners, pause, axis selection,
 //!   sparklines).
 
-use rlg_ipc::{AxisHealth, HealthMsg, StageHealth, StagesMsg};
 use rlg_config::AxisConfig;
+use rlg_ipc::{AxisHealth, HealthMsg, StageHealth, StagesMsg};
 use rlgmon::{AxisNominal, Monitor, Nominal};
 
 const S: u64 = 1_000_000_000;
@@ -186,7 +186,10 @@ mod verdict {
         assert_eq!(s.status, Status::Degraded);
         assert_eq!(s.exit_code, 1);
         let p = &s.problems[0];
-        assert_eq!((p.code, p.axis), ("axis-degraded", Some("x")));
+        assert_eq!(
+            (p.code, p.axis),
+            ("axis-degraded", Some(rlg_types::Axis::X))
+        );
         assert!(p.text.contains("vf-lost"), "{}", p.text);
         let axes = s.axes.as_ref().expect("axes");
         assert_eq!(axes[0].reason, "vf-lost");

@@ -34,7 +34,11 @@ fn message(seq: u64) -> StrippedRate {
         rate_rad_s: d.map(|x| x * 2000.0),
         span: 1,
         valid: VALID_ALL,
-        flags: if seq == 1 { RateFlags::RESTARTED.bits() } else { 0 },
+        flags: if seq == 1 {
+            RateFlags::RESTARTED.bits()
+        } else {
+            0
+        },
     }
 }
 
