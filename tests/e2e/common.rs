@@ -145,7 +145,7 @@ pub const MAX_STAND_IN_FRACTION: f64 = 0.02;
 
 /// True if fusion stood in for an axis of `m` (flag `STAND_IN`).
 pub fn stood_in(m: &StrippedRate) -> bool {
-    m.flags & rlg_ipc::rate_flags::STAND_IN != 0
+    m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN)
 }
 
 /// The samples of `msgs` stood in for, printed, and at most

@@ -56,7 +56,7 @@ pub use context::{
     ContextError, Discovery, IpcContext, NodeError, CONFIG_ENV, INSTALLED_CONFIG, PREFIX_ENV,
 };
 pub use msg::{
-    rate_flags, valid_bits, AxisHealth, AxisMsg, HealthMsg, RawMsg, SourceHealth, StageHealth,
+    valid_bits, AxisHealth, AxisMsg, HealthMsg, RateFlags, RawMsg, SourceHealth, StageHealth,
     StagesMsg, StrippedRate, INTEGRITY_ALARM_PULSES, REPUBLISH, STAGE_NAMES,
     STRIPPED_RATE_TYPE_NAME,
 };

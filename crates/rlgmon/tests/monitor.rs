@@ -7,6 +7,7 @@
 //!   content asserted (values, reasons, banners, pause, axis selection,
 //!   sparklines).
 
+use rlg_config::AxisConfig;
 use rlg_ipc::{AxisHealth, HealthMsg, StageHealth, StagesMsg};
 use rlgmon::{AxisNominal, Monitor, Nominal};
 
@@ -16,9 +17,11 @@ const T0: u64 = 1_000 * S;
 
 fn nominal() -> Nominal {
     let axis = |dither_hz, rlg, vf| AxisNominal {
-        dither_hz,
-        rlg_pulse_arcsec: rlg,
-        vf_pulse_arcsec: vf,
+        config: AxisConfig {
+            dither_hz,
+            rlg_pulse_arcsec: rlg,
+            vf_pulse_arcsec: vf,
+        },
         min_dither_fraction: 0.3,
     };
     Nominal {
@@ -124,7 +127,7 @@ fn feed(secs: f64, mut edit: impl FnMut(f64, &mut HealthMsg)) -> (Monitor, u64) 
 
 mod verdict {
     use super::*;
-    use rlgmon::model::{bias_deg_h, dither_peak_dps, Daemon, DitherWarning};
+    use rlgmon::model::{dither_peak_dps, Daemon, DitherWarning};
     use rlgmon::Status;
 
     #[test]
@@ -146,12 +149,12 @@ mod verdict {
 
     #[test]
     fn bias_rate_is_counts_times_estimated_weight_times_rate() {
-        let a = nominal().axes[0];
+        let a = nominal().axes[0].config;
         // 0.5 counts/period x (0.8 x 1.5 arcsec) x 2000/s = 1200 arcsec/s = 1200 deg/h
-        assert!((bias_deg_h(0.5, 0.8, 2000.0, &a) - 1200.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, 0.8, 2000.0) - 1200.0).abs() < 1e-9);
         // without a usable K: the nominal V/F weight (1.2 arcsec)
-        assert!((bias_deg_h(0.5, f64::NAN, 2000.0, &a) - 1200.0).abs() < 1e-9);
-        assert!((bias_deg_h(0.5, 0.0, 1000.0, &a) - 600.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, f64::NAN, 2000.0) - 1200.0).abs() < 1e-9);
+        assert!((a.bias_deg_h(0.5, 0.0, 1000.0) - 600.0).abs() < 1e-9);
     }
 
     #[test]
@@ -183,7 +186,10 @@ mod verdict {
         assert_eq!(s.status, Status::Degraded);
         assert_eq!(s.exit_code, 1);
         let p = &s.problems[0];
-        assert_eq!((p.code, p.axis), ("axis-degraded", Some("x")));
+        assert_eq!(
+            (p.code, p.axis),
+            ("axis-degraded", Some(rlg_types::Axis::X))
+        );
         assert!(p.text.contains("vf-lost"), "{}", p.text);
         let axes = s.axes.as_ref().expect("axes");
         assert_eq!(axes[0].reason, "vf-lost");

@@ -42,16 +42,16 @@ fn last_good_parameters(node: &Node<ipc::Service>, axis: usize) -> Option<WarmSt
 /// Runs the worker of `axis` until SIGINT/SIGTERM in the
 /// [`super::event_loop`] (a WaitSet with a 100 ms tick, or
 /// busy-polling with `[realtime.estimator] spin = true`).
-pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
-    let name = ["x", "y", "z"][axis];
+pub fn run(ipc: &IpcContext, cfg: &Config, axis: rlg_types::Axis) -> Result<()> {
+    let (name, a) = (axis.name(), axis.index());
     let rt = &cfg.realtime[rlg_config::StageKind::Estimator as usize];
     crate::daemon::realtime::apply_realtime("estimator", rt);
     let node = ipc.node(&format!("rlgd-estimator-{name}"))?;
-    let out = Outbox::open(&node, &AXIS[axis])?;
-    let mut est = AxisEstimator::new(cfg.estimators[axis].clone());
+    let out = Outbox::open(&node, &AXIS[a])?;
+    let mut est = AxisEstimator::new(cfg.estimators[a].clone());
     // a restarted worker warm-starts from the parameters fusion last
     // published for its axis (rlg/health, ~10 Hz), if that axis was healthy
-    if let Some(w) = last_good_parameters(&node, axis) {
+    if let Some(w) = last_good_parameters(&node, a) {
         tracing::info!(
             stage = "estimator",
             axis = name,
@@ -67,11 +67,8 @@ pub fn run(ipc: &IpcContext, cfg: &Config, axis: usize) -> Result<()> {
     let drain = |[sub]: [&Subscription<RawMsg>; 1]| -> Result<bool, rlg_ipc::IpcError> {
         let mut any = false;
         while let Some(raw) = sub.receive()? {
-            let o = est.update(AxisInput::from_sample(
-                &raw.sample(),
-                rlg_types::Axis::ALL[axis],
-            ));
-            out.publish(axis_msg(axis, &raw, &o))?;
+            let o = est.update(AxisInput::from_sample(&raw.sample(), axis));
+            out.publish(axis_msg(a, &raw, &o))?;
             any = true;
         }
         if any {
