@@ -12,15 +12,16 @@ use serde::Deserialize;
 use serde_path_to_error::Segment;
 use toml::Spanned;
 
-/// A configuration error: `file:line: key: message`.
+/// A configuration error: `file:line: key: message`, or `file: message`
+/// when no line and key apply (the file cannot be read).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}:{line}: {key}: {message}")]
+#[error("{}", if *.line == 0 && .key.is_empty() { format!("{}: {}", .file, .message) } else { format!("{}:{}: {}: {}", .file, .line, .key, .message) })]
 pub struct ConfigError {
     /// The file (or `<embedded default>`).
     pub file: String,
     /// 1-based line of the offending key or value (0 when unknown).
     pub line: usize,
-    /// Dotted key, e.g. `axis.x.dither_hz`.
+    /// Dotted key, e.g. `axis.x.dither_hz` (empty when none applies).
     pub key: String,
     /// What is wrong.
     pub message: String,
@@ -350,7 +351,7 @@ impl Config {
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError {
             file: path.display().to_string(),
             line: 0,
-            key: "-".into(),
+            key: String::new(),
             message: format!("cannot read: {e}"),
         })?;
         Self::parse(&text, &path.display().to_string())

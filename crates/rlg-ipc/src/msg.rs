@@ -129,7 +129,7 @@ impl RawMsg {
 
 /// One axis' stripped sample and estimator state (internal, `rlg/axis/{x,y,z}`).
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("RlgdAxis")]
+#[type_name("RlgdAxisCounts")]
 #[repr(C)]
 pub struct AxisMsg {
     /// Sample index.

@@ -359,6 +359,13 @@ impl<T: Debug + ZeroCopySend + 'static> ServiceWatch<T> {
         })
     }
 
+    /// Opens `svc` only if it exists, never creating it.
+    pub fn open_existing(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
+        Ok(Self {
+            svc: pubsub(node, svc, Access::OpenExisting)?,
+        })
+    }
+
     /// Subscribers connected now.
     pub fn subscribers(&self) -> usize {
         self.svc.dynamic_config().number_of_subscribers()

@@ -148,24 +148,37 @@ mod tests {
 
     const IN: Service<u64> = Service::new("loop/in", Qos::INTERNAL);
 
-    /// Publishes `1..=n` on `IN` (prefix `prefix`) once the loop subscribed.
+    /// Publishes `1..=n` on `IN` (prefix `prefix`) once the loop subscribed,
+    /// and keeps its publisher until the loop unsubscribed: a publisher's
+    /// samples live in its own shared memory and vanish with it, received
+    /// or not.
     fn feed(prefix: &str, n: u64) -> Result<()> {
         let ctx = IpcContext::with_prefix(prefix)?;
         let node = ctx.node("loop-feed")?;
+        let t = std::time::Instant::now();
+        let watch = loop {
+            match ServiceWatch::open_existing(&node, &IN) {
+                Ok(w) if w.subscribers() > 0 => break w,
+                _ => {
+                    anyhow::ensure!(t.elapsed() < Duration::from_secs(20), "no subscriber");
+                    std::thread::sleep(Duration::from_millis(5));
+                }
+            }
+        };
         let out = Outbox::open(&node, &IN)?;
-        let watch = ServiceWatch::open(&node, &IN)?;
-        while watch.subscribers() == 0 {
-            std::thread::sleep(Duration::from_millis(5));
-        }
         for k in 1..=n {
             out.publish(k)?;
         }
         out.notify()?;
+        while watch.subscribers() > 0 {
+            anyhow::ensure!(t.elapsed() < Duration::from_secs(20), "still subscribed");
+            std::thread::sleep(Duration::from_millis(5));
+        }
         Ok(())
     }
 
     /// Runs the loop in a thread on a fresh prefix, `1..=n` arriving on
-    /// `IN`; `step` sees the stop flag. `None`: the loop did not end within 2 s.
+    /// `IN`; `step` sees the stop flag. `None`: the loop did not end within 5 s.
     fn run_loop(
         spin: bool,
         n: u64,
@@ -192,8 +205,9 @@ mod tests {
             let _ = tx.send(r);
         });
         let fed = std::thread::spawn(move || feed(&prefix, n));
-        let r = rx.recv_timeout(Duration::from_secs(2)).ok();
-        if r.is_some() {
+        let r = rx.recv_timeout(Duration::from_secs(5)).ok();
+        if r.is_some() || fed.is_finished() {
+            // (a failed feeder: the loop waits for samples that never came)
             fed.join().expect("feeder").expect("fed");
         }
         r
