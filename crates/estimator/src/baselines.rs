@@ -8,7 +8,7 @@
 //!   `K = A_rlg / A_vf` from the same window, `rlg - K (vf - x3)` per sample.
 //! * [`StdRatio`]: eq. (1): `K = STD(rlg)/STD(vf)` over the first 30 s, no bias
 //!   compensation: `rlg - K vf`.
-//! * [`Differentiation`]: the paper's reference [8]: the V/F is differenced
+//! * [`Differentiation`]: the paper's reference \[8\]: the V/F is differenced
 //!   (a constant bias vanishes) and the 90 deg shift undone by a two-tap
 //!   filter exact at the nominal dither frequency; `K` by STD ratio.
 //! * [`Trapping`]: RLG summed over whole dither cycles (between upward zero
@@ -168,7 +168,7 @@ impl AxisStripper for StdRatio {
     }
 }
 
-/// Reference [8]: differenced V/F, 90 deg shift undone at the nominal frequency.
+/// Reference \[8\]: differenced V/F, 90 deg shift undone at the nominal frequency.
 #[derive(Debug, Clone)]
 pub struct Differentiation {
     a: f64,

@@ -41,7 +41,7 @@ pub enum MethodId {
     Paper,
     /// Eq. (1): STD-ratio gain, no bias compensation.
     StdRatio,
-    /// Reference [8]: differenced V/F.
+    /// Reference \[8\]: differenced V/F.
     Differentiation,
     /// Trapping as the INS sees it: the last trapped value held at INS rate.
     Trapping,

@@ -16,7 +16,7 @@ pub enum Method {
     Paper,
     /// Eq. (1): STD-ratio gain over the first 30 s, no bias compensation.
     StdRatio,
-    /// Reference [8]: differenced V/F, STD-ratio gain.
+    /// Reference \[8\]: differenced V/F, STD-ratio gain.
     Differentiation,
     /// RLG summed over whole dither cycles.
     Trapping,

@@ -72,7 +72,7 @@ pub fn once(o: &Options) -> Result<Snapshot, MonError> {
     Ok(mon.snapshot(monotonic_ns()))
 }
 
-/// Writes one record per second to `out` (a [`line`], or with `json` the
+/// Writes one record per second to `out` (a [`line()`], or with `json` the
 /// snapshot as one JSON object per line) until SIGINT, SIGTERM or SIGHUP.
 pub fn watch(o: &Options, out: &mut dyn Write, json: bool) -> Result<(), MonError> {
     let stop = stop_flag()?;
