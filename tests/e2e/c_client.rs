@@ -324,7 +324,7 @@ fn a_client_without_access_is_refused_naming_it() {
     let attitude = d.path().join("attitude");
     compile_attitude(&attitude, false);
     let p = common::prefix("cd");
-    let (daemon, cfg_dir) = common::spawn_run(&p, 10.0, rlg_config::EMBEDDED_DEFAULT);
+    let (cfg_dir, daemon) = common::spawn_run(&p, 10.0, rlg_config::EMBEDDED_DEFAULT);
     wait_for_daemon(&p, Duration::from_secs(30));
     // the daemon's files are owner-only: nobody cannot open rlg/rate
     let (code, err) = as_nobody(&attitude, &p);

@@ -94,8 +94,11 @@ pub fn prefix(tag: &str) -> String {
     format!("rlgdt{}n{n}{tag}_", std::process::id())
 }
 
-/// `rlgd run` on the simulator for `secs` with this config, on prefix `p`.
-pub fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir) {
+/// `rlgd run` on the simulator for `secs` with this config, on prefix `p`:
+/// the folder of its config, then the daemon. Bound as `let (_d, g) = ...`,
+/// the daemon is stopped before its config is removed (bindings drop in
+/// reverse order).
+pub fn spawn_run(p: &str, secs: f64, config: &str) -> (tempfile::TempDir, Guard) {
     let d = tempfile::tempdir().expect("tmp");
     let cfg = d.path().join("c.toml");
     std::fs::write(&cfg, config).expect("config");
@@ -112,7 +115,7 @@ pub fn spawn_run(p: &str, secs: f64, config: &str) -> (Guard, tempfile::TempDir)
         .stdout(Stdio::null())
         .spawn()
         .expect("rlgd run");
-    (Guard(child), d)
+    (d, Guard(child))
 }
 
 /// The children of `pid` whose command line contains all of `words`.

@@ -108,7 +108,7 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     let n = (secs * 2000.0) as u64;
     let started = Instant::now();
     // the shipped defaults
-    let (daemon, _d) = spawn_run(&prefix, secs, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, daemon) = spawn_run(&prefix, secs, rlg_config::EMBEDDED_DEFAULT);
     // this test's own subscriber, and rlg/health
     let ctx = IpcContext::with_prefix(&prefix).expect("prefix");
     let node = ctx.node("consumers-test").expect("node");

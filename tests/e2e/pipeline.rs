@@ -33,7 +33,7 @@ fn run_on_the_simulator_matches_truth() {
     let health = Inbox::open(&node, &HEALTH, 64).expect("rlg/health");
     let secs = 12.0;
     // the shipped defaults
-    let (mut g, _d) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, mut g) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
     let n = (secs * 2000.0) as usize;
     let msgs = collect(&inbox, &mut g.0, n, Duration::from_secs(60));
     assert_eq!(msgs.len(), n, "one message per sample");
@@ -238,7 +238,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let secs = 16.0;
     // the default deadline (100 ms at 2 kHz: the backlog then released
     // fits this subscriber's 256-sample buffer)
-    let (mut g, _d) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, mut g) = spawn_run(&p, secs, rlg_config::EMBEDDED_DEFAULT);
     let sup = g.0.id();
     let n = (secs * 2000.0) as u64;
     let mut msgs: Vec<StrippedRate> = Vec::with_capacity(n as usize);
@@ -570,7 +570,7 @@ fn busy_polling_stages_deliver_every_sample() {
         .expect("node");
     let inbox = Inbox::open(&node, &RATE, 256).expect("rlg/rate");
     let secs = 4.0;
-    let (mut g, _d) = spawn_run(
+    let (_d, mut g) = spawn_run(
         &p,
         secs,
         &format!(

@@ -84,7 +84,7 @@ fn no_daemon_then_healthy_then_gone() {
     }
     drop(node);
 
-    let (mut g, _d) = spawn_run(&p, 8.0, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, mut g) = spawn_run(&p, 8.0, rlg_config::EMBEDDED_DEFAULT);
     let t0 = Instant::now();
     let (code, v) = once_until(&p, None, Duration::from_secs(15), |c, _| c == 0);
     eprintln!(
@@ -229,7 +229,7 @@ fn stalled_fusion_is_stale_then_recovers() {
     let _s = common::turn();
     let _watchdog = watchdog(Duration::from_secs(60));
     let p = prefix("s");
-    let (_g, _d) = spawn_run(&p, 14.0, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, _g) = spawn_run(&p, 14.0, rlg_config::EMBEDDED_DEFAULT);
     let (code, v) = once_until(&p, None, Duration::from_secs(12), |c, v| {
         c == 0 && v["stages"]["stages"][0]["pid"].as_u64().unwrap_or(0) > 0
     });

@@ -90,7 +90,7 @@ fn the_stages_of_a_killed_supervisor_shut_down() {
     let _s = common::turn();
     let _w = watchdog(Duration::from_secs(60));
     let p = prefix("orphan");
-    let (mut g, _d) = common::spawn_run(&p, 30.0, rlg_config::EMBEDDED_DEFAULT);
+    let (_d, mut g) = common::spawn_run(&p, 30.0, rlg_config::EMBEDDED_DEFAULT);
     let sup = g.0.id();
     let t = Instant::now();
     let mut stages = Vec::new();
