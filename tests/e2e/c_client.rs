@@ -6,8 +6,8 @@
 //! C program's integrated angle must match the simulator's case angle
 //! within a few RLG pulses while the input carries ~100 deg/s of dither,
 //! at 2000 Hz, without a gap. Also: a clear error when no daemon runs, and
-//! when the daemon belongs to another user (`#[ignore]`d: it needs root;
-//! `.ci/run` runs it).
+//! when the daemon belongs to another user (ignored by a plain `cargo test`
+//! with the reason: it needs root; `.ci/run` runs it as root).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};

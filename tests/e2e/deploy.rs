@@ -16,7 +16,7 @@
 //!   `--uninstall`.
 //!
 //! The tests that create users or mount namespaces need root and the tools
-//! (`useradd`, `setpriv`, `unshare`): they are `#[ignore]`d, saying so, and
+//! (`useradd`, `setpriv`, `unshare`): a plain `cargo test` ignores them, saying why, and
 //! `.ci/run` (root) runs them with `--ignored`, where a missing tool fails. `helper_*` are not tests of their own: the
 //! access test runs this binary again as another user with
 //! `RLGD_DEPLOY_HELPER` set, and they do the work there.
@@ -56,7 +56,7 @@ fn have(tool: &str) -> bool {
 fn require_root_with(tools: &[&str]) {
     assert!(
         is_root(),
-        "run as root (an #[ignore]d test: cargo test -- --ignored)"
+        "run as root (this test runs with cargo test -- --ignored, as .ci/run does)"
     );
     if let Some(t) = tools.iter().find(|t| !have(t)) {
         panic!("`{t}` not found on PATH");
