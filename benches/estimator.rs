@@ -33,7 +33,7 @@ use rlg_estimator::{Reason, WindowKind};
 /// Axis of the paper gyro used (x: 412 Hz nominal, 2 kHz rate).
 const AXIS: usize = 0;
 /// Simulated time fed before measuring (convergence), s.
-const WARM_S: f64 = 3.0;
+const WARM_S: f64 = 5.0;
 /// Length of the measured buffer, s.
 const BUF_S: f64 = 5.0;
 const SEED: u64 = 7;

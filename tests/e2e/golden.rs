@@ -16,7 +16,7 @@ use std::process::Command;
 
 use sha2::{Digest, Sha256};
 
-/// Long enough for every axis to converge and run on (the warm-up is ~1 s).
+/// Long enough for every axis to converge and run on (the warm-up is ~3 s).
 const DURATION_S: &str = "6";
 
 const GOLDEN: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/e2e/golden.sha256");

@@ -421,12 +421,14 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // a dead driver's gap reaches the estimator as one sample of latched
     // counters covering 0.08-0.2 s; it is split into per-period rows from
     // the model, pulses kept. How the dither moved inside the gap is not
-    // observable, so for two windows (2 x 0.25 s) after it the error moves
-    // by up to ~12 pulses and returns (crates/estimator `update_split`,
-    // tests/integration/longspan.rs); outside that stretch the usual bound holds, and
-    // the run ends where a run without the gap would
-    let window = rlg_config::Config::embedded_default().estimators[0].n_window as u64;
-    let transient = merged.first().map(|&(seq, _)| seq..=seq + 2 * window);
+    // observable, so while the axis is not valid after it (two windows and
+    // four bias smoother time constants, `span_heal_periods`) the error
+    // moves by up to ~12 pulses and returns (crates/estimator
+    // `update_split`, tests/integration/longspan.rs); outside that stretch
+    // the usual bound holds, and the run ends where a run without the gap
+    // would
+    let heal = rlg_config::Config::embedded_default().estimators[0].span_heal_periods() as u64;
+    let transient = merged.first().map(|&(seq, _)| seq..=seq + heal);
     let in_transient = |seq: u64| transient.as_ref().is_some_and(|r| r.contains(&seq));
     let mut sum = [0.0f64; 3];
     let mut worst = [0.0f64; 3];
@@ -455,13 +457,13 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     }
     assert!(it.next().is_none(), "every message matched the truth's seq");
     eprintln!(
-        "integrated angle vs truth, max pulses: {worst:?}; within two windows of a latched gap: {worst_transient:?}; at the end: {last:?}"
+        "integrated angle vs truth, max pulses: {worst:?}; while not valid after a latched gap: {worst_transient:?}; at the end: {last:?}"
     );
     for a in 0..3 {
         assert!(worst[a] < 3.0, "axis {a}: {} pulses", worst[a]);
         assert!(last[a].abs() < 3.0, "axis {a}: ends {} pulses off", last[a]);
-        // the dither's motion inside a latched span is not observable: for
-        // two windows after it the integrated error moves (by up to 12.1
+        // the dither's motion inside a latched span is not observable:
+        // until the axis is valid again the integrated error moves (by up to 12.1
         // pulses for 0.2-1 s spans in rlg-estimator's tests/integration/longspan.rs,
         // whose seeds pin it; here the restart's span and the dither's
         // wander vary from run to run: 2.4-17.4 pulses measured over 7
@@ -473,7 +475,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         if long {
             assert_eq!(
                 valid_in_transient[a], 0,
-                "axis {a}: samples flagged valid within two windows of a latched span of more than {} periods",
+                "axis {a}: samples flagged valid within span_heal_periods of a latched span of more than {} periods",
                 rlg_estimator::SPAN_VALID_MAX
             );
         }

@@ -87,7 +87,7 @@ impl EstimatorSettings {
             freq_tau_s: 0.5,
             max_freq_offset_hz: 5.0,
             phase_compensation: true,
-            converge_s: 1.0,
+            converge_s: 3.0,
             max_gain_error: 0.25,
             min_dither_fraction: 0.3,
             dither_peak_rate_dps: 100.0,
@@ -146,6 +146,21 @@ pub struct EstimatorConfig {
 pub const ARCSEC_RAD: f64 = std::f64::consts::PI / (180.0 * 3600.0);
 
 impl EstimatorConfig {
+    /// Periods after a latched span longer than
+    /// [`crate::SPAN_VALID_MAX`] during which the axis is not valid: the
+    /// reconstruction depends on the last window's rows (two windows: the
+    /// span's model rows leave the window, then the window's bias estimates
+    /// of them) and on the bias smoother's memory, `2 n + 4 tau_b rate`
+    /// (`tau_b` = 0.2 s; 2600 periods, 1.3 s, at the defaults). The zero-lag
+    /// smoother's impulse response decays as `(1 + t / tau_b) e^{-t /
+    /// tau_b}`: 20 % is left after three time constants, 9 % after four,
+    /// and the 28-pulse transient of a 6 s span then heals to within 0.1
+    /// pulse of the run without it (`tests/integration/longspan.rs`).
+    pub fn span_heal_periods(&self) -> usize {
+        let smoother = 4.0 * crate::estimator::BIAS_TAU_S * self.settings.rate_hz;
+        2 * self.n_window + smoother.ceil() as usize
+    }
+
     /// Validates `s` and derives the per-sample constants.
     pub fn new(s: EstimatorSettings) -> Result<Self, SettingError> {
         positive("rate_hz", s.rate_hz)?;

@@ -584,7 +584,7 @@ mod tests {
         };
         let mut last = [(0.0f64, 0.0f64); 3];
         let mut valid = 0;
-        for k in 1..=6000u64 {
+        for k in 1..=10_000u64 {
             let mut r = raw(k);
             for (a, last) in last.iter_mut().enumerate() {
                 let (rlg, vf) = angle(k, a);

@@ -66,9 +66,12 @@ pub enum Reason {
     /// a hole, its bias filter is not time-invariant and the integrated
     /// angle may pick up some of the dither's leakage; or a latched sample
     /// covered more periods than the estimator keeps valid across
-    /// (`rlg_estimator::SPAN_VALID_MAX`) less than two windows ago: the
-    /// window holds model rows for them and the integrated angle carries a
-    /// transient of a few pulses until they have left it (no pulse is lost).
+    /// (`rlg_estimator::SPAN_VALID_MAX`) less than
+    /// `rlg_estimator::EstimatorConfig::span_heal_periods` ago (two windows
+    /// and four bias smoother time constants, 1.3 s at the defaults): the
+    /// window and the bias smoother hold model rows for them and the
+    /// integrated angle carries a transient of a few pulses until they have
+    /// left both (no pulse is lost).
     Gap,
 }
 

@@ -47,6 +47,7 @@ use crate::fit::{Fit, Fitted, Row4};
 use crate::lse::{RLG, VF};
 use crate::osc::Osc;
 use bias::Bias;
+pub(crate) use bias::BIAS_TAU_S;
 use freq::FreqLoop;
 use gain::{GainTracker, Gate, GateView, GAIN_EVERY};
 use health::{Health, Seen};
@@ -121,13 +122,15 @@ pub struct AxisEstimator {
 pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 
 /// A latched sample covering more periods than this leaves the axis not
-/// valid (reason [`Reason::Gap`]) for two windows: the transient after a
+/// valid (reason [`Reason::Gap`]) for
+/// [`EstimatorConfig::span_heal_periods`] (two windows and four bias
+/// smoother time constants, 1.3 s at the defaults): the transient after a
 /// span grows with its length (the dither's motion inside it is not
 /// observable; measured on the static preset against the same run without
-/// the span, worst axis: 0.4 pulse at 10 periods, 0.7 at 30, 1.8 at 50;
-/// `examples/span_cost.rs`, `tests/integration/longspan.rs`). Up to this many (a run
-/// of up to 50 lost samples and the one that ends it), lost CAN frames keep
-/// the axis valid.
+/// the span, worst axis: 0.3 pulse at 10 periods, 0.5 at 30, 0.7 at 50;
+/// `examples/span_cost.rs`, `tests/integration/longspan.rs`). Up to this
+/// many (a run of up to 50 lost samples and the one that ends it), lost CAN
+/// frames keep the axis valid.
 pub const SPAN_VALID_MAX: u32 = 51;
 
 /// The window of one sample: the live and the bias fits' solutions.
@@ -176,7 +179,7 @@ impl AxisEstimator {
     pub fn new(cfg: EstimatorConfig) -> Self {
         let s = &cfg.settings;
         let n = cfg.n_window;
-        // the warm-up buffer holds ~10 s at the defaults: a dither building
+        // the warm-up buffer holds ~13 s at the defaults: a dither building
         // up over seconds and a frequency loop acquiring from its limit
         let wcap =
             ((2.0 * s.converge_s + 4.0 * s.window_s + 6.0) * s.rate_hz).ceil() as usize + 2 * n;
@@ -228,11 +231,11 @@ impl AxisEstimator {
             Some(w) if w.k_gain.is_finite() && w.k_gain > 0.0 => w.k_gain,
             _ => self.cfg.k_nominal,
         });
-        self.bias.reset(
-            warm.map(|w| w.bias_counts)
-                .filter(|b| b.is_finite())
-                .unwrap_or(0.0),
-        );
+        let warm_bias = warm.map(|w| w.bias_counts).filter(|b| b.is_finite());
+        self.bias.reset(warm_bias.unwrap_or(0.0));
+        if let Some(b) = warm_bias {
+            self.bias.seed(b);
+        }
         self.health.reset();
         self.started = false;
         self.restarted = true;
@@ -626,9 +629,9 @@ impl AxisEstimator {
         if self.warm.is_none() {
             // replay at the acquired frequency: left-edge bias for
             // the first window's rows, causal bias for the rest
-            let (osc, z) =
-                self.warmup
-                    .replay(&mut self.replay_fit, self.osc.omega(), n, self.bias.alpha);
+            let osc = self
+                .warmup
+                .replay(&mut self.replay_fit, self.osc.omega(), n);
             // continue live from the replayed window (same bias estimator on
             // both sides of the junction, no rows from before the frequency
             // was acquired), in the replay's phase reference
@@ -638,13 +641,9 @@ impl AxisEstimator {
                 self.osc = osc;
                 self.freq.hold();
             }
-            // the same zero-lag smoothing as live, in sample order; the live
-            // smoother continues from this state
-            if let Some(z) = z {
-                self.bias.continue_from(z);
-            }
-            // the bias hold after each gap, as live (see `Bias::hold`)
-            self.bias.replay_holds(&mut self.warmup.buf, n);
+            // the biases as live would have had them (smoothed, held after
+            // each gap), in sample order; live continues from this state
+            self.bias.replay(&mut self.warmup.buf, n);
         }
         // Theta in order, its mean, the segment constants, with the taps of now
         let rb = self.warmup.rebuild((self.recon.u, self.recon.v), cw, n);

@@ -80,29 +80,12 @@ impl ZeroLag<f64> {
     }
 }
 
-/// Zero-lag smoothing of per-period values `(m, &mut sum over m periods)` in
-/// order, in place (each sum becomes `m` times the smoothed value), the
-/// first seeding both stages; returns the final state.
-pub(crate) fn zero_lag_in_order<'a>(
-    items: impl Iterator<Item = (f64, &'a mut f64)>,
-    a: f64,
-) -> Option<ZeroLag<f64>> {
-    let mut st: Option<ZeroLag<f64>> = None;
-    for (m, v) in items {
-        let b = *v / m;
-        let mut z = st.unwrap_or(ZeroLag::at(b));
-        *v = z.step(b, a) * m;
-        st = Some(z);
-    }
-    st
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn a_ramp_passes_without_lag_and_the_replay_matches_live() {
+    fn a_ramp_passes_without_lag() {
         let a = 0.05;
         let mut z = ZeroLag::at(3.0);
         let mut y = 0.0;
@@ -112,20 +95,5 @@ mod tests {
         }
         assert!((y - x(1999)).abs() < 1e-9, "{y} against {}", x(1999));
         assert!((z.slope(1.0 / a) - 0.25 * (1.0 - a)).abs() < 1e-9);
-        // the in-order replay is the live smoother, bit for bit
-        let mut vals: Vec<(f64, f64)> = (0..50).map(|k| (1.0 + (k % 3) as f64, x(k))).collect();
-        let mut live: Option<ZeroLag> = None;
-        let want: Vec<f64> = vals
-            .iter()
-            .map(|&(m, v)| {
-                let b = v / m;
-                live.get_or_insert(ZeroLag::at(b)).step(b, a) * m
-            })
-            .collect();
-        let st = zero_lag_in_order(vals.iter_mut().map(|(m, v)| (*m, v)), a);
-        assert_eq!(st, live);
-        for (got, want) in vals.iter().zip(want) {
-            assert_eq!(got.1.to_bits(), want.to_bits());
-        }
     }
 }

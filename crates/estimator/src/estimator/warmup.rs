@@ -2,7 +2,6 @@
 //! acquired frequency so that warm-up errors do not stay in the angle.
 
 use super::recon::{advance_increments, predict};
-use super::smooth::{zero_lag_in_order, ZeroLag};
 use crate::fit::{Fit, Fitted};
 use crate::lse::VF;
 use crate::osc::Osc;
@@ -138,13 +137,7 @@ impl Warmup {
     /// causal bias for the rest, then the same zero-lag smoothing as live
     /// (gain `alpha`), in sample order. Returns the replay's oscillator
     /// and the smoother's final state (the live one continues from it).
-    pub fn replay(
-        &mut self,
-        rf: &mut Fit,
-        omega: f64,
-        n: usize,
-        alpha: f64,
-    ) -> (Osc, Option<ZeroLag>) {
+    pub fn replay(&mut self, rf: &mut Fit, omega: f64, n: usize) -> Osc {
         let mut osc = Osc::new(omega);
         replay(
             rf,
@@ -158,13 +151,7 @@ impl Warmup {
                 e.bias = f.bias_sum(VF, m, tau);
             },
         );
-        let z = zero_lag_in_order(
-            self.buf
-                .iter_mut()
-                .map(|e| (e.span.max(1) as f64, &mut e.bias)),
-            alpha,
-        );
-        (osc, z)
+        osc
     }
 
     /// `Theta` in order, its mean, the segment constants: the virtual

@@ -7,8 +7,10 @@
 //! observable; the estimator's bias filter sees model rows there, and the
 //! integrated error moves by about the filter's mean of the running
 //! real-minus-model difference over the span's last window. The reconstruction
-//! depends on the last window of rows only, so after two windows of real rows
-//! the error is the fault-free run's again, for any span length.
+//! depends on the last window of rows and the bias smoother's memory, so
+//! after two windows of real rows and three smoother time constants
+//! (`EstimatorConfig::span_heal_periods`) the error is the fault-free run's
+//! again, for any span length.
 use crate::common;
 
 use common::est_config;
@@ -19,13 +21,14 @@ use gyro_sim::{Scenario, Simulator};
 struct SpanRun {
     /// Max |error| after the warm-up, whole run.
     max: [f64; 3],
-    /// Max |error| from the span's end to two windows after it.
+    /// Max |error| from the span's end to the end of its hold
+    /// ([`rlg_estimator::EstimatorConfig::span_heal_periods`]).
     transient: [f64; 3],
-    /// Max |error| later than two windows after the span's end.
+    /// Max |error| later than that.
     healed: [f64; 3],
     /// Error at the end of the run.
     last: [f64; 3],
-    /// Outputs flagged valid from the span to two windows after it.
+    /// Outputs flagged valid from the span to the end of its hold.
     valid_in_transient: u64,
     /// Outputs not flagged valid later than that (after the warm-up).
     invalid_after: u64,
@@ -35,12 +38,13 @@ const WARMUP_S: f64 = 5.0;
 
 /// The daemon's simulated gyro (`Scenario::Demo`) at 2 kHz for `duration_s`;
 /// the periods `k0+1 ..= k0+m` arrive as one latched sample (`m = 0`: none).
+/// Returns the errors and the span's hold, periods.
 fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
     let mut cfg = Scenario::Demo.config(seed);
     cfg.rate_hz = 2000.0;
     cfg.duration_s = duration_s;
     let c: [_; 3] = std::array::from_fn(|a| est_config(&cfg, a));
-    let n = c[0].n_window as u64;
+    let n = c[0].span_heal_periods() as u64;
     let mut est = c.map(rlg_estimator::AxisEstimator::new);
     let w: [f64; 3] =
         std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
@@ -68,10 +72,10 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
                 continue;
             }
             r.max[a] = r.max[a].max(e.abs());
-            if s.seq >= k0 + m && s.seq <= k0 + m + 2 * n {
+            if s.seq >= k0 + m && s.seq <= k0 + m + n {
                 r.transient[a] = r.transient[a].max(e.abs());
                 r.valid_in_transient += u64::from(o.valid);
-            } else if s.seq > k0 + m + 2 * n {
+            } else if s.seq > k0 + m + n {
                 r.healed[a] = r.healed[a].max(e.abs());
                 r.invalid_after += u64::from(!o.valid);
             }
@@ -82,7 +86,7 @@ fn run(seed: u64, duration_s: f64, k0: u64, m: u64) -> (SpanRun, u64) {
 }
 
 #[test]
-fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
+fn a_long_latched_span_loses_no_pulse_and_heals_within_its_hold() {
     let k0 = 16_000; // 8 s: converged
                      // 25 ms, 0.2 s (a restarted driver: 0.08-0.2 s), 1 s, 6 s (beyond
                      // the supervisor's longest restart backoff, 5 s)
@@ -104,15 +108,15 @@ fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
                 clean.last[0], clean.last[1], clean.last[2],
             );
             // flagged: a span longer than SPAN_VALID_MAX leaves the axes not
-            // valid (reason gap) for exactly two windows, then valid again
+            // valid (reason gap) for exactly its hold, then valid again
             assert_eq!(
                 r.invalid_after, 0,
-                "seed {seed} span {m}: not valid after two windows"
+                "seed {seed} span {m}: not valid after its hold"
             );
             if m > u64::from(rlg_estimator::SPAN_VALID_MAX) {
                 assert_eq!(
                     r.valid_in_transient, 0,
-                    "seed {seed} span {m}: valid within two windows"
+                    "seed {seed} span {m}: valid within its hold"
                 );
             }
             for a in 0..3 {
@@ -123,12 +127,12 @@ fn a_long_latched_span_loses_no_pulse_and_heals_within_two_windows() {
                     r.last[a],
                     clean.last[a]
                 );
-                // healed: two windows after the span, the fault-free bound again
+                // healed: after the hold (`span_heal_periods`), the fault-free bound again
                 assert!(
                     r.healed[a] <= clean.max[a] + 0.1,
                     "seed {seed} span {m} axis {a}: {:.2} pulses later than {} periods after the span, fault-free max {:.2}",
                     r.healed[a],
-                    2 * n,
+                    n,
                     clean.max[a]
                 );
                 worst_transient = worst_transient.max(r.transient[a]);

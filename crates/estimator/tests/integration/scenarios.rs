@@ -254,10 +254,10 @@ fn fixed_frequency_paper_lse_degrades_when_the_frequency_is_off() {
 }
 
 #[test]
-#[ignore = "issue 12 point 7, not met: 5 of 60 axes miss (seed 2 z: max 2.31 vs oracle 1.55; \
-seed 4 y: rms 1.28 vs 0.67; seed 6 z: 3.55 vs 2.43; seed 14 y: 2.32 vs 1.63, z: 4.36 vs 2.82): \
-a constant offset of ~1 pulse from the warm-up's start constant (the replay's left-edge/causal \
-bias junction); run with --ignored"]
+#[ignore = "issue 12 point 7, not met: 2 of 60 axes miss (seed 6 z: max 2.92 vs oracle 2.43, \
+rms 1.41 vs 1.03; seed 14 z: max 3.39 vs 2.82, rms 1.55 vs 1.09): a constant offset of ~1 pulse \
+frozen at convergence (the warm-up's mean of the bias filter's wander, K times it; a longer \
+converge_s averages it down: 6 axes missed at 1 s); run with --ignored"]
 fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
     // Gyros drawn within the ICD ranges (rate 1-4 kHz, dither 300-800 Hz,
     // pulses 1-2 arcsec, random counter phases c0), seeds 1-20, none left
@@ -342,11 +342,13 @@ fn missing_csv_rows_cost_no_more_than_twice_the_oracle_and_keep_the_axes_valid()
 }
 
 #[test]
-#[ignore = "issue 12 point 7, not met: max 6.0/4.2/4.0 pulses static, 6.4/4.1/3.7 maneuvering \
-(oracle 1.5/1.8/1.8; bound 2.5 and 1.5x oracle); residual dither 0.03 arcsec static, \
-0.18/0.09/0.13 maneuvering (oracle's the same: 0.18/0.09/0.13); valid 100 %. The bias filter's \
-telescoped wander grows to +-3 counts under the pulsed drive's broadband amplitude noise and the \
-V/F's 1/f noise; run with --ignored"]
+#[ignore = "issue 12 point 7, not met: max 4.9/3.5/3.3 pulses static, 4.8/3.3/3.1 maneuvering \
+(oracle 1.5/1.8/1.8 and 1.5/1.8/1.7; bound 2.5 and 1.5x oracle); residual dither 0.03 arcsec \
+static, 0.18/0.09/0.13 maneuvering (the oracle's the same); valid 100 %. The pulsed drive alone \
+causes it (examples/ablate.rs): half-cycles of unequal amplitude give the dither angle \
+low-frequency content that the window's bias takes in, and the integrated error is the bias \
+filter applied to it; a longer bias smoother trades it against the V/F offset's random walk \
+(estimator/bias.rs BIAS_TAU_S); run with --ignored"]
 fn the_realistic_gyro_is_within_the_oracle_bounds_static_and_maneuvering() {
     // issue 12 point 7: the paper gyro with every real-gyro behaviour
     // (pulsed drive, phase noise, V/F noise and nonlinearity, latch jitter
