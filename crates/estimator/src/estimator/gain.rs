@@ -46,6 +46,10 @@ pub(crate) struct GainTracker {
     g2: ZeroLag<Complex64>,
     /// `G`.
     g: Complex64,
+    /// `arg G` ([`phase_of`]), evaluated wherever `G` is set: `G` changes
+    /// every [`GAIN_EVERY`] samples, the output reports the phase every
+    /// sample.
+    g_phase: f64,
     /// `lam` per period.
     lam: f64,
     /// Consecutive samples with the gate closed (K, phase and frequency
@@ -93,6 +97,7 @@ impl GainTracker {
             every: 0,
             g2: ZeroLag::default(),
             g: Complex64::new(0.0, 0.0),
+            g_phase: 0.0,
             lam: (-dt_s / gain_tau_s).exp(),
             gated: 0,
             gate_ratio: 0.0,
@@ -104,7 +109,7 @@ impl GainTracker {
         self.p = Complex64::new(0.0, 0.0);
         self.q = 0.0;
         self.g2 = ZeroLag::default();
-        self.g = Complex64::new(0.0, 0.0);
+        self.set_g(Complex64::new(0.0, 0.0));
         self.gated = 0;
     }
 
@@ -125,7 +130,7 @@ impl GainTracker {
         cv: Complex64,
         cr: Complex64,
         periods: f64,
-        warm: Option<WarmStart>,
+        warm: Option<&WarmStart>,
         tau_samples: (f64, f64),
     ) -> f64 {
         let lam = if periods == 1.0 {
@@ -171,8 +176,9 @@ impl GainTracker {
         if self.g2.e2.re == 0.0 && self.g2.e2.im == 0.0 {
             self.g2.e2 = g1;
         }
-        self.g = self.g2.step_outer(g1, a);
-        Some(self.g)
+        let g = self.g2.step_outer(g1, a);
+        self.set_g(g);
+        Some(g)
     }
 
     /// The gain gate: `K`, the phase and the frequency are updated only
@@ -230,26 +236,40 @@ impl GainTracker {
         self.q = w * cv.norm_sqr();
         let g1 = self.p / self.q;
         self.g2 = ZeroLag::at(g1);
-        self.g = g1;
+        self.set_g(g1);
         g1
+    }
+
+    /// Sets `G` and its phase (the invariant `g_phase = phase_of(g)`).
+    #[inline]
+    fn set_g(&mut self, g: Complex64) {
+        self.g = g;
+        self.g_phase = phase_of(g);
     }
 
     /// The V/F phase lag `arg G`, rad (the warm start's, or 0, before the
     /// average holds anything).
-    pub fn phase(&self, warm: Option<WarmStart>) -> f64 {
+    #[inline]
+    pub fn phase(&self, warm: Option<&WarmStart>) -> f64 {
         if self.q > 0.0 {
-            let (x, y) = (self.g.re, self.g.im);
-            // the lag is a few degrees: atan(t) = t - t^3/3 + t^5/5 - t^7/7
-            // (error < t^9/9 ~ 1e-10 rad for |t| < 0.1), libm only beyond
-            let t = if x > 0.0 { y / x } else { f64::INFINITY };
-            if t.abs() < 0.1 {
-                let t2 = t * t;
-                t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0)))
-            } else {
-                y.atan2(x)
-            }
+            self.g_phase
         } else {
             warm.map(|w| w.phase_rad).unwrap_or(0.0)
         }
+    }
+}
+
+/// `arg g`, rad. The lag is a few degrees: `atan(t) = t - t^3/3 + t^5/5 -
+/// t^7/7` (`t = im/re`; error < t^9/9 ~ 1e-10 rad for |t| < 0.1), libm's
+/// `atan2` beyond.
+#[inline]
+fn phase_of(g: Complex64) -> f64 {
+    let (x, y) = (g.re, g.im);
+    let t = if x > 0.0 { y / x } else { f64::INFINITY };
+    if t.abs() < 0.1 {
+        let t2 = t * t;
+        t * (1.0 - t2 * (1.0 / 3.0 - t2 * (0.2 - t2 / 7.0)))
+    } else {
+        y.atan2(x)
     }
 }

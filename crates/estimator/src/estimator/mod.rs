@@ -304,7 +304,7 @@ impl AxisEstimator {
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
             freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
-            phase_rad: self.gain.phase(self.warm),
+            phase_rad: self.gain.phase(self.warm.as_ref()),
             residual_counts: 0.0,
             amp_vf_counts: self.amp.0,
             amp_rlg_counts: self.amp.1,
@@ -490,9 +490,13 @@ impl AxisEstimator {
         let vf_sound = vf_sound && dither;
         if !self.health.frozen() && vf_sound {
             let s = &self.cfg.settings;
-            let lam = self
-                .gain
-                .accumulate(cv, cr, periods, self.warm, (s.gain_tau_s, s.rate_hz));
+            let lam = self.gain.accumulate(
+                cv,
+                cr,
+                periods,
+                self.warm.as_ref(),
+                (s.gain_tau_s, s.rate_hz),
+            );
             self.freq.step(&mut self.osc, cv, periods);
             if let Some(g) = self.gain.refresh(lam) {
                 self.set_gain(g);
@@ -561,7 +565,7 @@ impl AxisEstimator {
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
             freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
-            phase_rad: self.gain.phase(self.warm),
+            phase_rad: self.gain.phase(self.warm.as_ref()),
             residual_counts: (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
             amp_vf_counts: self.amp.0,
             amp_rlg_counts: self.amp.1,
