@@ -292,6 +292,8 @@ impl AxisEstimator {
     /// before the first window: nothing to predict it from): no increment,
     /// not valid, state and parameters as they are. The next sample's `seq`
     /// shows its periods as missing.
+    #[cold]
+    #[inline(never)]
     fn output_skipped(&mut self) -> AxisOutput {
         let s = &self.cfg.settings;
         AxisOutput {

@@ -161,6 +161,8 @@ impl AxisEstimator {
     /// averages out over its cycles; spread evenly, `c_j` would carry a ramp
     /// to the deviation at the span's end, whose mean (half of it) does not
     /// (measured: 3-4 pulses of transient for 50 periods, `tests/integration/longspan.rs`).
+    #[cold]
+    #[inline(never)]
     pub(super) fn update_split(&mut self, input: AxisInput) -> AxisOutput {
         let m = input.span.max(1) as usize;
         // a short span (lost frames) is predicted from the current cycle
