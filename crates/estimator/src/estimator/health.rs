@@ -38,6 +38,12 @@ pub(crate) struct Health {
     /// of the configured peak rate's (`dither_peak_rate_dps`), counts: no
     /// reference moves it.
     pub rlg_floor: f64,
+    /// The dither-lost floors of [`Self::check`], `rlg_floor fd /
+    /// min_dither_fraction` for `fd` the threshold and its recovery
+    /// (`RECOVER` times it): constants of the configuration, taken once.
+    floors: (f64, f64),
+    /// The range `K` must stay in, `(1 -+ max_gain_error) k_nominal`.
+    k_range: (f64, f64),
     /// Consecutive healthy samples while degraded.
     healthy_run: usize,
     /// Samples still to output not valid (reason settling): the
@@ -64,18 +70,22 @@ pub(crate) struct Seen<'a> {
 impl Health {
     pub fn new(cfg: &EstimatorConfig) -> Self {
         let s = &cfg.settings;
+        // increments of A sin(p): amplitude 2 sin(Omega/2) A, with
+        // A = peak rate / (2 pi f) the angle amplitude
+        let a_rad = s.dither_peak_rate_dps.to_radians() / (std::f64::consts::TAU * s.dither_hz);
+        let rlg_floor =
+            s.min_dither_fraction * 2.0 * (0.5 * cfg.omega0).sin() * a_rad / cfg.rlg_pulse_rad;
+        let f = s.min_dither_fraction;
+        let floor = |fd: f64| rlg_floor * fd / f.max(f64::MIN_POSITIVE);
+        let kn = cfg.k_nominal;
         Self {
             state: State::Warming,
             reason: Reason::WindowFilling,
             amp_avg: (0.0, 0.0),
             rlg_ref: 0.0,
-            rlg_floor: {
-                // increments of A sin(p): amplitude 2 sin(Omega/2) A, with
-                // A = peak rate / (2 pi f) the angle amplitude
-                let a_rad =
-                    s.dither_peak_rate_dps.to_radians() / (std::f64::consts::TAU * s.dither_hz);
-                s.min_dither_fraction * 2.0 * (0.5 * cfg.omega0).sin() * a_rad / cfg.rlg_pulse_rad
-            },
+            rlg_floor,
+            floors: (floor(f), floor(RECOVER * f)),
+            k_range: ((1.0 - s.max_gain_error) * kn, (1.0 + s.max_gain_error) * kn),
             healthy_run: 0,
             settle_hold: 0,
             gap_hold: 0,
@@ -138,12 +148,11 @@ impl Health {
         // threshold, not at the threshold it hovers around while dying
         let lost = |r: Reason| self.state == State::Degraded && self.reason == r;
         let f = s.min_dither_fraction;
-        let fd = if lost(Reason::DitherLost) {
-            RECOVER * f
+        let (fd, floor) = if lost(Reason::DitherLost) {
+            (RECOVER * f, self.floors.1)
         } else {
-            f
+            (f, self.floors.0)
         };
-        let floor = self.rlg_floor * fd / f.max(f64::MIN_POSITIVE);
         if ar < fd * self.rlg_ref || ar < floor {
             return Reason::DitherLost;
         }
@@ -151,8 +160,7 @@ impl Health {
         if av * x.k < fv * ar {
             return Reason::VfLost;
         }
-        let kn = cfg.k_nominal;
-        if !((1.0 - s.max_gain_error) * kn..=(1.0 + s.max_gain_error) * kn).contains(&x.k) {
+        if !(self.k_range.0..=self.k_range.1).contains(&x.k) {
             return Reason::GainOutOfRange;
         }
         if x.freq.0.at_limit(x.freq.1) {
