@@ -55,9 +55,18 @@ impl Osc {
             self.cw = c * g;
             self.sw = s * g;
         } else {
-            self.cw = omega.cos();
-            self.sw = omega.sin();
+            self.exact();
         }
+    }
+
+    /// `(cw, sw)` recomputed from `omega` (every 256th change, or a large
+    /// one): out of line, so that the per-sample path keeps its registers
+    /// across the libm call it does not make.
+    #[cold]
+    #[inline(never)]
+    fn exact(&mut self) {
+        self.cw = self.omega.cos();
+        self.sw = self.omega.sin();
     }
 
     /// Advances one period.
