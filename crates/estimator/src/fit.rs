@@ -1,18 +1,12 @@
 //! [`Fit`]: the sliding fit with or without the ramp column behind one type.
 
 use crate::config::WindowKind;
-use crate::lse::{Row, SlidingFit, SolveError, CHANNELS};
+use crate::lse::{Row, SlidingFit, Solution, SolveError};
 
-/// A solved window, padded to four columns (`x[c][3] = 0` without ramp).
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Fitted {
-    /// `[x1, x2, bias, ramp]` per channel, counts per period.
-    pub x: [[f64; 4]; CHANNELS],
-    /// Residual sum of squares per channel, counts^2.
-    pub rss: [f64; CHANNELS],
-    /// Rows in the fit.
-    pub rows: usize,
-}
+/// A solved window, padded to four columns (`x[c][3] = 0` without ramp):
+/// the ramp fit's own solution type, so that it is returned without a
+/// conversion.
+pub type Fitted = Solution<4>;
 
 impl Fitted {
     /// Complex amplitude `c = x1 - j x2` of channel `c` (signal `Re(c e^{jp})`).
@@ -38,16 +32,9 @@ pub enum Fit {
     Ramp(SlidingFit<4>),
 }
 
-/// A row in four-column form; the plain fit drops `h[3]`.
-#[derive(Debug, Clone, Copy, Default)]
-pub struct Row4 {
-    /// `[sum cos, sum sin, m, tau_rel]`.
-    pub h: [f64; 4],
-    /// Last period of the row.
-    pub end: u64,
-    /// V/F and RLG counts.
-    pub z: [f64; CHANNELS],
-}
+/// A row in four-column form (the ramp fit's own row type, so that it is
+/// pushed without a conversion); the plain fit drops `h[3]`.
+pub type Row4 = Row<4>;
 
 impl Fit {
     /// A fit of `n` rows, with or without the ramp column.
@@ -71,11 +58,7 @@ impl Fit {
                 });
             }
             Fit::Ramp(f) => {
-                f.push(Row {
-                    h: r.h,
-                    end: r.end,
-                    z: r.z,
-                });
+                f.push(r);
             }
         }
     }
@@ -92,11 +75,7 @@ impl Fit {
                 rss: s.rss,
                 rows: s.rows,
             }),
-            Fit::Ramp(f) => f.solve().map(|s| Fitted {
-                x: s.x,
-                rss: s.rss,
-                rows: s.rows,
-            }),
+            Fit::Ramp(f) => f.solve(),
         }
     }
 

@@ -81,6 +81,16 @@ pub struct Solution<const P: usize> {
     pub rows: usize,
 }
 
+impl<const P: usize> Default for Solution<P> {
+    fn default() -> Self {
+        Self {
+            x: [[0.0; P]; CHANNELS],
+            rss: [0.0; CHANNELS],
+            rows: 0,
+        }
+    }
+}
+
 /// Why a window could not be solved.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SolveError {
@@ -227,7 +237,7 @@ impl<const P: usize> SlidingFit<P> {
     /// Advances to period `end` (the new row's last period, `> now`), removes
     /// the oldest row if the rectangular window is full and adds `row`.
     /// Returns the removed row, if any.
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, row: Row<P>) -> Option<Row<P>> {
         let periods = row.end.saturating_sub(self.now).max(1);
         self.advance(periods);
