@@ -179,7 +179,7 @@ impl<const P: usize> SlidingFit<P> {
     }
 
     /// Moves the ramp origin forward by `periods` and applies forgetting.
-    #[inline]
+    #[inline(always)]
     fn advance(&mut self, periods: u64) {
         if P == 4 {
             let d = periods as f64 * self.inv_n;
