@@ -145,6 +145,15 @@ struct Window {
     tau_rel: f64,
 }
 
+/// `x as f64` for a count that is far below `2^53` (a window length, a
+/// row count): exact, as the unsigned conversion is, in one instruction
+/// (the signed one) instead of the five of an unsigned 64-bit one.
+#[inline(always)]
+pub(crate) fn count_f64(x: usize) -> f64 {
+    debug_assert!(x < (1usize << 53));
+    x as i64 as f64
+}
+
 /// Builds the row of a sample: advances the oscillator over the missing
 /// periods and the covered ones, summing the covered phasors.
 #[inline]
@@ -158,7 +167,7 @@ fn build_row(osc: &mut Osc, n: usize, end: u64, s: &Entry, rlg: f64) -> Row4 {
     }
     let m = s.span as f64;
     Row4 {
-        h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / n as f64],
+        h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / count_f64(n)],
         end,
         z: [s.vf, rlg],
     }
@@ -556,7 +565,7 @@ impl AxisEstimator {
         self.bias.hold = self.bias.hold.saturating_sub(1);
         let (valid, reason) = self.health.output();
         let s = &self.cfg.settings;
-        let rows = self.last.rows.max(1) as f64;
+        let rows = count_f64(self.last.rows.max(1));
         AxisOutput {
             dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
             dtheta_counts: dcounts,
