@@ -122,15 +122,23 @@ impl Bias {
     #[inline]
     pub fn live_sum(&mut self, f: &Fitted, m: f64, tau_rel: f64, periods: u64, gap: bool) -> f64 {
         if self.hold > 0 || gap {
-            let h = self.long.hold(periods);
-            self.smooth(h);
-            self.now = h;
-            h * m
+            self.held_sum(m, periods)
         } else {
             let b = self.smooth(f.x[VF][2]);
             self.long.push(b);
             b * m + tau_rel * f.x[VF][3]
         }
+    }
+
+    /// The held bias summed over `m` periods (after a gap), the smoother
+    /// fed the held value; out of line (rare).
+    #[cold]
+    #[inline(never)]
+    fn held_sum(&mut self, m: f64, periods: u64) -> f64 {
+        let h = self.long.hold(periods);
+        self.smooth(h);
+        self.now = h;
+        h * m
     }
 
     /// The warm-up's biases as live would have had them, in order

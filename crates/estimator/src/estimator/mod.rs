@@ -148,6 +148,15 @@ struct Window {
     tau_rel: f64,
 }
 
+/// `x as f64` for a count that is far below `2^53` (a window length, a
+/// row count): exact, as the unsigned conversion is, in one instruction
+/// (the signed one) instead of the five of an unsigned 64-bit one.
+#[inline(always)]
+pub(crate) fn count_f64(x: usize) -> f64 {
+    debug_assert!(x < (1usize << 53));
+    x as i64 as f64
+}
+
 /// Builds the row of a sample: advances the oscillator over the missing
 /// periods and the covered ones, summing the covered phasors.
 #[inline]
@@ -161,7 +170,7 @@ fn build_row(osc: &mut Osc, n: usize, end: u64, s: &Entry, rlg: f64) -> Row4 {
     }
     let m = s.span as f64;
     Row4 {
-        h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / n as f64],
+        h: [hc, hs, m, -(m * (m - 1.0) / 2.0) / count_f64(n)],
         end,
         z: [s.vf, rlg],
     }
@@ -295,6 +304,8 @@ impl AxisEstimator {
     /// before the first window: nothing to predict it from): no increment,
     /// not valid, state and parameters as they are. The next sample's `seq`
     /// shows its periods as missing.
+    #[cold]
+    #[inline(never)]
     fn output_skipped(&mut self) -> AxisOutput {
         let s = &self.cfg.settings;
         AxisOutput {
@@ -307,7 +318,7 @@ impl AxisEstimator {
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
             freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
-            phase_rad: self.gain.phase(self.warm),
+            phase_rad: self.gain.phase(self.warm.as_ref()),
             residual_counts: 0.0,
             amp_vf_counts: self.amp.0,
             amp_rlg_counts: self.amp.1,
@@ -493,9 +504,13 @@ impl AxisEstimator {
         let vf_sound = vf_sound && dither;
         if !self.health.frozen() && vf_sound {
             let s = &self.cfg.settings;
-            let lam = self
-                .gain
-                .accumulate(cv, cr, periods, self.warm, (s.gain_tau_s, s.rate_hz));
+            let lam = self.gain.accumulate(
+                cv,
+                cr,
+                periods,
+                self.warm.as_ref(),
+                (s.gain_tau_s, s.rate_hz),
+            );
             self.freq.step(&mut self.osc, cv, periods);
             if let Some(g) = self.gain.refresh(lam) {
                 self.set_gain(g);
@@ -553,7 +568,7 @@ impl AxisEstimator {
         self.bias.hold = self.bias.hold.saturating_sub(1);
         let (valid, reason) = self.health.output();
         let s = &self.cfg.settings;
-        let rows = self.last.rows.max(1) as f64;
+        let rows = count_f64(self.last.rows.max(1));
         AxisOutput {
             dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
             dtheta_counts: dcounts,
@@ -564,7 +579,7 @@ impl AxisEstimator {
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
             freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
-            phase_rad: self.gain.phase(self.warm),
+            phase_rad: self.gain.phase(self.warm.as_ref()),
             residual_counts: (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
             amp_vf_counts: self.amp.0,
             amp_rlg_counts: self.amp.1,

@@ -28,7 +28,7 @@ impl SpanState {
     /// changes over windows).
     #[inline]
     pub fn track_centre(&mut self, theta: f64, f: &Fitted, osc: &Osc, n: usize) {
-        let a = (2 * GAIN_EVERY) as f64 / n as f64;
+        let a = (2 * GAIN_EVERY) as f64 / super::count_f64(n);
         let dm = theta - model_angle(f, osc);
         self.centre += a * (dm - self.centre);
     }
@@ -162,6 +162,8 @@ impl AxisEstimator {
     /// averages out over its cycles; spread evenly, `c_j` would carry a ramp
     /// to the deviation at the span's end, whose mean (half of it) does not
     /// (measured: 3-4 pulses of transient for 50 periods, `tests/integration/longspan.rs`).
+    #[cold]
+    #[inline(never)]
     pub(super) fn update_split(&mut self, input: AxisInput) -> AxisOutput {
         let m = input.span.max(1) as usize;
         // a short span (lost frames) is predicted from the current cycle
