@@ -128,7 +128,8 @@ pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 /// span grows with its length (the dither's motion inside it is not
 /// observable; measured on the static preset against the same run without
 /// the span, worst axis: 0.3 pulse at 10 periods, 0.5 at 30, 0.7 at 50;
-/// `examples/span_cost.rs`, `tests/integration/longspan.rs`). Up to this
+/// on the realistic gyro 0.4, 0.5, 0.9; `examples/span_cost.rs`,
+/// `tests/integration/longspan.rs`, which asserts <= 1 pulse). Up to this
 /// many (a run of up to 50 lost samples and the one that ends it), lost CAN
 /// frames keep the axis valid.
 pub const SPAN_VALID_MAX: u32 = 51;
