@@ -537,11 +537,7 @@ fn run(cli: Cli) -> Result<()> {
 /// `RLGD_IOX2_CONFIG`, `RLGD_IOX2_PREFIX`, `HOME` (the stages `rlgd run`
 /// starts inherit the environment, and with it the same instance).
 fn ipc_context() -> Result<rlg_ipc::IpcContext> {
-    let d = rlg_ipc::Discovery {
-        config_file: std::env::var_os(rlg_ipc::CONFIG_ENV).map(PathBuf::from),
-        prefix: std::env::var(rlg_ipc::PREFIX_ENV).ok(),
-        home: std::env::var_os("HOME").map(PathBuf::from),
-    };
+    let d = rlg_ipc::Discovery::from_vars(|k| std::env::var_os(k));
     Ok(rlg_ipc::IpcContext::discover(&d)?)
 }
 

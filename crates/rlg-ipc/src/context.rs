@@ -44,6 +44,17 @@ pub struct Discovery {
 }
 
 impl Discovery {
+    /// From variables looked up by `var` (a binary passes
+    /// `std::env::var_os`; this crate reads no environment itself):
+    /// [`CONFIG_ENV`], [`PREFIX_ENV`] (ignored unless UTF-8) and `HOME`.
+    pub fn from_vars(var: impl Fn(&str) -> Option<std::ffi::OsString>) -> Self {
+        Self {
+            config_file: var(CONFIG_ENV).map(PathBuf::from),
+            prefix: var(PREFIX_ENV).and_then(|s| s.into_string().ok()),
+            home: var("HOME").map(PathBuf::from),
+        }
+    }
+
     /// Just a prefix: an isolated instance with the installed or default config.
     pub fn with_prefix(prefix: &str) -> Self {
         Self {
@@ -226,6 +237,24 @@ impl IpcContext {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn discovery_takes_each_variable_and_drops_a_non_utf8_prefix() {
+        use std::ffi::OsString;
+        use std::os::unix::ffi::OsStringExt;
+        let d = Discovery::from_vars(|k| match k {
+            CONFIG_ENV => Some("/etc/x.toml".into()),
+            PREFIX_ENV => Some("rlgt_".into()),
+            "HOME" => Some("/home/u".into()),
+            _ => None,
+        });
+        assert_eq!(d.config_file, Some(PathBuf::from("/etc/x.toml")));
+        assert_eq!(d.prefix.as_deref(), Some("rlgt_"));
+        assert_eq!(d.home, Some(PathBuf::from("/home/u")));
+        let bad =
+            Discovery::from_vars(|k| (k == PREFIX_ENV).then(|| OsString::from_vec(vec![0xff])));
+        assert_eq!(bad, Discovery::default());
+    }
 
     #[test]
     fn a_prefix_is_applied_and_checked() {

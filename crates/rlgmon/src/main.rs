@@ -99,11 +99,7 @@ fn run(cli: Cli) -> Result<u8> {
 /// The daemon's iceoryx2 instance, from this process's environment
 /// (`RLGD_IOX2_CONFIG`, `RLGD_IOX2_PREFIX`, `HOME`) as the daemon reads it.
 fn ipc_context() -> Result<rlg_ipc::IpcContext> {
-    let d = rlg_ipc::Discovery {
-        config_file: std::env::var_os(rlg_ipc::CONFIG_ENV).map(PathBuf::from),
-        prefix: std::env::var(rlg_ipc::PREFIX_ENV).ok(),
-        home: std::env::var_os("HOME").map(PathBuf::from),
-    };
+    let d = rlg_ipc::Discovery::from_vars(|k| std::env::var_os(k));
     Ok(rlg_ipc::IpcContext::discover(&d)?)
 }
 
