@@ -255,9 +255,9 @@ fn fixed_frequency_paper_lse_degrades_when_the_frequency_is_off() {
 
 #[test]
 #[ignore = "issue 12 point 7, not met: 2 of 60 axes miss (seed 6 z: max 2.92 vs oracle 2.43, \
-rms 1.41 vs 1.03; seed 14 z: max 3.39 vs 2.82, rms 1.55 vs 1.09): a constant offset of ~1 pulse \
-frozen at convergence (the warm-up's mean of the bias filter's wander, K times it; a longer \
-converge_s averages it down: 6 axes missed at 1 s); run with --ignored"]
+rms 1.41 vs 1.03; seed 14 z: max 3.39 vs 2.82, rms 1.55 vs 1.09): a constant offset of ~1.4 \
+pulses against the oracle, fixed at convergence (the replayed warm-up's integrated bias error; \
+a longer converge_s leaves less: 6 axes missed at 1 s); run with --ignored"]
 fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
     // Gyros drawn within the ICD ranges (rate 1-4 kHz, dither 300-800 Hz,
     // pulses 1-2 arcsec, random counter phases c0), seeds 1-20, none left
