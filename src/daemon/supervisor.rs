@@ -269,7 +269,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, o: &RunOptions) -> Result<()> {
             .collect();
         Proc::new(stage, args)
     });
-    let period_ns = (1e9 / cfg.rate_hz).round() as u64;
+    let period_ns = rlg_source::SimTimebase::period_ns(cfg.rate_hz);
     let mut sup = Supervisor::new(period_ns, i32::from(super::stages::driver::EXIT_INPUT));
     // the consumers first, and the driver only once all of them subscribe
     // to rlg/raw (`Supervisor::driver_gate`)

@@ -24,6 +24,21 @@ pub struct SimTimebase {
 }
 
 impl SimTimebase {
+    /// The time base of a run at `rate_hz` from `t0_ns`.
+    pub fn new(t0_ns: u64, rate_hz: f64) -> Self {
+        Self {
+            t0_ns,
+            period_ns: Self::period_ns(rate_hz),
+        }
+    }
+
+    /// The sample period at `rate_hz`, `round(1e9 / rate_hz)` ns: the one
+    /// formula the driver paces by and the supervisor resumes by (a
+    /// restarted driver's latch times must be its predecessor's).
+    pub fn period_ns(rate_hz: f64) -> u64 {
+        (1e9 / rate_hz).round() as u64
+    }
+
     /// When sample `seq` latches: `t0_ns + (seq + 1) * period_ns`
     /// (saturating).
     #[inline]

@@ -144,10 +144,7 @@ fn open(
         Source::Sim { seed, duration_s } => {
             let sim = sim_samples(cfg, *seed, *duration_s)?;
             let now = monotonic_ns();
-            let tb = SimTimebase {
-                t0_ns: resume.map_or(now, |r| r.t0_ns),
-                period_ns: (1e9 / cfg.rate_hz).round() as u64,
-            };
+            let tb = SimTimebase::new(resume.map_or(now, |r| r.t0_ns), cfg.rate_hz);
             let src = match resume {
                 Some(r) => {
                     let src = SimSource::resume(sim, r.seq, tb, now);
