@@ -236,3 +236,59 @@ pub fn report(name: &str, e: &[AxisErr; 3]) {
         );
     }
 }
+
+/// The integrated angle (RLG counts) per axis at every `seq >= from` (NaN
+/// inside the span: periods `k0+1 ..= k0+m` latched into one sample), and
+/// the outputs from `from` on not flagged valid.
+pub fn latched_run(
+    c: &[rlg_estimator::EstimatorConfig; 3],
+    samples: &[rlg_types::RawSample],
+    from: u64,
+    k0: u64,
+    m: u64,
+) -> ([Vec<f64>; 3], u64) {
+    let mut est = c.clone().map(rlg_estimator::AxisEstimator::new);
+    let mut sum = [0.0f64; 3];
+    let mut out: [Vec<f64>; 3] = Default::default();
+    let mut invalid = 0;
+    let mut pending: Option<rlg_types::RawSample> = None;
+    let mut held = 0;
+    for s in samples {
+        let s = if m > 0 && s.seq > k0 && s.seq <= k0 + m {
+            match pending.as_mut() {
+                Some(p) => p.latch(s),
+                None => pending = Some(*s),
+            }
+            if s.seq < k0 + m {
+                held += 1;
+                continue;
+            }
+            pending.take().unwrap_or(*s)
+        } else {
+            *s
+        };
+        for a in 0..3 {
+            let o = est[a].update(input(&s, a));
+            sum[a] += o.dtheta_counts;
+            if s.seq >= from {
+                out[a].extend(std::iter::repeat_n(f64::NAN, held));
+                out[a].push(sum[a]);
+                invalid += u64::from(!o.valid);
+            }
+        }
+        held = 0;
+    }
+    (out, invalid)
+}
+
+/// Raises `worst[a]` to the largest `|run - base|` of axis `a` over the
+/// samples both have (NaN inside a span: left out), RLG counts.
+pub fn widen_worst(worst: &mut [f64; 3], run: &[Vec<f64>; 3], base: &[Vec<f64>; 3]) {
+    for a in 0..3 {
+        for (x, y) in run[a].iter().zip(&base[a]) {
+            if !x.is_nan() {
+                worst[a] = worst[a].max((x - y).abs());
+            }
+        }
+    }
+}

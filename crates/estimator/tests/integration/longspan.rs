@@ -157,50 +157,6 @@ fn a_long_latched_span_loses_no_pulse_and_heals_within_its_hold() {
     );
 }
 
-/// The integrated angle (RLG counts) per axis at every `seq >= from` (NaN
-/// inside the span: periods `k0+1 ..= k0+m` latched into one sample), and
-/// the outputs from `from` on not flagged valid.
-fn integrated(
-    c: &[rlg_estimator::EstimatorConfig; 3],
-    samples: &[rlg_types::RawSample],
-    from: u64,
-    k0: u64,
-    m: u64,
-) -> ([Vec<f64>; 3], u64) {
-    let mut est = c.clone().map(rlg_estimator::AxisEstimator::new);
-    let mut sum = [0.0f64; 3];
-    let mut out: [Vec<f64>; 3] = Default::default();
-    let mut invalid = 0;
-    let mut pending: Option<rlg_types::RawSample> = None;
-    let mut held = 0;
-    for s in samples {
-        let s = if m > 0 && s.seq > k0 && s.seq <= k0 + m {
-            match pending.as_mut() {
-                Some(p) => p.latch(s),
-                None => pending = Some(*s),
-            }
-            if s.seq < k0 + m {
-                held += 1;
-                continue;
-            }
-            pending.take().unwrap_or(*s)
-        } else {
-            *s
-        };
-        for a in 0..3 {
-            let o = est[a].update(common::input(&s, a));
-            sum[a] += o.dtheta_counts;
-            if s.seq >= from {
-                out[a].extend(std::iter::repeat_n(f64::NAN, held));
-                out[a].push(sum[a]);
-                invalid += u64::from(!o.valid);
-            }
-        }
-        held = 0;
-    }
-    (out, invalid)
-}
-
 #[test]
 fn a_span_of_up_to_fifty_periods_keeps_the_axes_valid_and_costs_at_most_a_pulse() {
     // issue 12 point 2: lost CAN frames (a run of up to 50 samples latched
@@ -215,20 +171,14 @@ fn a_span_of_up_to_fifty_periods_keeps_the_axes_valid_and_costs_at_most_a_pulse(
             .map(|(s, _)| s)
             .collect();
         let from = 10_000; // 5 s: converged
-        let (base, base_invalid) = integrated(&c, &samples, from, 0, 0);
+        let (base, base_invalid) = common::latched_run(&c, &samples, from, 0, 0);
         assert_eq!(base_invalid, 0, "{scen}: the run without loss is valid");
         for m in [10u64, 30, 50] {
             let mut worst = [0.0f64; 3];
             for k0 in [12_000u64, 14_321, 16_777, 18_003, 21_111, 25_432] {
-                let (r, invalid) = integrated(&c, &samples, from, k0, m);
+                let (r, invalid) = common::latched_run(&c, &samples, from, k0, m);
                 assert_eq!(invalid, 0, "{scen} span {m} at {k0}: not valid");
-                for a in 0..3 {
-                    for (x, y) in r[a].iter().zip(&base[a]) {
-                        if !x.is_nan() {
-                            worst[a] = worst[a].max((x - y).abs());
-                        }
-                    }
-                }
+                common::widen_worst(&mut worst, &r, &base);
             }
             eprintln!(
                 "{scen} span {m:2}: worst |difference| {:.2} {:.2} {:.2} pulses",
