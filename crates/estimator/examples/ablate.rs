@@ -7,7 +7,7 @@
 //! cargo run --release -p rlg-estimator --example ablate -- maneuver   # the same, realistic-maneuver
 //! cargo run --release -p rlg-estimator --example ablate -- multi [N]  # seeds 1..N (6), 60 s, realistic and paper gyro
 //! cargo run --release -p rlg-estimator --example ablate -- trace AXIS [PRESET [SEED]]
-//!     # one axis each second (realistic, seed 1 by default): error, oracle's, bias part
+//!     # one axis ten times a second (realistic, seed 1 by default): error, oracle's, bias part
 //! ```
 //!
 //! Figures are integrated-angle errors against the simulator's truth after
@@ -153,13 +153,7 @@ fn trace(cfg: &SimConfig, a: usize) {
     let mut e = AxisEstimator::new(c.clone());
     let mut o = OracleStrip::new(&c);
     let w = cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0;
-    let every = (cfg.rate_hz
-        / std::env::var("TRACE_HZ")
-            .ok()
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(1.0))
-    .round()
-    .max(1.0) as u64;
+    let every = (cfg.rate_hz / 10.0).round().max(1.0) as u64;
     let (mut se, mut so, mut bias_part) = (0.0, 0.0, 0.0);
     println!("t_s  error  oracle  bias_part  (pulses, axis {a})");
     let Ok(sim) = Simulator::new(cfg) else {

@@ -131,7 +131,7 @@ impl Bias {
     }
 
     /// The held bias summed over `m` periods (after a gap), the smoother
-    /// fed the held value; out of line (rare).
+    /// fed the held value; live and replay alike; out of line (rare).
     #[cold]
     #[inline(never)]
     fn held_sum(&mut self, m: f64, periods: u64) -> f64 {
@@ -165,10 +165,7 @@ impl Bias {
                 hold = self.hold_len(n);
             }
             if hold > 0 {
-                let h = self.long.hold(e.missing as u64 + e.span as u64);
-                self.smooth(h);
-                self.now = h;
-                e.bias = h * m;
+                e.bias = self.held_sum(m, e.missing as u64 + e.span as u64);
                 hold -= 1;
             } else {
                 let b = self.smooth(e.bias / m);
