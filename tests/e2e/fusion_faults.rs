@@ -105,10 +105,10 @@ fn run(fault: Fault, axis: usize, at: f64) -> ([f64; 3], u64) {
     (worst, stood)
 }
 
-/// The stand-in's bias is extrapolated from the worker's last 2 s (see
-/// `FrozenStrip`): its angle departs from the worker's by ~0.3 pulse per
-/// second of stand-in (median over 54 axis-outages of 1 s, up to ~1), as
-/// the V/F bias of these simulated gyros wanders at ~1e-3 counts/s.
+/// The stand-in holds the worker's last reported bias (see `FrozenStrip`):
+/// its angle departs from the worker's as the V/F bias of these simulated
+/// gyros wanders on (measured: 0.86 pulse for a 1 s death, 3.7 for a 3 s
+/// stall).
 #[test]
 fn death_and_stall_cost_at_most_a_pulse_and_a_half_per_second_stood_in() {
     let _turn = common::turn();

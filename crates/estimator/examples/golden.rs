@@ -458,7 +458,7 @@ fn main() {
                         }
                         frozen[a].release();
                     }
-                    frozen[a].observe(i, o.dtheta_counts);
+                    frozen[a].observe(i);
                     if o.valid {
                         frozen[a].set_params(WarmStart {
                             k_gain: o.k_gain,
@@ -467,9 +467,7 @@ fn main() {
                             phase_rad: o.phase_rad,
                         });
                     }
-                    let (b, beta) = frozen[a].bias();
-                    h.f(b);
-                    h.f(beta);
+                    h.f(frozen[a].bias());
                 }
             }
             case(

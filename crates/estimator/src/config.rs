@@ -149,15 +149,15 @@ impl EstimatorConfig {
     /// Periods after a latched span longer than
     /// [`crate::SPAN_VALID_MAX`] during which the axis is not valid: the
     /// reconstruction depends on the last window's rows (two windows: the
-    /// span's model rows leave the window, then the window's bias estimates
-    /// of them) and on the bias smoother's memory, `2 n + 4 tau_b rate`
-    /// (`tau_b` = 0.2 s; 2600 periods, 1.3 s, at the defaults). The zero-lag
-    /// smoother's impulse response decays as `(1 + t / tau_b) e^{-t /
-    /// tau_b}`: 20 % is left after three time constants, 9 % after four,
-    /// and the 28-pulse transient of a 6 s span then heals to within 0.1
-    /// pulse of the run without it (`tests/integration/longspan.rs`).
+    /// span's model rows leave the window, then the window's phasor and
+    /// gain estimated with them) and on the level filter settling after
+    /// them, `2 n + 4 tau_s rate` (`tau_s` = 0.1 s; 1800 periods, 0.9 s, at
+    /// the defaults). The 28-pulse transient of a 6 s span then heals to
+    /// within 0.1 pulse of the run without it
+    /// (`tests/integration/longspan.rs`; it does with `tau_s` = 0.05 s, not
+    /// with 0).
     pub fn span_heal_periods(&self) -> usize {
-        let smoother = 4.0 * crate::estimator::BIAS_TAU_S * self.settings.rate_hz;
+        let smoother = 4.0 * crate::estimator::SETTLE_S * self.settings.rate_hz;
         2 * self.n_window + smoother.ceil() as usize
     }
 

@@ -13,16 +13,15 @@ use crate::estimator::{AxisInput, WarmStart};
 ///
 /// While the worker strips the axis, [`FrozenStrip::observe`] follows every
 /// sample with the worker's output, keeping the last two bias-corrected V/F
-/// increments `delta_k = vf_k - b span_k` and the worker's *effective* bias:
-/// the worker's reconstruction is `R_k = sum rlg - sum dtheta` (its telescoped
-/// output), so `E_k = V_k - R_k / K` (`V` the cumulative V/F count) is the
-/// cumulative bias the worker removed, plus a constant and a small ripple at
-/// the dither frequency (the phase taps). From [`FrozenStrip::take_over`] on,
-/// the bias is the quadratic least-squares fit of `E` over the last
-/// [`BIAS_HISTORY_S`] seconds, continued: `b_k = dE/dk` at the end of the
-/// history plus its curvature times the periods since (a drifting bias is
-/// followed, not held; the fit averages the quantization and the ripple
-/// away). [`FrozenStrip::strip`] then returns
+/// increments `delta_k = vf_k - b span_k`. From [`FrozenStrip::take_over`]
+/// on, the bias is the worker's last reported one, held: the estimator
+/// reports its level filter's slope averaged without lag over 0.5 s (the
+/// level's own jitter averaged away, a drifting bias followed to the end).
+/// Measured against a fit of the worker's effective cumulative bias over
+/// its last 2 s (`tests/e2e/fusion_faults.rs`, a 1 s death on z and a 3 s
+/// stall on x): 2.16 and 4.95 pulses, against 3.40 and 5.5 with the fit's
+/// slope at its end and 3.79 with a line's. [`FrozenStrip::strip`] then
+/// returns
 ///
 /// `dtheta_k = rlg_k - (R_k - R_{k-1})`, `R_k = K Theta_k + u delta_k + v delta_{k-1} + c`,
 ///
@@ -40,36 +39,23 @@ use crate::estimator::{AxisInput, WarmStart};
 /// integrated angle continues the worker's without a step; it departs from
 /// the worker's only by the extrapolation error of the bias.
 ///
-/// Allocates only in `new`; `observe` and `strip` are a few flops, the fit
-/// runs once per take-over over the history ring.
+/// Allocates nothing; `observe` and `strip` are a few flops.
 #[derive(Debug, Clone)]
 pub struct FrozenStrip {
     rate_hz: f64,
     omega0: f64,
     params: WarmStart,
     b: f64,
-    beta: f64,
     cw: f64,
     /// `K`, the taps, `Theta`, the last two increments, `c`, `R_{k-1}`.
     recon: Recon,
     active: bool,
-    // the worker's effective bias
-    period: u64,
-    v_sum: f64,
-    r_worker: f64,
-    hist: Vec<(u64, f64)>,
-    head: usize,
-    filled: bool,
 }
-
-/// History of the worker's effective bias fitted at a take-over, s.
-pub const BIAS_HISTORY_S: f64 = 2.0;
 
 impl FrozenStrip {
     /// With the nominal parameters of `cfg` (zero bias, no phase lag) until
     /// [`FrozenStrip::set_params`].
     pub fn new(cfg: &EstimatorConfig) -> Self {
-        let cap = (BIAS_HISTORY_S * cfg.settings.rate_hz).ceil().max(16.0) as usize;
         let mut me = Self {
             rate_hz: cfg.settings.rate_hz,
             omega0: cfg.omega0,
@@ -80,16 +66,9 @@ impl FrozenStrip {
                 phase_rad: 0.0,
             },
             b: 0.0,
-            beta: 0.0,
             cw: cfg.omega0.cos(),
             recon: Recon::new(cfg.k_nominal),
             active: false,
-            period: 0,
-            v_sum: 0.0,
-            r_worker: 0.0,
-            hist: vec![(0, 0.0); cap],
-            head: 0,
-            filled: false,
         };
         let p = me.params;
         me.set_params(p);
@@ -125,9 +104,9 @@ impl FrozenStrip {
         self.params
     }
 
-    /// The bias standing in now, counts per period, and its drift per period.
-    pub fn bias(&self) -> (f64, f64) {
-        (self.b, self.beta)
+    /// The bias standing in now, counts per period.
+    pub fn bias(&self) -> f64 {
+        self.b
     }
 
     /// Standing in.
@@ -150,73 +129,18 @@ impl FrozenStrip {
                 self.active,
             );
         }
-        let m = span as f64;
-        // the bias over this sample's periods: level plus drift at their middle
-        let b = if self.active {
-            let mid = (s.missing as f64 + (m + 1.0) / 2.0).max(0.0);
-            let b = self.b + self.beta * mid;
-            self.b += self.beta * (s.missing as f64 + m);
-            b
-        } else {
-            self.b
-        };
-        let delta = s.vf as f64 - b * m;
+        let delta = s.vf as f64 - self.b * f64::from(span);
         self.recon.advance(delta, span, self.cw);
         delta
     }
 
-    /// Follows a sample the worker stripped to `worker_dtheta_counts`.
+    /// Follows a sample the worker stripped.
     #[inline]
-    pub fn observe(&mut self, s: AxisInput, worker_dtheta_counts: f64) {
+    pub fn observe(&mut self, s: AxisInput) {
         if self.active {
             return;
         }
         self.advance(&s);
-        self.period = s.seq;
-        self.v_sum += s.vf as f64;
-        self.r_worker += s.rlg as f64 - worker_dtheta_counts;
-        self.hist[self.head] = (s.seq, self.v_sum - self.r_worker / self.recon.k);
-        self.head += 1;
-        if self.head == self.hist.len() {
-            self.head = 0;
-            self.filled = true;
-        }
-    }
-
-    /// The quadratic fit of the effective-bias history: `(b, beta)` at its
-    /// newest period, `None` with less than a second of history.
-    fn fit_bias(&self) -> Option<(f64, f64)> {
-        let n = if self.filled {
-            self.hist.len()
-        } else {
-            self.head
-        };
-        if (n as f64) < self.rate_hz.min(n as f64 + 1.0) || n < 16 {
-            return None;
-        }
-        let t_end = self.period as f64;
-        let scale = n as f64;
-        let (mut s, mut r) = ([0.0f64; 5], [0.0f64; 3]);
-        let e0 = self.hist[(self.head + self.hist.len() - 1) % self.hist.len()].1;
-        for &(p, e) in self.hist.iter().take(n) {
-            let x = (p as f64 - t_end) / scale;
-            let y = e - e0;
-            let mut xp = 1.0;
-            for (j, sj) in s.iter_mut().enumerate() {
-                *sj += xp;
-                if j < 3 {
-                    r[j] += xp * y;
-                }
-                xp *= x;
-            }
-        }
-        let m = nalgebra::Matrix3::new(s[0], s[1], s[2], s[1], s[2], s[3], s[2], s[3], s[4]);
-        let c = m
-            .cholesky()?
-            .solve(&nalgebra::Vector3::new(r[0], r[1], r[2]));
-        // E = c0 + c1 x + c2 x^2, x = (p - t_end)/scale: dE/dp at p = t_end
-        let (b, beta) = (c[1] / scale, 2.0 * c[2] / (scale * scale));
-        (b.is_finite() && beta.is_finite()).then_some((b, beta))
     }
 
     /// Stands in from the next sample on (no-op when already standing in).
@@ -224,7 +148,7 @@ impl FrozenStrip {
         if self.active {
             return;
         }
-        (self.b, self.beta) = self.fit_bias().unwrap_or((self.params.bias_counts, 0.0));
+        self.b = self.params.bias_counts;
         self.active = true;
         self.recon.theta = 0.0;
         self.recon.corr = 0.0;
@@ -232,16 +156,12 @@ impl FrozenStrip {
     }
 
     /// Hands the axis back to the worker (its next sample is the worker's):
-    /// the effective-bias history starts anew. No-op when not standing in.
+    /// No-op when not standing in.
     pub fn release(&mut self) {
         if !self.active {
             return;
         }
         self.active = false;
-        self.head = 0;
-        self.filled = false;
-        self.v_sum = 0.0;
-        self.r_worker = 0.0;
     }
 
     /// Strips one sample (standing in), RLG counts. Not standing in, it

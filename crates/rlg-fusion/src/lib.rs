@@ -8,8 +8,7 @@
 //! consumer summing `dtheta_rad` loses nothing), and it feeds per axis
 //!
 //! * a stand-in ([`FrozenStrip`]): while the worker's output arrives, it
-//!   follows the worker (last healthy `K`, phase, frequency; the worker's
-//!   effective bias); when an axis' output is later than the deadline (its
+//!   follows the worker (last healthy `K`, phase, frequency and bias); when an axis' output is later than the deadline (its
 //!   worker died or stalled: [`LATE_MS`], at most [`LATE_SAMPLES`] periods, so
 //!   that the backlog then released fits a subscriber's 256-sample buffer),
 //!   or the worker skipped the sample (a restarted worker starts later),
@@ -233,7 +232,7 @@ impl Fusion {
                 Some(_) if st.active() && !steady => (st.strip(i), false),
                 Some(m) => {
                     st.release();
-                    st.observe(i, m.dtheta_counts);
+                    st.observe(i);
                     if m.valid != 0 {
                         st.set_params(WarmStart {
                             k_gain: m.k_gain,

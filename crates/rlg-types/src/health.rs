@@ -68,8 +68,8 @@ pub enum Reason {
     /// covered more periods than the estimator keeps valid across
     /// (`rlg_estimator::SPAN_VALID_MAX`) less than
     /// `rlg_estimator::EstimatorConfig::span_heal_periods` ago (two windows
-    /// and four bias smoother time constants, 1.3 s at the defaults): the
-    /// window and the bias smoother hold model rows for them and the
+    /// and 0.4 s, 0.9 s at the defaults): the window and the level filter
+    /// hold what the model rows for them left and the
     /// integrated angle carries a transient of a few pulses until they have
     /// left both (no pulse is lost).
     Gap,

@@ -1,244 +1,368 @@
-//! The V/F bias that enters `Theta`: the window's estimate smoothed without
-//! lag, and the long average held across CSV gaps.
+//! The V/F bias that enters `Theta`: the dither-free V/F angle tracked at
+//! the dither's zero crossings.
+
+use num_complex::Complex64;
 
 use super::smooth::ZeroLag;
 use super::warmup::Entry;
 use crate::fit::Fitted;
 use crate::lse::VF;
 
-/// The zero-lag smoother's time constant, s (`alpha = 1 / (BIAS_TAU_S
-/// rate)`).
-///
-/// Why this long: the window's bias estimate `x3` takes in the dither
-/// angle's low-frequency content `d` (a pulsed drive's half-cycles of
-/// unequal amplitude: `(A_h - A_{h+1}) / pi` per cycle, white up to the
-/// dither frequency), and the integrated angle's error is the bias
-/// filter applied to it, `E = h * d` (`h` the fit's newest-end weights
-/// smoothed by this filter, `sum h = 1`). The 0.25 s window alone passes
-/// ~16 Hz of `d`; a longer smoother passes less, until it lags the V/F
-/// offset's random walk (`E ~ sigma_rw tau^1.5`). Measured on the
-/// `realistic` preset, seeds 1-6, 60 s, worst axis max (the paper gyro's
-/// beside it; `examples/ablate.rs`), and a 50-period span's transient (the
-/// filter applied to the split's unknown dither; `examples/span_cost.rs`):
-///
-/// | tau | realistic | paper | 50-period span |
-/// |---|---|---|---|
-/// | 0.02 s | 6.0 | 1.4 | 1.5 |
-/// | 0.1 s | 5.6 | 1.4 | 1.0 |
-/// | **0.2 s** | **5.0** | **1.5** | **0.74** |
-/// | 0.5 s | 4.8 | 1.9 | 0.42 |
-/// | 1 s | 5.4 | 3.0 | 0.41 |
-///
-/// (pulses). The oracle's on the same realistic runs: 2.05.
-pub(crate) const BIAS_TAU_S: f64 = 0.2;
+/// Process noise of the level filter per zero crossing of the dither, as
+/// a fraction of the dither amplitude squared: a pulsed drive's half-cycle
+/// amplitudes, uniform within +-20 % (`0.115^2`).
+const Q_JUMP: f64 = 0.0133;
+
+/// Process noise of the amplitude per period, relative to the amplitude
+/// squared: a smooth amplitude modulation of up to 20 % per cycle
+/// (`0.022^2`).
+const Q_AMP: f64 = 5e-4;
+
+/// The amplitude's process noise (`Q_JUMP`, `Q_AMP`) is scaled by `gamma`
+/// in `[GAMMA_MIN, GAMMA_MAX]`, adapted per sample near the dither's peaks
+/// by `gamma <- gamma (1 + GAMMA_RATE (nu^2 / S - 1))` (covariance matching
+/// on the normalised innovation): a steady drive lets the level use every
+/// sample, a pulsed one the crossings. Measured (random gyros, seeds 1-20;
+/// `realistic` seeds 1-3 worst axis): fixed 57 of 60 axes and 2.22 pulses,
+/// adapted 58 and 2.14.
+const GAMMA_RATE: f64 = 1e-3;
+const GAMMA_MIN: f64 = 0.01;
+const GAMMA_MAX: f64 = 10.0;
+
+/// Process noise of the quadrature amplitude per period, relative to the
+/// amplitude squared: the phase's random walk and the window's phase lag
+/// (`0.0022^2`, a few degrees per second).
+const Q_QUAD: f64 = 5e-6;
+
+/// Process noise of the bias per period, counts^2 per period^3: the V/F
+/// offset's random walk (ICD ranges: < 1e-9).
+const Q_RATE: f64 = 1e-9;
+
+/// Measurement noise of the V/F angle, counts^2: the counter's quantization
+/// (`1/12` if it were white) plus a fraction of the amplitude squared
+/// (latch jitter, another axis' coupled dither, the V/F's cubic: `0.003^2`),
+/// both five times over: near an integer number of samples per dither
+/// cycle the quantization error repeats from cycle to cycle, and the
+/// filter must not follow it. Measured on the random gyros (seeds 1-20, 60
+/// axes within the oracle's max + 0.5 and RMS + 0.3 pulse) and the
+/// `realistic` preset's worst axis (120 s): 1x 55 axes and 1.98 pulses, 5x
+/// 57 and 2.22, 10x 58 and 2.42, 20x 58 and 2.66.
+const R_QUANT: f64 = 5.0 / 12.0;
+const R_REL: f64 = 4.5e-5;
+
+/// The level's variance added at missing periods (a CSV gap: the V/F angle
+/// moved by counts that are gone), and the measured samples after it whose
+/// level corrections re-anchor `y` instead of entering the bias.
+const ANCHOR_VAR: f64 = 1e8;
+const ANCHOR_SAMPLES: u32 = 300;
+
+/// A quarter of what a latched span's heal allows beyond the window's
+/// two, s (see [`crate::EstimatorConfig::span_heal_periods`]): the level
+/// filter settling on the window's phasor once the split's model rows have
+/// left it. Measured (`tests/integration/longspan.rs`, spans up to 6 s):
+/// the error heals to the fault-free run's at 0.05 s, not at 0.
+pub(crate) const SETTLE_S: f64 = 0.1;
+
+/// The passes over the warm-up buffer at convergence alternate forward and
+/// backward, at least three and an odd number (the last, forward, one's
+/// biases are the buffer's), until they have covered `REPLAY_ENTRIES`
+/// entries: a warm start's buffer (one window) left the bias ~2e-3 counts
+/// per period off after three passes, ~2 pulses in the angle once live.
+const REPLAY_ENTRIES: usize = 12000;
 
 /// The bias path of the reconstruction, after the warm-up.
 ///
-/// Live, the bias summed over a sample's `m` periods is
+/// **Why not the window's bias.** The window's `x3` is the mean V/F rate
+/// not explained by a constant-amplitude sinusoid; its integral is the
+/// window mean of the dither angle. A real drive's half-cycles differ in
+/// amplitude (a pulsed drive: `(A_h - A_{h+1}) / pi` of angle per cycle),
+/// so the dither angle has low-frequency content, which the window's bias
+/// takes in and which then stays in the angle (`E = h * d`: 0.6-1.0 pulse
+/// RMS, 5 max, on the `realistic` preset against the oracle's 1.5-1.8).
+/// The dither angle is zero at its zero crossings whatever the amplitude:
+/// that, not its mean, defines the dither-free angle.
+///
+/// **The filter.** A Kalman filter on the V/F angle `S_k` (counts) with the
+/// state `[l, r, A, Q]`: the dither-free angle `l` (the level), the bias
+/// `r` (counts per period), the in-phase and quadrature dither amplitudes:
 ///
 /// ```text
-/// b_sum = b_s m + tau_rel x4,   b_s = 2 e1 - e2 (ZeroLag of x3, gain alpha)
+/// S_k = l_k + A_k s_k + Q_k q_k + v_k,   s = Re(D^ e^{j p_k}),  q = -Im(D^ e^{j p_k})
+/// l_k = l_{k-1} + r m,   r, A, Q random walks,   A jumps at each sign change of s
 /// ```
 ///
-/// with `x3`, `x4` the rectangular window's bias and ramp at its newest
-/// period (no causal lag of a drifting bias) and `tau_rel` the ramp summed
-/// back over the sample's periods. The zero-lag smoothing (`alpha = 1 /
-/// (BIAS_TAU_S rate)`, [`BIAS_TAU_S`]) has unit DC gain and zero group
-/// delay at DC (a ramp passes without lag, so the integrated angle keeps
-/// its telescoping bound), while the estimate's jitter (the dither's
-/// amplitude modulation leaking into the window's bias) is attenuated
-/// before it reaches the angle.
+/// with `D^ = D / |D|`, `D = c_vf / (1 - e^{-jW})` the V/F's dither angle
+/// phasor (the fit's rate phasor integrated) and `p_k` the model phase.
+/// The amplitude's freedom (a jump at every crossing, `Q_JUMP`, and a walk,
+/// `Q_AMP`) leaves the level to the samples near the crossings when the
+/// amplitude moves, and to all of them when it is steady. The state kept is
+/// `y = S - l` (bounded: the dither angle) rather than `l`. The bias summed
+/// over a sample is the level's increment, `b = r m + K_l nu`, so
+/// `sum (vf - b) = y - y_0`: with `a_0 = y_0 - Theta_0`, `Theta + a_0 = y` and every
+/// correction of the level enters the angle once.
 ///
-/// For `hold` samples after missing periods (a CSV gap: the window has a
-/// hole) the bias is instead [`LongBias::hold`], extrapolated along its
-/// slope, and the smoother is fed that held value. Invariant: `now` is the
-/// bias the output reports.
+/// **Faults.** A synthetic row (a latched span's split, an implausible
+/// counter) is predicted only (its `S` is the model's). Missing periods (a
+/// CSV gap) move the V/F angle by counts that are gone: the level's
+/// variance grows by `ANCHOR_VAR`, and the next `ANCHOR_SAMPLES` measured
+/// samples' level corrections re-anchor `y` without entering the bias.
+///
+/// **The bias reported** (and handed to fusion's stand-in and a warm
+/// start) is the level's slope averaged over `REPORT_TAU_S`, `now` =
+/// ZeroLag(`b / m`).
+///
+/// Invariant: `now` is the bias the output reports (counts per period).
 #[derive(Debug, Clone)]
 pub(crate) struct Bias {
-    /// The zero-lag smoother of the per-period bias (`None` until seeded).
-    smooth: Option<ZeroLag>,
-    /// Its gain per sample.
-    pub alpha: f64,
-    /// Zero-lag 1 s average of the smoothed bias, the bias held across CSV
-    /// gaps.
-    pub long: LongBias,
-    /// Samples still to strip with the held bias `long` (a CSV gap less
-    /// than a window ago: the window has a hole).
-    pub hold: usize,
+    /// Dither angle estimate `S - l`, counts.
+    y: f64,
+    /// Bias `r` (counts per period), amplitudes `A`, `Q` (counts).
+    r: f64,
+    amp: f64,
+    quad: f64,
+    /// Covariance of `[l, r, A, Q]`.
+    p: [[f64; 4]; 4],
+    /// The previous measured sample's `s` (0: none).
+    prev_s: f64,
+    /// Measured samples still re-anchoring `y` after a gap.
+    anchor: u32,
+    /// Scale of the amplitude's process noise, adapted to the innovations.
+    gamma: f64,
     /// The bias at the newest period, counts per period (the output's).
     pub now: f64,
+    /// The zero-lag average `now` comes from, and its gain per sample.
+    report: Option<ZeroLag>,
+    alpha: f64,
 }
+
+/// The reported bias's averaging time, s.
+const REPORT_TAU_S: f64 = 0.5;
+
+/// The covariance a replay starts from: level and amplitudes unknown, the
+/// bias known to ~1e-3 counts per period (the window's estimate).
+const P0: [[f64; 4]; 4] = [
+    [1e8, 0.0, 0.0, 0.0],
+    [0.0, 1e-6, 0.0, 0.0],
+    [0.0, 0.0, 1e8, 0.0],
+    [0.0, 0.0, 0.0, 1e8],
+];
 
 impl Bias {
     pub fn new(rate_hz: f64) -> Self {
         Self {
-            smooth: None,
-            alpha: 1.0 / (BIAS_TAU_S * rate_hz),
-            long: LongBias::new(rate_hz),
-            hold: 0,
+            y: 0.0,
+            r: 0.0,
+            amp: 0.0,
+            quad: 0.0,
+            p: P0,
+            prev_s: 0.0,
+            anchor: 0,
+            gamma: 1.0,
             now: 0.0,
+            report: None,
+            alpha: 1.0 / (REPORT_TAU_S * rate_hz).max(1.0),
         }
     }
 
-    /// Forgets everything but the gains; the bias reported is `now`.
+    /// Forgets everything; the bias reported is `now`.
     pub fn reset(&mut self, now: f64) {
-        self.smooth = None;
-        self.long.reset();
-        self.hold = 0;
+        *self = Self::new(1.0 / (REPORT_TAU_S * self.alpha));
+        self.r = now;
         self.now = now;
     }
 
-    /// Seeds the smoother at `b` (a warm start's bias: the smoother's
-    /// memory is long, and a seed off by `delta` leaves `~0.37 delta tau`
-    /// in the integrated angle before it settles).
+    /// Seeds the bias at `b` (a warm start's).
     pub fn seed(&mut self, b: f64) {
-        self.smooth = Some(ZeroLag::at(b));
+        self.r = b;
         self.now = b;
+        self.report = Some(ZeroLag::at(b));
     }
 
-    /// The hold after a gap: a window (while the window holds the gap's
-    /// hole its estimates are those of a time-varying filter; the smoother
-    /// is fed the held value meanwhile, so it carries none of them when the
-    /// hold ends).
-    #[inline]
-    pub fn hold_len(&self, n: usize) -> usize {
-        n
+    /// The dither angle estimate `y` (`Theta + a_0`).
+    pub fn angle(&self) -> f64 {
+        self.y
     }
 
-    /// One step of the zero-lag smoother of the per-period bias: returns
-    /// the smoothed bias (also `now`).
+    /// Averages the bias `b` of a sample of `m` periods into `now`.
     #[inline]
-    fn smooth(&mut self, x3: f64) -> f64 {
+    fn report(&mut self, b: f64, m: f64) {
+        let x = b / m;
         let a = self.alpha;
-        let b = self.smooth.get_or_insert(ZeroLag::at(x3)).step(x3, a);
-        self.now = b;
+        self.now = self.report.get_or_insert(ZeroLag::at(x)).step(x, a);
+    }
+
+    /// Missing periods before the next sample: the level is unknown again.
+    #[inline]
+    fn gap(&mut self) {
+        self.p[0][0] += ANCHOR_VAR;
+        self.anchor = ANCHOR_SAMPLES;
+        self.prev_s = 0.0;
+    }
+
+    /// The prediction over a sample of `m` periods with V/F count `vf`,
+    /// forward (`dir` = 1) or back (`dir` = -1): `l += dir r m`, `y += dir
+    /// (vf - r m)`, `P <- F P F^T + Q_n`. Returns `r m`.
+    #[inline]
+    fn predict(&mut self, vf: f64, m: f64, dir: f64) -> f64 {
+        let rm = self.r * m;
+        self.y += dir * (vf - rm);
+        let dm = dir * m;
+        let p = &mut self.p;
+        for j in 0..4 {
+            p[0][j] += dm * p[1][j];
+        }
+        for row in p.iter_mut() {
+            row[0] += dm * row[1];
+        }
+        let a2 = (self.amp * self.amp).max(1.0);
+        p[1][1] += Q_RATE * m;
+        p[2][2] += Q_AMP * self.gamma * a2 * m;
+        p[3][3] += Q_QUAD * a2 * m;
+        rm
+    }
+
+    /// The measurement of a sample whose end has `z = D^ e^{jp}` (`None`:
+    /// not a measurement): returns the level's correction `K_l nu` (0 while
+    /// re-anchoring after a gap, when it goes to `y` only).
+    #[inline]
+    fn measure(&mut self, z: Option<(f64, f64)>) -> f64 {
+        let Some((s, q)) = z.filter(|z| z.0.is_finite() && z.1.is_finite()) else {
+            self.prev_s = 0.0;
+            return 0.0;
+        };
+        let q = -q;
+        let a2 = (self.amp * self.amp).max(1.0);
+        if s * self.prev_s < 0.0 {
+            self.p[2][2] += Q_JUMP * self.gamma * a2;
+        }
+        self.prev_s = s;
+        let h = [1.0, 0.0, s, q];
+        let nu = self.y - self.amp * s - self.quad * q;
+        let mut ph = [0.0f64; 4];
+        for (i, v) in ph.iter_mut().enumerate() {
+            *v = self.p[i][0] + self.p[i][2] * s + self.p[i][3] * q;
+        }
+        let sv = ph[0] + ph[2] * h[2] + ph[3] * h[3] + R_QUANT + R_REL * a2;
+        if !(sv > 0.0 && sv.is_finite()) {
+            return 0.0;
+        }
+        let inv = 1.0 / sv;
+        if s * s > 0.5 {
+            // near the peaks the amplitude dominates the innovation: its
+            // normalised square above 1 says the amplitude moves more than
+            // the model lets it, below 1 less
+            let nis = (nu * nu * inv).min(5.0);
+            self.gamma =
+                (self.gamma * (1.0 + GAMMA_RATE * (nis - 1.0))).clamp(GAMMA_MIN, GAMMA_MAX);
+        }
+        let k = ph.map(|v| v * inv);
+        let dl = k[0] * nu;
+        self.y -= dl;
+        self.r += k[1] * nu;
+        self.amp += k[2] * nu;
+        self.quad += k[3] * nu;
+        for (i, row) in self.p.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v -= k[i] * ph[j];
+            }
+        }
+        if self.anchor > 0 {
+            self.anchor -= 1;
+            0.0
+        } else {
+            dl
+        }
+    }
+
+    /// One live sample: `vf` its V/F count over `m` periods, `z` the
+    /// dither phasor at its end, `gap` whether periods were missing before
+    /// it. Returns the bias summed over the sample (see [`Bias`]).
+    #[inline]
+    pub fn live_sum(&mut self, vf: f64, m: f64, z: Option<(f64, f64)>, gap: bool) -> f64 {
+        if gap {
+            self.gap();
+        }
+        let b = self.predict(vf, m, 1.0) + self.measure(z);
+        self.report(b, m);
         b
     }
 
-    /// The bias summed over a sample's `m` periods (live, after the
-    /// warm-up), `tau_rel` its ramp sum; `periods` the sample's periods
-    /// and the missing ones before it, `gap` whether any were missing.
-    /// While held, the smoother is fed the held value.
-    #[inline]
-    pub fn live_sum(&mut self, f: &Fitted, m: f64, tau_rel: f64, periods: u64, gap: bool) -> f64 {
-        if self.hold > 0 || gap {
-            self.held_sum(m, periods)
-        } else {
-            let b = self.smooth(f.x[VF][2]);
-            self.long.push(b);
-            b * m + tau_rel * f.x[VF][3]
-        }
-    }
-
-    /// The held bias summed over `m` periods (after a gap), the smoother
-    /// fed the held value; live and replay alike; out of line (rare).
-    #[cold]
-    #[inline(never)]
-    fn held_sum(&mut self, m: f64, periods: u64) -> f64 {
-        let h = self.long.hold(periods);
-        self.smooth(h);
-        self.now = h;
-        h * m
-    }
-
-    /// The warm-up's biases as live would have had them, in order
-    /// (`entries[i].bias` holds the replayed window's bias sum on entry,
-    /// the smoothed or held one on return): the smoother seeded where a
-    /// backward pass over the buffer ends (a settled estimate of the first
-    /// bias: with its long memory, a seed off by `delta` would leave `~0.37
-    /// delta / alpha` in the integrated angle), the holds after each gap as
-    /// live, the long average leaving out the first window's (left-edge)
-    /// estimates and a plain mean until it spans a second. Leaves the
-    /// smoother, the long average and `hold` as live continues from them.
-    pub fn replay(&mut self, entries: &mut [Entry], n: usize) {
-        let mut back: Option<ZeroLag> = None;
-        for e in entries.iter().rev() {
-            let b = e.bias / e.span.max(1) as f64;
-            back.get_or_insert(ZeroLag::at(b)).step(b, self.alpha);
-        }
-        self.smooth = back.map(|z| ZeroLag::at(z.value()));
-        self.long.reset();
-        let mut hold = 0usize;
-        for (i, e) in entries.iter_mut().enumerate() {
-            let m = e.span.max(1) as f64;
-            if e.missing > 0 && self.long.seeded() {
-                hold = self.hold_len(n);
+    /// The warm-up's biases: alternating passes over the buffer (forward,
+    /// backward, ..., forward) from the level unknown and the bias `r0`, so
+    /// that the filter has settled where the last pass starts; that pass
+    /// writes each entry's bias sum (`entries[i].bias`) and leaves the
+    /// filter as live continues from it. Returns the dither angle estimate
+    /// before the first entry (`a_0` when `Theta` starts there).
+    pub fn replay(&mut self, entries: &mut [Entry], r0: f64) -> f64 {
+        *self = Self::new(1.0 / (REPORT_TAU_S * self.alpha));
+        self.r = r0;
+        let passes = (REPLAY_ENTRIES.div_ceil(entries.len().max(1)) | 1).clamp(3, 41);
+        for pass in 0..passes {
+            self.prev_s = 0.0;
+            self.anchor = 0;
+            if pass % 2 == 1 {
+                // backward: measure at the entry's end, then step back over
+                // it (and lose the level across the gap before it)
+                for e in entries.iter().rev() {
+                    self.measure(entry_phasor(e));
+                    self.predict(e.vf, f64::from(e.span.max(1)), -1.0);
+                    if e.missing > 0 {
+                        self.gap();
+                    }
+                }
+                continue;
             }
-            if hold > 0 {
-                e.bias = self.held_sum(m, e.missing as u64 + e.span as u64);
-                hold -= 1;
-            } else {
-                let b = self.smooth(e.bias / m);
-                e.bias = b * m;
-                if i >= n {
-                    self.long.push(b);
+            let y0 = self.y;
+            let last = pass + 1 == passes;
+            self.report = Some(ZeroLag::at(self.r));
+            for e in entries.iter_mut() {
+                let m = f64::from(e.span.max(1));
+                if e.missing > 0 {
+                    self.gap();
+                }
+                let b = self.predict(e.vf, m, 1.0) + self.measure(entry_phasor(e));
+                if last {
+                    e.bias = b;
+                    self.report(b, m);
                 }
             }
+            if last {
+                return y0;
+            }
         }
-        self.hold = hold;
+        self.y
     }
 }
 
-/// A zero-lag average of the per-period bias over a second, `b = 2 e1 -
-/// e2` with `e1 = EMA(b)`, `e2 = EMA(e1)` ([`ZeroLag`]; a plain mean while
-/// fewer samples than the horizon were seen), and its slope `(e1 - e2) /
-/// tau`: the value the bias is held at, extrapolated along the slope, while
-/// a CSV gap's hole is in the window. Holding a long average instead of the
-/// window's estimates keeps the dither out of the bias there: the window's
-/// own estimate would leak the missing rows' unknown dither (up to its
-/// amplitude modulation, ~20 counts per gap) into the angle for good; the
-/// hold costs `n` times the average's error (measured: ~0.1 pulse a gap,
-/// `examples/gaps_trace.rs`).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct LongBias {
-    z: ZeroLag,
-    seen: f64,
-    tau: f64,
-    inv_tau: f64,
-    /// Periods held since the last `push`.
-    held: u64,
+/// The V/F dither angle's unit phasor `D / |D|`, `D = c_vf / (1 - e^{-jW})`
+/// (the window's rate phasor integrated over a period of `W` rad, `cs =
+/// (cos W, sin W)`), or `None` without a dither.
+#[inline]
+pub(crate) fn angle_phasor(f: &Fitted, cs: (f64, f64)) -> Option<Complex64> {
+    let c = Complex64::new(f.x[VF][0], -f.x[VF][1]);
+    let d = c / Complex64::new(1.0 - cs.0, cs.1);
+    let n = d.norm();
+    (n > 0.0 && n.is_finite()).then(|| d / n)
 }
 
-impl LongBias {
-    pub fn new(rate_hz: f64) -> Self {
-        Self {
-            z: ZeroLag::default(),
-            seen: 0.0,
-            tau: rate_hz.max(1.0),
-            inv_tau: 1.0 / rate_hz.max(1.0),
-            held: 0,
-        }
-    }
+/// The V/F dither phasor `D^ e^{jp}` at the model phasor `ph = e^{jp}`
+/// (`(re, im)`, NaN without a dither): its real part is the normalised
+/// dither angle.
+#[inline]
+pub(crate) fn phasor_at(f: &Fitted, cs: (f64, f64), ph: (f64, f64)) -> (f64, f64) {
+    phasor_with(angle_phasor(f, cs), ph)
+}
 
-    pub fn reset(&mut self) {
-        *self = Self::new(self.tau);
-    }
+/// `D^ e^{jp}` for a known `D^` (see [`phasor_at`]).
+#[inline]
+pub(crate) fn phasor_with(d: Option<Complex64>, ph: (f64, f64)) -> (f64, f64) {
+    d.map_or((f64::NAN, f64::NAN), |d| {
+        (d.re * ph.0 - d.im * ph.1, d.re * ph.1 + d.im * ph.0)
+    })
+}
 
-    pub fn seeded(&self) -> bool {
-        self.seen > 0.0
-    }
-
-    #[inline]
-    pub fn push(&mut self, b: f64) {
-        let a = if self.seen < self.tau {
-            self.seen += 1.0;
-            1.0 / self.seen
-        } else {
-            self.inv_tau
-        };
-        self.z.step(b, a);
-        self.held = 0;
-    }
-
-    /// The held bias `periods` further on.
-    #[inline]
-    pub fn hold(&mut self, periods: u64) -> f64 {
-        self.held += periods;
-        let slope = if self.seen >= self.tau {
-            self.z.slope(self.tau)
-        } else {
-            0.0
-        };
-        self.z.value() + slope * self.held as f64
-    }
+/// An entry's dither phasor (NaN stored for none).
+#[inline]
+fn entry_phasor(e: &Entry) -> Option<(f64, f64)> {
+    e.shape.0.is_finite().then_some(e.shape)
 }

@@ -47,7 +47,7 @@ use crate::fit::{Fit, Fitted, Row4};
 use crate::lse::{RLG, VF};
 use crate::osc::Osc;
 use bias::Bias;
-pub(crate) use bias::BIAS_TAU_S;
+pub(crate) use bias::SETTLE_S;
 use freq::FreqLoop;
 use gain::{GainTracker, Gate, GateView, GAIN_EVERY};
 use health::{Health, Seen};
@@ -112,6 +112,9 @@ pub struct AxisEstimator {
     last: Fitted,
     /// The window's amplitudes `(|c_vf|, |c_rlg|)`, counts.
     amp: (f64, f64),
+    /// The V/F dither angle's unit phasor from the last window (see
+    /// `bias::angle_phasor`).
+    dhat: Option<Complex64>,
 }
 
 /// A sample covering up to this many periods (latched counters after lost
@@ -123,12 +126,12 @@ pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 
 /// A latched sample covering more periods than this leaves the axis not
 /// valid (reason [`Reason::Gap`]) for
-/// [`EstimatorConfig::span_heal_periods`] (two windows and four bias
-/// smoother time constants, 1.3 s at the defaults): the transient after a
+/// [`EstimatorConfig::span_heal_periods`] (two windows and 0.4 s, 0.9 s at
+/// the defaults): the transient after a
 /// span grows with its length (the dither's motion inside it is not
 /// observable; measured on the static preset against the same run without
-/// the span, worst axis: 0.3 pulse at 10 periods, 0.5 at 30, 0.7 at 50;
-/// on the realistic gyro 0.4, 0.5, 0.9; `examples/span_cost.rs`,
+/// the span, worst axis: 0.34 pulse at 10 periods, 0.47 at 30, 0.42 at 50;
+/// on the realistic gyro 0.36, 0.34, 0.29; `examples/span_cost.rs`,
 /// `tests/integration/longspan.rs`, which asserts <= 1 pulse). Up to this
 /// many (a run of up to 50 lost samples and the one that ends it), lost CAN
 /// frames keep the axis valid.
@@ -211,6 +214,7 @@ impl AxisEstimator {
             warm: None,
             last: Fitted::default(),
             amp: (0.0, 0.0),
+            dhat: None,
             cfg,
         };
         me.restart(None);
@@ -249,6 +253,7 @@ impl AxisEstimator {
         self.health.reset();
         self.started = false;
         self.restarted = true;
+        self.dhat = None;
     }
 
     /// The reconstructed dither angle `R_k`, RLG counts: `sum dtheta_counts =
@@ -336,9 +341,22 @@ impl AxisEstimator {
             rlg: input.rlg,
             span,
             missing: missing.min(u32::MAX as u64) as u32,
-            bias: 0.0,
+            ..Entry::default()
         };
         let w = self.push_row(&entry, span);
+        if input.synthetic {
+            entry.ph = (f64::NAN, f64::NAN);
+        } else {
+            entry.ph = (self.osc.re, self.osc.im);
+            if self.health.state != State::Warming {
+                // the window's dither phasor moves slowly: refreshed every
+                // GAIN_EVERY periods
+                if self.period.is_multiple_of(u64::from(GAIN_EVERY)) || self.dhat.is_none() {
+                    self.dhat = bias::angle_phasor(&self.last, self.osc.cs());
+                }
+                entry.shape = bias::phasor_with(self.dhat, entry.ph);
+            }
+        }
         let b_sum = self.bias_sum(&w, &entry, missing);
         let delta = entry.vf - b_sum;
         self.push_increment(delta, span, missing);
@@ -417,9 +435,8 @@ impl AxisEstimator {
         };
         if let (Some(f), true) = (sol, full) {
             self.last = f;
-            self.bias.now = f.x[VF][2];
         }
-        if let (Some(f), true) = (bias_sol, full) {
+        if let (Some(f), true, State::Warming) = (bias_sol, full, self.health.state) {
             self.bias.now = f.x[VF][2];
         }
         Window {
@@ -438,11 +455,11 @@ impl AxisEstimator {
     /// (the replay recomputes them); a warm start has its bias.
     #[inline]
     fn bias_sum(&mut self, w: &Window, entry: &Entry, missing: u64) -> f64 {
+        if self.health.state != State::Warming {
+            let z = entry.shape.0.is_finite().then_some(entry.shape);
+            return self.bias.live_sum(entry.vf, w.m, z, missing > 0);
+        }
         match (w.bias_sol, w.full) {
-            (Some(f), true) if self.health.state != State::Warming => {
-                self.bias
-                    .live_sum(&f, w.m, w.tau_rel, missing + entry.span as u64, missing > 0)
-            }
             (Some(f), true) => f.bias_sum(VF, w.m, w.tau_rel),
             _ if self.last.rows == 0 && self.warm.is_none() => entry.vf,
             _ => self.bias.now * w.m,
@@ -463,7 +480,6 @@ impl AxisEstimator {
         if self.health.state != State::Warming {
             self.recon.refine(delta, cw, span == 1 && missing == 0);
             if missing > 0 {
-                self.bias.hold = self.bias.hold_len(n);
                 if missing as usize > (n / 4).max(1) {
                     self.health.gap_hold = n;
                 }
@@ -566,7 +582,6 @@ impl AxisEstimator {
         let dcounts = input.hold_case.unwrap_or(stripped);
         self.split.record(dcounts, span);
         let restarted = std::mem::take(&mut self.restarted);
-        self.bias.hold = self.bias.hold.saturating_sub(1);
         let (valid, reason) = self.health.output();
         let s = &self.cfg.settings;
         let rows = count_f64(self.last.rows.max(1));
@@ -657,18 +672,25 @@ impl AxisEstimator {
                 self.osc = osc;
                 self.freq.hold();
             }
-            // the biases as live would have had them (smoothed, held after
-            // each gap), in sample order; live continues from this state
-            self.bias.replay(&mut self.warmup.buf, n);
         }
-        // Theta in order, its mean, the segment constants, with the taps of now
+        // the biases from the level tracker's passes over the buffer; live
+        // continues from its state
+        if self.warm.is_some() {
+            // the buffer is the window: its model phasors and the live fit
+            let cs = self.osc.cs();
+            for e in self.warmup.buf.iter_mut() {
+                e.shape = bias::phasor_at(&self.last, cs, e.ph);
+            }
+        }
+        let r0 = self.bias.now;
+        self.bias.replay(&mut self.warmup.buf, r0);
+        // Theta in order, the segment constants, with the taps of now
         let rb = self.warmup.rebuild((self.recon.u, self.recon.v), cw, n);
-        if self.warm.is_none() {
-            self.recon.theta = rb.theta;
-            self.recon.d_last = rb.d_last;
-            self.recon.d_prev = rb.d_prev;
-        }
-        self.recon.a0 = rb.a0;
+        self.recon.theta = rb.theta;
+        self.recon.d_last = rb.d_last;
+        self.recon.d_prev = rb.d_prev;
+        // Theta + a_0 is the tracker's dither angle (see `Bias`)
+        self.recon.a0 = self.bias.angle() - rb.theta;
         self.recon.k0a0 = self.recon.k * self.recon.a0;
         self.recon.corr = rb.corr;
         self.recon.refine = None;

@@ -72,14 +72,6 @@ impl<T: Lane> ZeroLag<T> {
     }
 }
 
-impl ZeroLag<f64> {
-    /// The slope per step, `(e1 - e2) / tau` (for `a = 1 / tau`).
-    #[inline]
-    pub fn slope(&self, tau: f64) -> f64 {
-        (self.e1 - self.e2) / tau
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -88,12 +80,13 @@ mod tests {
     fn a_ramp_passes_without_lag() {
         let a = 0.05;
         let mut z = ZeroLag::at(3.0);
-        let mut y = 0.0;
+        let (mut y, mut e1) = (0.0, 3.0);
         let x = |k: usize| 3.0 + 0.25 * k as f64;
         for k in 0..2000 {
-            y = z.step(x(k), a);
+            e1 += (x(k) - e1) * a;
+            y = z.step_outer(e1, a);
         }
         assert!((y - x(1999)).abs() < 1e-9, "{y} against {}", x(1999));
-        assert!((z.slope(1.0 / a) - 0.25 * (1.0 - a)).abs() < 1e-9);
+        assert!(((z.e1 - z.e2) * a - 0.25 * (1.0 - a)).abs() < 1e-9);
     }
 }

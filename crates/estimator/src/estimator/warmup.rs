@@ -6,15 +6,33 @@ use crate::fit::{Fit, Fitted};
 use crate::lse::VF;
 use crate::osc::Osc;
 
-/// A buffered sample: its counts, periods, and the bias sum it was (or,
-/// after the replay, is) stripped with.
-#[derive(Debug, Clone, Copy, Default)]
+/// A buffered sample: its counts, periods, the bias sum it was (or, after
+/// the replay, is) stripped with, the model phasor `e^{j p}` at its end and
+/// the V/F dither phasor there (NaN: none; see
+/// [`super::bias::Bias`]).
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct Entry {
     pub vf: f64,
     pub rlg: f64,
     pub span: u32,
     pub missing: u32,
     pub bias: f64,
+    pub ph: (f64, f64),
+    pub shape: (f64, f64),
+}
+
+impl Default for Entry {
+    fn default() -> Self {
+        Self {
+            vf: 0.0,
+            rlg: 0.0,
+            span: 0,
+            missing: 0,
+            bias: 0.0,
+            ph: (1.0, 0.0),
+            shape: (f64::NAN, f64::NAN),
+        }
+    }
 }
 
 /// The warm-up buffer.
@@ -47,8 +65,6 @@ pub(crate) struct Rebuilt {
     pub theta: f64,
     pub d_last: f64,
     pub d_prev: f64,
-    /// `a_0 = -mean Theta` over the warm-up.
-    pub a0: f64,
     /// The segment constants.
     pub corr: f64,
 }
@@ -133,12 +149,13 @@ impl Warmup {
     }
 
     /// Replays the buffer through the rectangular fit `rf` at the acquired
-    /// frequency `omega`: left-edge bias for the first window's rows,
-    /// causal bias for the rest, then the same zero-lag smoothing as live
-    /// (gain `alpha`), in sample order. Returns the replay's oscillator
-    /// and the smoother's final state (the live one continues from it).
+    /// frequency `omega`: each entry's window (left edge for the first
+    /// window's rows, causal for the rest) gives its bias (`x3`, what the
+    /// level filter's replay starts from) and its dither phasor (the
+    /// filter's measurement). Returns the replay's oscillator.
     pub fn replay(&mut self, rf: &mut Fit, omega: f64, n: usize) -> Osc {
         let mut osc = Osc::new(omega);
+        let cs = osc.cs();
         replay(
             rf,
             &mut osc,
@@ -149,12 +166,13 @@ impl Warmup {
             |e| [e.vf, e.rlg],
             |e, f, m, tau, _| {
                 e.bias = f.bias_sum(VF, m, tau);
+                e.shape = super::bias::phasor_at(f, cs, e.ph);
             },
         );
         osc
     }
 
-    /// `Theta` in order, its mean, the segment constants: the virtual
+    /// `Theta` in order and the segment constants: the virtual
     /// increments before the start and around every gap of the warm-up
     /// (backward recursion from the two increments after it), with the
     /// taps `(u, v)` of now. A drained buffer continues the frozen part's
@@ -164,7 +182,6 @@ impl Warmup {
         let len = self.buf.len();
         let drained = self.frozen_tail.is_some();
         let mut theta = self.theta_frozen;
-        let (mut sum_theta, mut count) = (0.0, 0usize);
         let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
         let mut corr = if drained { self.start_corr } else { 0.0 };
         let mut first = !drained;
@@ -196,19 +213,13 @@ impl Warmup {
                 first = false;
             }
             theta += d;
-            sum_theta += theta;
-            count += 1;
             (d_prev, d_last) = advance_increments(d_prev, d_last, d, e.span, cw);
         }
         Rebuilt {
             theta,
             d_last,
             d_prev,
-            a0: if count > 0 {
-                -sum_theta / count as f64
-            } else {
-                0.0
-            },
+
             corr,
         }
     }
@@ -241,6 +252,11 @@ fn replay(
         let zz = z(&e);
         let mut row = super::build_row(osc, n, period, &e, zz[1]);
         row.z = zz;
+        // a synthetic entry (NaN phasor) is no measurement
+        if wbuf[i].ph.0.is_finite() {
+            wbuf[i].ph = (osc.re, osc.im);
+        }
+        wbuf[i].shape = (f64::NAN, f64::NAN);
         let in_fit = (e.span as usize) <= (n / 4).max(1);
         if in_fit {
             rf.push(row);

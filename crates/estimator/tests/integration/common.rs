@@ -17,8 +17,10 @@ pub struct AxisErr {
     pub last: f64,
     /// Samples after warm-up not flagged valid.
     pub invalid: u64,
-    /// Residual dither amplitude of the stripped increments at the true
-    /// dither frequency (Goertzel over 1 s blocks, mean), counts.
+    /// Residual dither amplitude: the error increments (stripped minus the
+    /// true case increment, so that case motion at the dither frequency, a
+    /// maneuver's vibration, is not counted) at the true dither frequency
+    /// (Goertzel over 1 s blocks, mean), counts.
     pub residual_dither: f64,
 }
 
@@ -133,12 +135,16 @@ pub fn run_merged(
     let mut wsum = [0.0f64; 3];
     let mut blocks = 0usize;
     let mut amp_sum = [0.0f64; 3];
+    let mut case_prev = [0.0f64; 3];
     for (s, t) in sim {
         let mut after = t.t_s >= warmup_s;
         for a in 0..3 {
             let (d, valid) = m(a, input(&s, a), &t);
             sum[a] += d;
-            let err = sum[a] - t.case_angle_rad[a] / w_rlg[a];
+            let case = t.case_angle_rad[a] / w_rlg[a];
+            let d_err = d - (case - case_prev[a]);
+            case_prev[a] = case;
+            let err = sum[a] - case;
             if after {
                 out[a].max = out[a].max.max(err.abs());
                 sq[a] += err * err;
@@ -146,7 +152,7 @@ pub fn run_merged(
                 if !valid {
                     out[a].invalid += 1;
                 }
-                buf[a].push(d);
+                buf[a].push(d_err);
                 wsum[a] += std::f64::consts::TAU * t.dither_hz[a] / cfg.rate_hz;
             }
         }

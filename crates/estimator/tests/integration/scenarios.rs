@@ -152,8 +152,12 @@ fn phase_compensation_removes_the_pickoff_lag_error() {
     assert!(on[0].max < 2.0 && off[0].max > 2.0 * on[0].max);
 }
 
+/// The V/F bias drifts through the run (gain and offset settling); the
+/// level tracker's rate state follows it without lag, so the window's ramp
+/// column (which once removed the causal half-window lag of the window's
+/// bias, 5-8 pulses without it) no longer matters for the angle.
 #[test]
-fn ramp_column_removes_the_lag_of_a_drifting_bias() {
+fn a_drifting_bias_is_followed_without_lag_with_or_without_the_ramp_column() {
     let mut cfg = Scenario::Maneuver.config(5);
     cfg.duration_s = 30.0;
     let ramp = run(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
@@ -165,10 +169,9 @@ fn ramp_column_removes_the_lag_of_a_drifting_bias() {
     report("ramp", &ramp);
     report("no ramp", &plain);
     for a in 0..3 {
-        assert!(
-            plain[a].max > 2.0 * ramp[a].max,
-            "axis {a}: a causal window without ramp lags the drifting bias"
-        );
+        for (what, e) in [("ramp", &ramp), ("no ramp", &plain)] {
+            assert!(e[a].max < 2.0, "axis {a} {what}: max {} pulses", e[a].max);
+        }
     }
 }
 
@@ -254,10 +257,10 @@ fn fixed_frequency_paper_lse_degrades_when_the_frequency_is_off() {
 }
 
 #[test]
-#[ignore = "issue 12 point 7, not met: 2 of 60 axes miss (seed 6 z: max 2.92 vs oracle 2.43, \
-rms 1.41 vs 1.03; seed 14 z: max 3.39 vs 2.82, rms 1.55 vs 1.09): a constant offset of ~1.4 \
-pulses against the oracle, fixed at convergence (the replayed warm-up's integrated bias error; \
-a longer converge_s leaves less: 6 axes missed at 1 s); run with --ignored"]
+#[ignore = "issue 12 point 7, not met: 2 of 60 axes miss (seed 4 y: max 2.23 vs oracle 1.72, \
+rms 1.00 vs 0.67; seed 14 z: max 3.73 vs 2.82, rms 1.67 vs 1.09): each a constant offset of \
+0.35-0.6 pulse against the oracle, fixed at convergence and present with the window's bias too \
+(`examples/ablate.rs -- trace AXIS random SEED`); run with --ignored"]
 fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
     // Gyros drawn within the ICD ranges (rate 1-4 kHz, dither 300-800 Hz,
     // pulses 1-2 arcsec, random counter phases c0), seeds 1-20, none left
@@ -342,13 +345,6 @@ fn missing_csv_rows_cost_no_more_than_twice_the_oracle_and_keep_the_axes_valid()
 }
 
 #[test]
-#[ignore = "issue 12 point 7, not met: max 4.9/3.5/3.3 pulses static, 4.8/3.3/3.1 maneuvering \
-(oracle 1.5/1.8/1.8 and 1.5/1.8/1.7; bound 2.5 and 1.5x oracle); residual dither 0.03 arcsec \
-static, 0.18/0.09/0.13 maneuvering (the oracle's the same); valid 100 %. The pulsed drive alone \
-causes it (examples/ablate.rs): half-cycles of unequal amplitude give the dither angle \
-low-frequency content that the window's bias takes in, and the integrated error is the bias \
-filter applied to it; a longer bias smoother trades it against the V/F offset's random walk \
-(estimator/bias.rs BIAS_TAU_S); run with --ignored"]
 fn the_realistic_gyro_is_within_the_oracle_bounds_static_and_maneuvering() {
     // issue 12 point 7: the paper gyro with every real-gyro behaviour
     // (pulsed drive, phase noise, V/F noise and nonlinearity, latch jitter

@@ -78,7 +78,7 @@ fn faulty(
             }
             frozen[a].release();
         }
-        frozen[a].observe(i, o.dtheta_counts);
+        frozen[a].observe(i);
         if o.valid {
             frozen[a].set_params(warm(&o));
         }
@@ -124,10 +124,8 @@ fn a_dead_worker_loses_no_pulse_through_the_stand_in_and_its_warm_restart() {
         // 1 s down at 2 kHz (a restart takes ~1 s), then the restarted
         // worker's warm-up (< 1 window)
         assert!((2000..2000 + 1000).contains(&n), "{n} stand-in samples");
-        // the stand-in's bias is extrapolated from the worker's last 2 s: it
-        // departs from the worker's by ~0.3 pulse per second of outage
-        // (median over 54 axis-outages of 1 s), ~1 at worst (a bias that
-        // wanders at 1e-3 counts/s, as these simulated V/F converters do)
+        // the stand-in holds the worker's last reported bias (its level
+        // filter's slope over 0.5 s); the V/F bias wanders on meanwhile
         for a in 0..3 {
             for (what, e) in [("death", &dead), ("stall", &clean)] {
                 assert!(
