@@ -120,8 +120,9 @@ pub(crate) struct Bias {
     r: f64,
     amp: f64,
     quad: f64,
-    /// Covariance of `[l, r, A, Q]`.
-    p: [[f64; 4]; 4],
+    /// Covariance of `[l, r, A, Q]`, the upper triangle packed row by row
+    /// (`[00, 01, 02, 03, 11, 12, 13, 22, 23, 33]`).
+    p: [f64; 10],
     /// The previous measured sample's `s` (0: none).
     prev_s: f64,
     /// Measured samples still re-anchoring `y` after a gap.
@@ -140,12 +141,7 @@ const REPORT_TAU_S: f64 = 0.5;
 
 /// The covariance a replay starts from: level and amplitudes unknown, the
 /// bias known to ~1e-3 counts per period (the window's estimate).
-const P0: [[f64; 4]; 4] = [
-    [1e8, 0.0, 0.0, 0.0],
-    [0.0, 1e-6, 0.0, 0.0],
-    [0.0, 0.0, 1e8, 0.0],
-    [0.0, 0.0, 0.0, 1e8],
-];
+const P0: [f64; 10] = [1e8, 0.0, 0.0, 0.0, 1e-6, 0.0, 0.0, 1e8, 0.0, 1e8];
 
 impl Bias {
     pub fn new(rate_hz: f64) -> Self {
@@ -186,7 +182,7 @@ impl Bias {
     /// Averages the bias `b` of a sample of `m` periods into `now`.
     #[inline]
     fn report(&mut self, b: f64, m: f64) {
-        let x = b / m;
+        let x = if m == 1.0 { b } else { b / m };
         let a = self.alpha;
         self.now = self.report.get_or_insert(ZeroLag::at(x)).step(x, a);
     }
@@ -194,7 +190,7 @@ impl Bias {
     /// Missing periods before the next sample: the level is unknown again.
     #[inline]
     fn gap(&mut self) {
-        self.p[0][0] += ANCHOR_VAR;
+        self.p[0] += ANCHOR_VAR;
         self.anchor = ANCHOR_SAMPLES;
         self.prev_s = 0.0;
     }
@@ -208,16 +204,15 @@ impl Bias {
         self.y += dir * (vf - rm);
         let dm = dir * m;
         let p = &mut self.p;
-        for j in 0..4 {
-            p[0][j] += dm * p[1][j];
-        }
-        for row in p.iter_mut() {
-            row[0] += dm * row[1];
-        }
+        // F = I + dm e_l e_r^T: row and column l gain dm times r's
+        p[0] += dm * (2.0 * p[1] + dm * p[4]);
+        p[1] += dm * p[4];
+        p[2] += dm * p[5];
+        p[3] += dm * p[6];
         let a2 = (self.amp * self.amp).max(1.0);
-        p[1][1] += Q_RATE * m;
-        p[2][2] += Q_AMP * self.gamma * a2 * m;
-        p[3][3] += Q_QUAD * a2 * m;
+        p[4] += Q_RATE * m;
+        p[7] += Q_AMP * self.gamma * a2 * m;
+        p[9] += Q_QUAD * a2 * m;
         rm
     }
 
@@ -232,17 +227,20 @@ impl Bias {
         };
         let q = -q;
         let a2 = (self.amp * self.amp).max(1.0);
+        let p = &mut self.p;
         if s * self.prev_s < 0.0 {
-            self.p[2][2] += Q_JUMP * self.gamma * a2;
+            p[7] += Q_JUMP * self.gamma * a2;
         }
         self.prev_s = s;
-        let h = [1.0, 0.0, s, q];
+        // h = [1, 0, s, q]: ph = P h
         let nu = self.y - self.amp * s - self.quad * q;
-        let mut ph = [0.0f64; 4];
-        for (i, v) in ph.iter_mut().enumerate() {
-            *v = self.p[i][0] + self.p[i][2] * s + self.p[i][3] * q;
-        }
-        let sv = ph[0] + ph[2] * h[2] + ph[3] * h[3] + R_QUANT + R_REL * a2;
+        let ph = [
+            p[0] + p[2] * s + p[3] * q,
+            p[1] + p[5] * s + p[6] * q,
+            p[2] + p[7] * s + p[8] * q,
+            p[3] + p[8] * s + p[9] * q,
+        ];
+        let sv = ph[0] + ph[2] * s + ph[3] * q + R_QUANT + R_REL * a2;
         if !(sv > 0.0 && sv.is_finite()) {
             return 0.0;
         }
@@ -261,11 +259,18 @@ impl Bias {
         self.r += k[1] * nu;
         self.amp += k[2] * nu;
         self.quad += k[3] * nu;
-        for (i, row) in self.p.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v -= k[i] * ph[j];
-            }
-        }
+        // P -= k ph^T (symmetric: the upper triangle)
+        let p = &mut self.p;
+        p[0] -= k[0] * ph[0];
+        p[1] -= k[0] * ph[1];
+        p[2] -= k[0] * ph[2];
+        p[3] -= k[0] * ph[3];
+        p[4] -= k[1] * ph[1];
+        p[5] -= k[1] * ph[2];
+        p[6] -= k[1] * ph[3];
+        p[7] -= k[2] * ph[2];
+        p[8] -= k[2] * ph[3];
+        p[9] -= k[3] * ph[3];
         if self.anchor > 0 {
             self.anchor -= 1;
             0.0
