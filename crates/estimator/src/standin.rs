@@ -18,10 +18,9 @@ use crate::estimator::{AxisInput, WarmStart};
 /// reports its level filter's slope averaged without lag over 0.5 s (the
 /// level's own jitter averaged away, a drifting bias followed to the end).
 /// Measured against a fit of the worker's effective cumulative bias over
-/// its last 2 s (`tests/e2e/fusion_faults.rs`, a 1 s death on z and a 3 s
-/// stall on x): 2.16 and 4.95 pulses, against 3.40 and 5.5 with the fit's
-/// slope at its end and 3.79 with a line's. [`FrozenStrip::strip`] then
-/// returns
+/// its last 2 s (`tests/e2e/fusion_faults.rs`, a 1 s death on z): 2.16
+/// pulses, against 3.40 with the fit's slope at its end and 3.79 with a
+/// line's (1.30 without the fault). [`FrozenStrip::strip`] then returns
 ///
 /// `dtheta_k = rlg_k - (R_k - R_{k-1})`, `R_k = K Theta_k + u delta_k + v delta_{k-1} + c`,
 ///
