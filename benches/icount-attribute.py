@@ -40,7 +40,7 @@ PARTS = [
      {"health.rs": "*", "mod.rs": ["step_state"], "freq.rs": ["at_limit"]}),
     ("row build (build_row, Osc::step/skip)",
      {"mod.rs": ["build_row", "count_f64"], "osc.rs": ["step", "skip", "build_row", "cs", "omega"]}),
-    ("bias (bias_sum, Bias, LongBias, ZeroLag::step)",
+    ("bias (bias_sum, Bias: the level filter, ZeroLag::step)",
      {"bias.rs": "*", "smooth.rs": ["step", "value", "at"], "mod.rs": ["bias_sum"],
       "fit.rs": ["bias_sum"]}),
     ("reconstruction (push_increment, Recon, the centre every 4th)",

@@ -422,7 +422,7 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     // counters covering 0.08-0.2 s; it is split into per-period rows from
     // the model, pulses kept. How the dither moved inside the gap is not
     // observable, so while the axis is not valid after it (two windows and
-    // four bias smoother time constants, `span_heal_periods`) the error
+    // 0.4 s, `span_heal_periods`) the error
     // moves by up to ~12 pulses and returns (crates/estimator
     // `update_split`, tests/integration/longspan.rs); outside that stretch
     // the usual bound holds, and the run ends where a run without the gap

@@ -157,8 +157,8 @@ impl EstimatorConfig {
     /// (`tests/integration/longspan.rs`; it does with `tau_s` = 0.05 s, not
     /// with 0).
     pub fn span_heal_periods(&self) -> usize {
-        let smoother = 4.0 * crate::estimator::SETTLE_S * self.settings.rate_hz;
-        2 * self.n_window + smoother.ceil() as usize
+        let settle = 4.0 * crate::estimator::SETTLE_S * self.settings.rate_hz;
+        2 * self.n_window + settle.ceil() as usize
     }
 
     /// Validates `s` and derives the per-sample constants.

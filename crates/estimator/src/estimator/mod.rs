@@ -11,8 +11,9 @@
 //! * `recon`: the reconstruction `R_k` of the dither angle in RLG counts and
 //!   the stripped output `dtheta_k = rlg_k - (R_k - R_{k-1})` (shared with
 //!   [`crate::FrozenStrip`]);
-//! * `bias`: the V/F bias that enters `Theta` (zero-lag smoothed, held
-//!   across CSV gaps); `smooth`: the one zero-lag smoother;
+//! * `bias`: the V/F bias that enters `Theta` (a Kalman filter of the
+//!   dither-free V/F angle, measured at the dither's zero crossings);
+//!   `smooth`: the one zero-lag smoother;
 //! * `gain`: the complex gain `G` (`K = |G|`, the phase lag), its gate and
 //!   reseed;
 //! * `freq`: the frequency-locked loop;

@@ -85,10 +85,10 @@ pub(crate) fn model_angle(f: &Fitted, osc: &Osc) -> f64 {
 /// current cycle's amplitude into later cycles, which the drive draws anew.
 /// Starting on the real angle and joining the model's centred sinusoid
 /// within the cycle leaves `c` the later cycles' deviations, which average
-/// out (measured on the static preset, a 50-period span, with the 20 ms
-/// bias smoother of the time: 1.8 / 0.7 / 0.9 pulses against the same run
-/// without it, from 3.8 / 2.4 / 2.8 with an even share of the remainder on
-/// the model alone; with today's 0.2 s smoother 0.74 / 0.37 / 0.73).
+/// out (measured on the static preset, a 50-period span, against the same
+/// run without it: 1.8 / 0.7 / 0.9 pulses with the window bias of the time,
+/// 3.8 / 2.4 / 2.8 with an even share of the remainder on the model alone;
+/// with the level filter at most 0.42, `tests/integration/longspan.rs`).
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Predictor {
     f: Fitted,

@@ -7,8 +7,8 @@
 //! observable; the estimator's bias filter sees model rows there, and the
 //! integrated error moves by about the filter's mean of the running
 //! real-minus-model difference over the span's last window. The reconstruction
-//! depends on the last window of rows and the bias smoother's memory, so
-//! after two windows of real rows and three smoother time constants
+//! depends on the last window of rows and the level filter settling on
+//! them, so after two windows of real rows and 0.4 s
 //! (`EstimatorConfig::span_heal_periods`) the error is the fault-free run's
 //! again, for any span length.
 use crate::common;
