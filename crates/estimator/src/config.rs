@@ -10,11 +10,10 @@ pub enum WindowKind {
     Rectangular,
     /// Exponential forgetting `M <- lambda M + h h^T` with
     /// `lambda = 1 - 1/n` (the same effective memory as the window) for the
-    /// gain, phase and frequency estimates. The V/F bias that is integrated
-    /// into the dither angle still comes from a rectangular window sliding
-    /// beside it: a bias filter that changes over time does not telescope in
-    /// the integrated angle (measured: ~20 pulses left at the hand-over from
-    /// the warm-up window to exponential forgetting).
+    /// gain, phase and frequency estimates. The V/F bias integrated into the
+    /// dither angle does not come from the window at all (the level filter,
+    /// `docs/estimator.md`); the warm-up is replayed through a rectangular
+    /// window either way.
     Exponential,
 }
 

@@ -160,9 +160,17 @@ impl Bias {
         }
     }
 
+    /// The filter before any sample, with this one's reporting gain.
+    fn fresh(&self) -> Self {
+        Self {
+            alpha: self.alpha,
+            ..Self::new(1.0)
+        }
+    }
+
     /// Forgets everything; the bias reported is `now`.
     pub fn reset(&mut self, now: f64) {
-        *self = Self::new(1.0 / (REPORT_TAU_S * self.alpha));
+        *self = self.fresh();
         self.r = now;
         self.now = now;
     }
@@ -216,16 +224,16 @@ impl Bias {
         rm
     }
 
-    /// The measurement of a sample whose end has `z = D^ e^{jp}` (`None`:
-    /// not a measurement): returns the level's correction `K_l nu` (0 while
+    /// The measurement of a sample whose end has `z = D^ e^{jp}` (NaN: not
+    /// a measurement): returns the level's correction `K_l nu` (0 while
     /// re-anchoring after a gap, when it goes to `y` only).
     #[inline]
-    fn measure(&mut self, z: Option<(f64, f64)>) -> f64 {
-        let Some((s, q)) = z.filter(|z| z.0.is_finite() && z.1.is_finite()) else {
+    fn measure(&mut self, z: (f64, f64)) -> f64 {
+        if !(z.0.is_finite() && z.1.is_finite()) {
             self.prev_s = 0.0;
             return 0.0;
-        };
-        let q = -q;
+        }
+        let (s, q) = (z.0, -z.1);
         let a2 = (self.amp * self.amp).max(1.0);
         let p = &mut self.p;
         if s * self.prev_s < 0.0 {
@@ -280,10 +288,11 @@ impl Bias {
     }
 
     /// One live sample: `vf` its V/F count over `m` periods, `z` the
-    /// dither phasor at its end, `gap` whether periods were missing before
-    /// it. Returns the bias summed over the sample (see [`Bias`]).
+    /// dither phasor at its end (NaN: none), `gap` whether periods were
+    /// missing before it. Returns the bias summed over the sample (see
+    /// [`Bias`]).
     #[inline]
-    pub fn live_sum(&mut self, vf: f64, m: f64, z: Option<(f64, f64)>, gap: bool) -> f64 {
+    pub fn live_sum(&mut self, vf: f64, m: f64, z: (f64, f64), gap: bool) -> f64 {
         if gap {
             self.gap();
         }
@@ -296,10 +305,10 @@ impl Bias {
     /// backward, ..., forward) from the level unknown and the bias `r0`, so
     /// that the filter has settled where the last pass starts; that pass
     /// writes each entry's bias sum (`entries[i].bias`) and leaves the
-    /// filter as live continues from it. Returns the dither angle estimate
-    /// before the first entry (`a_0` when `Theta` starts there).
-    pub fn replay(&mut self, entries: &mut [Entry], r0: f64) -> f64 {
-        *self = Self::new(1.0 / (REPORT_TAU_S * self.alpha));
+    /// filter as live continues from it ([`Bias::angle`] then the dither
+    /// angle at the buffer's end).
+    pub fn replay(&mut self, entries: &mut [Entry], r0: f64) {
+        *self = self.fresh();
         self.r = r0;
         let passes = (REPLAY_ENTRIES.div_ceil(entries.len().max(1)) | 1).clamp(3, 41);
         for pass in 0..passes {
@@ -309,7 +318,7 @@ impl Bias {
                 // backward: measure at the entry's end, then step back over
                 // it (and lose the level across the gap before it)
                 for e in entries.iter().rev() {
-                    self.measure(entry_phasor(e));
+                    self.measure(e.dither);
                     self.predict(e.vf, f64::from(e.span.max(1)), -1.0);
                     if e.missing > 0 {
                         self.gap();
@@ -317,7 +326,6 @@ impl Bias {
                 }
                 continue;
             }
-            let y0 = self.y;
             let last = pass + 1 == passes;
             self.report = Some(ZeroLag::at(self.r));
             for e in entries.iter_mut() {
@@ -325,17 +333,13 @@ impl Bias {
                 if e.missing > 0 {
                     self.gap();
                 }
-                let b = self.predict(e.vf, m, 1.0) + self.measure(entry_phasor(e));
+                let b = self.predict(e.vf, m, 1.0) + self.measure(e.dither);
                 if last {
                     e.bias = b;
                     self.report(b, m);
                 }
             }
-            if last {
-                return y0;
-            }
         }
-        self.y
     }
 }
 
@@ -364,10 +368,4 @@ pub(crate) fn phasor_with(d: Option<Complex64>, ph: (f64, f64)) -> (f64, f64) {
     d.map_or((f64::NAN, f64::NAN), |d| {
         (d.re * ph.0 - d.im * ph.1, d.re * ph.1 + d.im * ph.0)
     })
-}
-
-/// An entry's dither phasor (NaN stored for none).
-#[inline]
-fn entry_phasor(e: &Entry) -> Option<(f64, f64)> {
-    e.shape.0.is_finite().then_some(e.shape)
 }

@@ -138,13 +138,11 @@ pub const MAX_SPLIT_PERIODS: u32 = 1 << 21;
 /// frames keep the axis valid.
 pub const SPAN_VALID_MAX: u32 = 51;
 
-/// The window of one sample: the live and the bias fits' solutions.
+/// The window of one sample: the live fit's solution.
 #[derive(Debug, Clone, Copy)]
 struct Window {
     /// The live fit's solution (more than four rows).
     sol: Option<Fitted>,
-    /// The solution the bias comes from (rectangular).
-    bias_sol: Option<Fitted>,
     /// The live fit holds a full window.
     full: bool,
     /// The row's periods.
@@ -355,7 +353,7 @@ impl AxisEstimator {
                 if self.period.is_multiple_of(u64::from(GAIN_EVERY)) || self.dhat.is_none() {
                     self.dhat = bias::angle_phasor(&self.last, self.osc.cs());
                 }
-                entry.shape = bias::phasor_with(self.dhat, entry.ph);
+                entry.dither = bias::phasor_with(self.dhat, entry.ph);
             }
         }
         let b_sum = self.bias_sum(&w, &entry, missing);
@@ -416,33 +414,15 @@ impl AxisEstimator {
             None
         };
         let full = self.fit.is_full();
-        // The bias that enters Theta always comes from a rectangular window:
-        // with exponential forgetting the live fit (gain, phase, frequency)
-        // is exponential, and the rectangular replay window keeps sliding
-        // beside it for the bias (see `WindowKind::Exponential`).
-        let bias_sol = if self.cfg.settings.window == WindowKind::Exponential
-            && self.health.state != State::Warming
-        {
-            if in_fit {
-                self.replay_fit.push(row);
-            }
-            if self.replay_fit.is_full() {
-                self.replay_fit.solve().ok()
-            } else {
-                None
-            }
-        } else {
-            sol
-        };
         if let (Some(f), true) = (sol, full) {
             self.last = f;
-        }
-        if let (Some(f), true, State::Warming) = (bias_sol, full, self.health.state) {
-            self.bias.now = f.x[VF][2];
+            // the bias reported while warming (the level filter's after)
+            if self.health.state == State::Warming {
+                self.bias.now = f.x[VF][2];
+            }
         }
         Window {
             sol,
-            bias_sol,
             full,
             m,
             tau_rel,
@@ -450,17 +430,16 @@ impl AxisEstimator {
     }
 
     /// The bias summed over the sample's periods, `b_i` of `delta = vf -
-    /// b_i`: live after the warm-up (smoothed, held across gaps), the
-    /// window's own while warming; before a cold start's first fit nothing
+    /// b_i`: the level filter's after the warm-up, the window's own while
+    /// warming; before a cold start's first fit nothing
     /// is known of the bias or the dither: the increments count as bias
     /// (the replay recomputes them); a warm start has its bias.
     #[inline]
     fn bias_sum(&mut self, w: &Window, entry: &Entry, missing: u64) -> f64 {
         if self.health.state != State::Warming {
-            let z = entry.shape.0.is_finite().then_some(entry.shape);
-            return self.bias.live_sum(entry.vf, w.m, z, missing > 0);
+            return self.bias.live_sum(entry.vf, w.m, entry.dither, missing > 0);
         }
-        match (w.bias_sol, w.full) {
+        match (w.sol, w.full) {
             (Some(f), true) => f.bias_sum(VF, w.m, w.tau_rel),
             _ if self.last.rows == 0 && self.warm.is_none() => entry.vf,
             _ => self.bias.now * w.m,
@@ -680,7 +659,7 @@ impl AxisEstimator {
             // the buffer is the window: its model phasors and the live fit
             let cs = self.osc.cs();
             for e in self.warmup.buf.iter_mut() {
-                e.shape = bias::phasor_at(&self.last, cs, e.ph);
+                e.dither = bias::phasor_at(&self.last, cs, e.ph);
             }
         }
         let r0 = self.bias.now;

@@ -18,7 +18,7 @@ pub(crate) struct Entry {
     pub missing: u32,
     pub bias: f64,
     pub ph: (f64, f64),
-    pub shape: (f64, f64),
+    pub dither: (f64, f64),
 }
 
 impl Default for Entry {
@@ -30,7 +30,7 @@ impl Default for Entry {
             missing: 0,
             bias: 0.0,
             ph: (1.0, 0.0),
-            shape: (f64::NAN, f64::NAN),
+            dither: (f64::NAN, f64::NAN),
         }
     }
 }
@@ -166,7 +166,7 @@ impl Warmup {
             |e| [e.vf, e.rlg],
             |e, f, m, tau, _| {
                 e.bias = f.bias_sum(VF, m, tau);
-                e.shape = super::bias::phasor_at(f, cs, e.ph);
+                e.dither = super::bias::phasor_at(f, cs, e.ph);
             },
         );
         osc
@@ -256,7 +256,7 @@ fn replay(
         if wbuf[i].ph.0.is_finite() {
             wbuf[i].ph = (osc.re, osc.im);
         }
-        wbuf[i].shape = (f64::NAN, f64::NAN);
+        wbuf[i].dither = (f64::NAN, f64::NAN);
         let in_fit = (e.span as usize) <= (n / 4).max(1);
         if in_fit {
             rf.push(row);
