@@ -186,6 +186,45 @@ fn phasor(f: &Fitted, c: usize) -> Complex64 {
     Complex64::new(re, im)
 }
 
+/// The gain at the start of a cold start's warm-up, `K_0` of `R_k = K_k
+/// (Theta_k + a_0) - K_0 a_0`: the `|c_vf|^2`-weighted mean ratio of the
+/// replayed windows,
+///
+/// ```text
+/// K_0 = |sum c_rlg c_vf*| / sum |c_vf|^2
+/// ```
+///
+/// over the warm-up buffer at the acquired frequency. The error of `K_0`
+/// stays in the angle as `dK_0 a_0` (`a_0` anywhere in the dither's
+/// `+-A`, ~100 pulses). The live average at convergence is the gain at
+/// the buffer's end, and with its 2 s memory it still holds a fifth of
+/// the windows fitted before the frequency was acquired (`e^{-1.5}` at
+/// 3 s): measured on the random gyros, seeds 1-20 (`random_gyros_...`),
+/// the worst axis went from 0.91 to 0.64 pulse over the oracle's maximum.
+/// The buffer's mean is the gain at its middle, not at its start: a
+/// drift of 2 % over a 100 s time constant (the random gyros' worst)
+/// leaves ~0.03 pulse.
+#[derive(Debug, Clone, Copy, Default)]
+struct StartGain {
+    /// `sum c_rlg c_vf*`.
+    p: Complex64,
+    /// `sum |c_vf|^2`.
+    q: f64,
+}
+
+impl StartGain {
+    fn push(&mut self, cv: Complex64, cr: Complex64) {
+        self.p += cr * cv.conj();
+        self.q += cv.norm_sqr();
+    }
+
+    /// `K_0`, if any window had a dither.
+    fn k(&self) -> Option<f64> {
+        let k = self.p.norm() / self.q;
+        (k.is_finite() && k > 0.0).then_some(k)
+    }
+}
+
 impl AxisEstimator {
     /// A cold-started estimator.
     pub fn new(cfg: EstimatorConfig) -> Self {
@@ -632,17 +671,36 @@ impl AxisEstimator {
     /// With `a_k` the absolute V/F dither angle (zero mean, V/F counts),
     /// `Theta_k = a_k - a_0` and the RLG dither angle since the start is
     /// `K_k a_k - K_0 a_0`, so `R_k = K_k (Theta_k + a_0) - K_0 a_0`: a gain that
-    /// drifts after the start does not scale the start offset. `a_0 = -mean
-    /// Theta` over the warm-up (the dither angle averages to zero over cycles).
+    /// drifts after the start does not scale the start offset. `Theta_k +
+    /// a_0` is the level filter's dither angle now, which gives `a_0`; a
+    /// cold start's `K_0` is the replayed windows' mean gain
+    /// ([`StartGain`]), a warm start's the gain now.
     fn converge(&mut self) {
         let n = self.cfg.n_window;
         let (cw, _) = self.osc.cs();
+        // K_0: the gain now (a warm start's buffer is one window)
+        let mut k0 = self.recon.k;
         if self.warm.is_none() {
             // replay at the acquired frequency: left-edge bias for
-            // the first window's rows, causal bias for the rest
+            // the first window's rows, causal bias for the rest; the gain
+            // average and K_0 from the replayed windows
+            let s = &self.cfg.settings;
+            let mut gain = GainTracker::new(self.cfg.dt_s, s.gain_tau_s);
+            let tau = (s.gain_tau_s, s.rate_hz);
+            let (mut g, mut start) = (None, StartGain::default());
             let osc = self
                 .warmup
-                .replay(&mut self.replay_fit, self.osc.omega(), n);
+                .replay(&mut self.replay_fit, self.osc.omega(), n, |f, m| {
+                    let (cv, cr) = (phasor(f, VF), phasor(f, RLG));
+                    start.push(cv, cr);
+                    let lam = gain.accumulate(cv, cr, m, None, tau);
+                    g = gain.refresh(lam).or(g);
+                });
+            if let Some(g) = g {
+                self.gain = gain;
+                self.set_gain(g);
+            }
+            k0 = start.k().unwrap_or(self.recon.k);
             // continue live from the replayed window (same bias estimator on
             // both sides of the junction, no rows from before the frequency
             // was acquired), in the replay's phase reference
@@ -671,7 +729,7 @@ impl AxisEstimator {
         self.recon.d_prev = rb.d_prev;
         // Theta + a_0 is the tracker's dither angle (see `Bias`)
         self.recon.a0 = self.bias.angle() - rb.theta;
-        self.recon.k0a0 = self.recon.k * self.recon.a0;
+        self.recon.k0a0 = k0 * self.recon.a0;
         self.recon.corr = rb.corr;
         self.recon.refine = None;
         self.warmup.reset();

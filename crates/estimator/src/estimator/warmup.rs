@@ -152,8 +152,16 @@ impl Warmup {
     /// frequency `omega`: each entry's window (left edge for the first
     /// window's rows, causal for the rest) gives its bias (`x3`, what the
     /// level filter's replay starts from) and its dither phasor (the
-    /// filter's measurement). Returns the replay's oscillator.
-    pub fn replay(&mut self, rf: &mut Fit, omega: f64, n: usize) -> Osc {
+    /// filter's measurement). Each entry's causal window also goes to
+    /// `window(fit, periods)` (the gain average's replay). Returns the
+    /// replay's oscillator.
+    pub fn replay(
+        &mut self,
+        rf: &mut Fit,
+        omega: f64,
+        n: usize,
+        mut window: impl FnMut(&Fitted, f64),
+    ) -> Osc {
         let mut osc = Osc::new(omega);
         let cs = osc.cs();
         replay(
@@ -164,9 +172,12 @@ impl Warmup {
             self.start,
             n,
             |e| [e.vf, e.rlg],
-            |e, f, m, tau, _| {
+            |e, f, m, tau, causal| {
                 e.bias = f.bias_sum(VF, m, tau);
                 e.dither = super::bias::phasor_at(f, cs, e.ph);
+                if causal {
+                    window(f, e.span as f64);
+                }
             },
         );
         osc
