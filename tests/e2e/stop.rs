@@ -22,10 +22,7 @@ fn stage(p: &str, args: &[&str]) -> Guard {
 }
 
 /// Waits until `n` messages arrived on `inbox` (false: not within 20 s).
-fn flowing<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy>(
-    inbox: &Inbox<T>,
-    n: usize,
-) -> bool {
+fn flowing<T: rlg_ipc::Payload>(inbox: &Inbox<T>, n: usize) -> bool {
     let (t, mut got) = (Instant::now(), 0);
     while got < n && t.elapsed() < Duration::from_secs(20) {
         inbox.wait(Duration::from_millis(20)).expect("wait");

@@ -6,7 +6,9 @@
 //! messages); the ports take a `&Service<T>` and carry `T`: [`Outbox`] =
 //! publisher + notifier, [`Inbox`] = subscriber + listener (every stage
 //! sleeps in a WaitSet or on its listener), [`Subscription`] = subscriber
-//! alone, [`ServiceWatch`] = who is connected.
+//! alone, [`ServiceWatch`] = who is connected. The payloads are this
+//! crate's message types ([`Payload`], sealed): their ports are compiled
+//! here once and not again in every crate that opens one.
 //!
 //! rlgd's stages open or create their services (any of them may come
 //! first); monitors and `rlg-client` use `open_existing`, which never
@@ -61,8 +63,8 @@ pub use msg::{
     STRIPPED_RATE_TYPE_NAME,
 };
 pub use port::{
-    Inbox, NotifyError, OpenError, Outbox, PublishError, ReceiveError, SendError, ServiceWatch,
-    Subscription, WaitError, Wake,
+    Inbox, NotifyError, OpenError, Outbox, Payload, PublishError, ReceiveError, SendError,
+    ServiceWatch, Subscription, WaitError, Wake,
 };
 pub use service::{Qos, Service, AXIS, HEALTH, RATE, RAW, SOURCE, STAGES};
 

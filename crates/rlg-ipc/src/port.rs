@@ -253,11 +253,94 @@ pub enum Wake {
     Interrupted,
 }
 
-fn service_name<T>(svc: &Service<T>) -> Result<ServiceName, OpenError> {
-    ServiceName::new(svc.name()).map_err(|source| OpenError::Name {
-        service: svc.name(),
-        source,
-    })
+/// A payload of rlgd's services: the message types of [`crate::msg`] (and
+/// `u64`, for tests).
+///
+/// iceoryx2 is generic over the payload and its service type, and a release
+/// build does not share generic instantiations between crates: every crate
+/// that opened a port compiled iceoryx2's open, publish and receive paths,
+/// its service configuration's (de)serialisers and the ports' drop code
+/// again (85 % of `rlg-client`'s code was such copies). Each payload's ports
+/// are therefore built here, in non-generic functions behind this trait
+/// ([`payloads!`]), and held as trait objects: the other crates compile a
+/// call through a vtable instead (one indirect call per publish or
+/// receive; neither allocates).
+///
+/// Sealed: the services' payloads are this crate's to define.
+pub trait Payload: Debug + ZeroCopySend + Copy + 'static + sealed::Sealed {
+    #[doc(hidden)]
+    fn open_outbox(
+        node: &Node<ipc::Service>,
+        svc: &Service<Self>,
+    ) -> Result<Outbox<Self>, OpenError>;
+    #[doc(hidden)]
+    fn open_subscription(
+        node: &Node<ipc::Service>,
+        svc: &Service<Self>,
+        buffer: usize,
+        create: bool,
+    ) -> Result<Subscription<Self>, OpenError>;
+    #[doc(hidden)]
+    fn open_watch(
+        node: &Node<ipc::Service>,
+        svc: &Service<Self>,
+        create: bool,
+    ) -> Result<ServiceWatch<Self>, OpenError>;
+}
+
+mod sealed {
+    pub trait Sealed {}
+}
+
+/// Implements [`Payload`] for each type: non-generic, never inlined, so
+/// that iceoryx2's code for it is compiled in this crate only.
+macro_rules! payloads {
+    ($($t:ty),* $(,)?) => {$(
+        impl sealed::Sealed for $t {}
+        impl Payload for $t {
+            #[inline(never)]
+            fn open_outbox(
+                node: &Node<ipc::Service>,
+                svc: &Service<Self>,
+            ) -> Result<Outbox<Self>, OpenError> {
+                open_outbox(node, svc)
+            }
+            #[inline(never)]
+            fn open_subscription(
+                node: &Node<ipc::Service>,
+                svc: &Service<Self>,
+                buffer: usize,
+                create: bool,
+            ) -> Result<Subscription<Self>, OpenError> {
+                open_subscription(node, svc, buffer, access(create))
+            }
+            #[inline(never)]
+            fn open_watch(
+                node: &Node<ipc::Service>,
+                svc: &Service<Self>,
+                create: bool,
+            ) -> Result<ServiceWatch<Self>, OpenError> {
+                Ok(ServiceWatch {
+                    ports: Box::new(pubsub(node, svc, access(create))?),
+                    _payload: std::marker::PhantomData,
+                })
+            }
+        }
+    )*};
+}
+
+payloads!(
+    crate::msg::StrippedRate,
+    crate::msg::RawMsg,
+    crate::msg::AxisMsg,
+    crate::msg::HealthMsg,
+    crate::msg::SourceHealth,
+    crate::msg::StagesMsg,
+    u64,
+);
+
+fn service_name(service: &'static str) -> Result<ServiceName, OpenError> {
+    ServiceName::new(service).map_err(|source| OpenError::Name { service, source })
 }
 
 /// How a constructor gets its service.
@@ -269,6 +352,14 @@ enum Access {
     OpenExisting,
 }
 
+fn access(create: bool) -> Access {
+    if create {
+        Access::OpenOrCreate
+    } else {
+        Access::OpenExisting
+    }
+}
+
 fn pubsub<T: Debug + ZeroCopySend + 'static>(
     node: &Node<ipc::Service>,
     svc: &Service<T>,
@@ -276,7 +367,7 @@ fn pubsub<T: Debug + ZeroCopySend + 'static>(
 ) -> Result<PubSubFactory<ipc::Service, T, ()>, OpenError> {
     use PublishSubscribeOpenError as E;
     let (service, q) = (svc.name(), svc.qos());
-    let name = service_name(svc)?;
+    let name = service_name(service)?;
     // on open, these settings are requirements the existing service must meet
     let builder = node
         .service_builder(&name)
@@ -305,14 +396,15 @@ fn pubsub<T: Debug + ZeroCopySend + 'static>(
     }
 }
 
-fn event<T>(
+/// The event service of `service` (the same name), payload-independent.
+fn event(
     node: &Node<ipc::Service>,
-    svc: &Service<T>,
+    service: &'static str,
+    q: Qos,
     access: Access,
 ) -> Result<EventFactory<ipc::Service>, OpenError> {
     use EventOpenError as E;
-    let (service, q) = (svc.name(), svc.qos());
-    let name = service_name(svc)?;
+    let name = service_name(service)?;
     let builder = node
         .service_builder(&name)
         .event()
@@ -339,46 +431,59 @@ fn event<T>(
     }
 }
 
-fn publishers<T: Debug + ZeroCopySend + 'static>(
-    svc: &PubSubFactory<ipc::Service, T, ()>,
-) -> usize {
-    svc.dynamic_config().number_of_publishers()
+/// What a [`ServiceWatch`] asks of its service.
+trait Watch {
+    fn subscribers(&self) -> usize;
+    fn publishers(&self) -> usize;
+}
+
+impl<T: Debug + ZeroCopySend + 'static> Watch for PubSubFactory<ipc::Service, T, ()> {
+    fn subscribers(&self) -> usize {
+        self.dynamic_config().number_of_subscribers()
+    }
+    fn publishers(&self) -> usize {
+        self.dynamic_config().number_of_publishers()
+    }
 }
 
 /// A handle on a publish-subscribe service that only looks at it (who is
 /// connected), for the supervisor's start-up barrier.
-pub struct ServiceWatch<T: Debug + ZeroCopySend + 'static> {
-    svc: PubSubFactory<ipc::Service, T, ()>,
+pub struct ServiceWatch<T: Payload> {
+    ports: Box<dyn Watch>,
+    _payload: std::marker::PhantomData<T>,
 }
 
-impl<T: Debug + ZeroCopySend + 'static> ServiceWatch<T> {
+impl<T: Payload> ServiceWatch<T> {
     /// Opens (or creates) `svc`.
     pub fn open(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
-        Ok(Self {
-            svc: pubsub(node, svc, Access::OpenOrCreate)?,
-        })
+        T::open_watch(node, svc, true)
     }
 
     /// Opens `svc` only if it exists, never creating it.
     pub fn open_existing(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
-        Ok(Self {
-            svc: pubsub(node, svc, Access::OpenExisting)?,
-        })
+        T::open_watch(node, svc, false)
     }
 
     /// Subscribers connected now.
     pub fn subscribers(&self) -> usize {
-        self.svc.dynamic_config().number_of_subscribers()
+        self.ports.subscribers()
     }
 
     /// Publishers connected now.
     pub fn publishers(&self) -> usize {
-        publishers(&self.svc)
+        self.ports.publishers()
     }
 }
 
-/// Publisher + notifier of one service. `send` never blocks (safe overflow).
-pub struct Outbox<T: Debug + ZeroCopySend + 'static> {
+/// What an [`Outbox`] does with its ports.
+trait Publish<T: Payload> {
+    fn publish(&self, msg: T) -> Result<(), PublishError>;
+    fn notify(&self) -> Result<(), NotifyError>;
+    fn publisher(&self) -> &Publisher<ipc::Service, T, ()>;
+}
+
+/// An [`Outbox`]'s ports.
+struct OutPorts<T: Debug + ZeroCopySend + 'static> {
     name: &'static str,
     publisher: Publisher<ipc::Service, T, ()>,
     notifier: Notifier<ipc::Service>,
@@ -386,32 +491,9 @@ pub struct Outbox<T: Debug + ZeroCopySend + 'static> {
     _event: EventFactory<ipc::Service>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
-    /// Opens (or creates) `svc` and its event service for publishing.
-    pub fn open(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
-        let service = svc.name();
-        let ps = pubsub(node, svc, Access::OpenOrCreate)?;
-        let publisher = ps
-            .publisher_builder()
-            .create()
-            .map_err(|source| OpenError::Publisher { service, source })?;
-        let ev = event(node, svc, Access::OpenOrCreate)?;
-        let notifier = ev
-            .notifier_builder()
-            .create()
-            .map_err(|source| OpenError::Notifier { service, source })?;
-        Ok(Self {
-            name: service,
-            publisher,
-            notifier,
-            _svc: ps,
-            _event: ev,
-        })
-    }
-
-    /// Publishes one message (zero-copy loan, no allocation); does not notify.
+impl<T: Payload> Publish<T> for OutPorts<T> {
     #[inline]
-    pub fn publish(&self, msg: T) -> Result<(), PublishError> {
+    fn publish(&self, msg: T) -> Result<(), PublishError> {
         let service = self.name;
         let s = self
             .publisher
@@ -423,20 +505,73 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
         Ok(())
     }
 
-    /// The publisher (for probes and tests).
-    #[doc(hidden)]
-    pub fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
-        &self.publisher
-    }
-
-    /// Wakes the listeners (once per batch is enough).
     #[inline]
-    pub fn notify(&self) -> Result<(), NotifyError> {
+    fn notify(&self) -> Result<(), NotifyError> {
         self.notifier.notify().map_err(|source| NotifyError {
             service: self.name,
             source,
         })?;
         Ok(())
+    }
+
+    fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
+        &self.publisher
+    }
+}
+
+fn open_outbox<T: Payload>(
+    node: &Node<ipc::Service>,
+    svc: &Service<T>,
+) -> Result<Outbox<T>, OpenError> {
+    let service = svc.name();
+    let ps = pubsub(node, svc, Access::OpenOrCreate)?;
+    let publisher = ps
+        .publisher_builder()
+        .create()
+        .map_err(|source| OpenError::Publisher { service, source })?;
+    let ev = event(node, service, svc.qos(), Access::OpenOrCreate)?;
+    let notifier = ev
+        .notifier_builder()
+        .create()
+        .map_err(|source| OpenError::Notifier { service, source })?;
+    Ok(Outbox {
+        ports: Box::new(OutPorts {
+            name: service,
+            publisher,
+            notifier,
+            _svc: ps,
+            _event: ev,
+        }),
+    })
+}
+
+/// Publisher + notifier of one service. `send` never blocks (safe overflow).
+pub struct Outbox<T: Payload> {
+    ports: Box<dyn Publish<T>>,
+}
+
+impl<T: Payload> Outbox<T> {
+    /// Opens (or creates) `svc` and its event service for publishing.
+    pub fn open(node: &Node<ipc::Service>, svc: &Service<T>) -> Result<Self, OpenError> {
+        T::open_outbox(node, svc)
+    }
+
+    /// Publishes one message (zero-copy loan, no allocation); does not notify.
+    #[inline]
+    pub fn publish(&self, msg: T) -> Result<(), PublishError> {
+        self.ports.publish(msg)
+    }
+
+    /// The publisher (for probes and tests).
+    #[doc(hidden)]
+    pub fn publisher(&self) -> &Publisher<ipc::Service, T, ()> {
+        self.ports.publisher()
+    }
+
+    /// Wakes the listeners (once per batch is enough).
+    #[inline]
+    pub fn notify(&self) -> Result<(), NotifyError> {
+        self.ports.notify()
     }
 
     /// Publishes and notifies.
@@ -448,16 +583,80 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
     }
 }
 
-/// A subscriber without a listener: for a stream that is drained whenever
-/// the process wakes for another one (no wake-ups of its own, and the
-/// publisher's `notify` has no extra listener to signal).
-pub struct Subscription<T: Debug + ZeroCopySend + 'static> {
+/// What a [`Subscription`] does with its ports.
+trait Receive<T: Payload> {
+    fn receive(&self) -> Result<Option<T>, ReceiveError>;
+    fn publishers(&self) -> usize;
+    fn buffer_size(&self) -> usize;
+}
+
+/// A [`Subscription`]'s ports.
+struct SubPorts<T: Debug + ZeroCopySend + 'static> {
     name: &'static str,
     subscriber: Subscriber<ipc::Service, T, ()>,
     svc: PubSubFactory<ipc::Service, T, ()>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
+impl<T: Payload> Receive<T> for SubPorts<T> {
+    #[inline]
+    fn receive(&self) -> Result<Option<T>, ReceiveError> {
+        match self.subscriber.receive() {
+            Ok(s) => Ok(s.map(|s| *s)),
+            Err(source) => Err(ReceiveError {
+                service: self.name,
+                source,
+            }),
+        }
+    }
+
+    fn publishers(&self) -> usize {
+        self.svc.publishers()
+    }
+
+    fn buffer_size(&self) -> usize {
+        self.subscriber.buffer_size()
+    }
+}
+
+fn open_subscription<T: Payload>(
+    node: &Node<ipc::Service>,
+    svc: &Service<T>,
+    buffer: usize,
+    access: Access,
+) -> Result<Subscription<T>, OpenError> {
+    let service = svc.name();
+    let ps = pubsub(node, svc, access)?;
+    if access == Access::OpenExisting && ps.publishers() == 0 {
+        return Err(OpenError::Absent {
+            service,
+            detail: "service has no publisher",
+        });
+    }
+    let q: Qos = svc.qos();
+    let subscriber = ps
+        .subscriber_builder()
+        .buffer_size(buffer.min(q.max_buffer))
+        .create()
+        .map_err(|source| OpenError::Subscriber { service, source })?;
+    Ok(Subscription {
+        name: service,
+        ports: Box::new(SubPorts {
+            name: service,
+            subscriber,
+            svc: ps,
+        }),
+    })
+}
+
+/// A subscriber without a listener: for a stream that is drained whenever
+/// the process wakes for another one (no wake-ups of its own, and the
+/// publisher's `notify` has no extra listener to signal).
+pub struct Subscription<T: Payload> {
+    name: &'static str,
+    ports: Box<dyn Receive<T>>,
+}
+
+impl<T: Payload> Subscription<T> {
     /// Opens (or creates) `svc` with a buffer of `buffer` samples (at most
     /// the service's `max_buffer`; larger requests get that).
     pub fn open(
@@ -465,8 +664,7 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
         svc: &Service<T>,
         buffer: usize,
     ) -> Result<Self, OpenError> {
-        let ps = pubsub(node, svc, Access::OpenOrCreate)?;
-        Self::subscribe(ps, svc, buffer)
+        T::open_subscription(node, svc, buffer, true)
     }
 
     /// Opens `svc` only if it exists and has a publisher, never creating it
@@ -477,67 +675,72 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Subscription<T> {
         svc: &Service<T>,
         buffer: usize,
     ) -> Result<Self, OpenError> {
-        let ps = pubsub(node, svc, Access::OpenExisting)?;
-        if publishers(&ps) == 0 {
-            return Err(OpenError::Absent {
-                service: svc.name(),
-                detail: "service has no publisher",
-            });
-        }
-        Self::subscribe(ps, svc, buffer)
-    }
-
-    fn subscribe(
-        ps: PubSubFactory<ipc::Service, T, ()>,
-        svc: &Service<T>,
-        buffer: usize,
-    ) -> Result<Self, OpenError> {
-        let service = svc.name();
-        let q: Qos = svc.qos();
-        let subscriber = ps
-            .subscriber_builder()
-            .buffer_size(buffer.min(q.max_buffer))
-            .create()
-            .map_err(|source| OpenError::Subscriber { service, source })?;
-        Ok(Self {
-            name: service,
-            subscriber,
-            svc: ps,
-        })
+        T::open_subscription(node, svc, buffer, false)
     }
 
     /// Publishers registered on the service now (0: its publisher is gone;
     /// a killed one is removed when some process next cleans up dead nodes).
     pub fn publishers(&self) -> usize {
-        publishers(&self.svc)
+        self.ports.publishers()
     }
 
     /// The subscriber buffer, samples.
     pub fn buffer_size(&self) -> usize {
-        self.subscriber.buffer_size()
+        self.ports.buffer_size()
     }
 
     /// The next message, if any (copied out of shared memory).
     #[inline]
     pub fn receive(&self) -> Result<Option<T>, ReceiveError> {
-        match self.subscriber.receive() {
-            Ok(s) => Ok(s.map(|s| *s)),
-            Err(source) => Err(ReceiveError {
-                service: self.name,
-                source,
-            }),
-        }
+        self.ports.receive()
     }
 }
 
-/// Subscriber + listener of one service.
-pub struct Inbox<T: Debug + ZeroCopySend + 'static> {
-    sub: Subscription<T>,
+/// A listener and its event service: payload-independent, so compiled
+/// here once.
+struct Listening {
     listener: Listener<ipc::Service>,
     _event: EventFactory<ipc::Service>,
 }
 
-impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+impl Listening {
+    fn open(
+        node: &Node<ipc::Service>,
+        service: &'static str,
+        q: Qos,
+        access: Access,
+    ) -> Result<Box<Self>, OpenError> {
+        let ev = event(node, service, q, access)?;
+        let listener = ev
+            .listener_builder()
+            .create()
+            .map_err(|source| OpenError::Listener { service, source })?;
+        Ok(Box::new(Self {
+            listener,
+            _event: ev,
+        }))
+    }
+}
+
+/// The listener side of an [`Inbox`] (a trait object, so that its drop is
+/// compiled here).
+trait Listen {
+    fn listener(&self) -> &Listener<ipc::Service>;
+}
+
+impl Listen for Listening {
+    fn listener(&self) -> &Listener<ipc::Service> {
+        &self.listener
+    }
+}
+
+/// Subscriber + listener of one service.
+pub struct Inbox<T: Payload> {
+    sub: Subscription<T>,
+    listen: Box<dyn Listen>,
+}
+
+impl<T: Payload> Inbox<T> {
     /// Opens (or creates) `svc` for subscribing with a buffer of `buffer`
     /// samples (at most the service's `max_buffer`; larger requests get that).
     pub fn open(
@@ -546,7 +749,10 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         buffer: usize,
     ) -> Result<Self, OpenError> {
         let sub = Subscription::open(node, svc, buffer)?;
-        Self::listen(node, sub, svc, Access::OpenOrCreate)
+        Ok(Self {
+            sub,
+            listen: Listening::open(node, svc.name(), svc.qos(), Access::OpenOrCreate)?,
+        })
     }
 
     /// As [`Subscription::open_existing`], with the listener of the existing
@@ -557,27 +763,9 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         buffer: usize,
     ) -> Result<Self, OpenError> {
         let sub = Subscription::open_existing(node, svc, buffer)?;
-        Self::listen(node, sub, svc, Access::OpenExisting)
-    }
-
-    fn listen(
-        node: &Node<ipc::Service>,
-        sub: Subscription<T>,
-        svc: &Service<T>,
-        access: Access,
-    ) -> Result<Self, OpenError> {
-        let ev = event(node, svc, access)?;
-        let listener = ev
-            .listener_builder()
-            .create()
-            .map_err(|source| OpenError::Listener {
-                service: svc.name(),
-                source,
-            })?;
         Ok(Self {
             sub,
-            listener,
-            _event: ev,
+            listen: Listening::open(node, svc.name(), svc.qos(), Access::OpenExisting)?,
         })
     }
 
@@ -587,45 +775,61 @@ impl<T: Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
         self.sub.receive()
     }
 
-    fn woken(&self, r: Result<u64, ListenerWaitError>) -> Result<Wake, WaitError> {
-        match r {
-            Ok(0) => Ok(Wake::TimedOut),
-            Ok(_) => Ok(Wake::Notified),
-            Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
-            Err(source) => Err(WaitError {
-                service: self.sub.name,
-                source,
-            }),
-        }
-    }
-
     /// Consumes pending event notifications without waiting (a WaitSet
     /// callback must, or it spins).
     #[inline]
     pub fn consume_events(&self) -> Result<Wake, WaitError> {
-        self.woken(self.listener.try_wait(|_| {}))
+        try_wait(self.listen.listener(), self.sub.name)
     }
 
     /// Sleeps until an event arrives, `timeout` passes or a signal is
     /// caught (consumes the events).
     pub fn wait(&self, timeout: Duration) -> Result<Wake, WaitError> {
-        self.woken(self.listener.timed_wait(|_| {}, timeout))
+        timed_wait(self.listen.listener(), self.sub.name, timeout)
     }
 
     /// Sleeps until an event arrives or a signal is caught (consumes the events).
     pub fn wait_blocking(&self) -> Result<Wake, WaitError> {
-        self.woken(self.listener.blocking_wait(|_| {}))
+        blocking_wait(self.listen.listener(), self.sub.name)
     }
 
     /// The listener, to attach to a WaitSet.
     pub fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
+        self.listen.listener()
     }
 
     /// The subscriber side.
     pub fn subscription(&self) -> &Subscription<T> {
         &self.sub
     }
+}
+
+fn woken(r: Result<u64, ListenerWaitError>, service: &'static str) -> Result<Wake, WaitError> {
+    match r {
+        Ok(0) => Ok(Wake::TimedOut),
+        Ok(_) => Ok(Wake::Notified),
+        Err(ListenerWaitError::InterruptSignal) => Ok(Wake::Interrupted),
+        Err(source) => Err(WaitError { service, source }),
+    }
+}
+
+#[inline(never)]
+fn try_wait(l: &Listener<ipc::Service>, service: &'static str) -> Result<Wake, WaitError> {
+    woken(l.try_wait(|_| {}), service)
+}
+
+#[inline(never)]
+fn timed_wait(
+    l: &Listener<ipc::Service>,
+    service: &'static str,
+    timeout: Duration,
+) -> Result<Wake, WaitError> {
+    woken(l.timed_wait(|_| {}, timeout), service)
+}
+
+#[inline(never)]
+fn blocking_wait(l: &Listener<ipc::Service>, service: &'static str) -> Result<Wake, WaitError> {
+    woken(l.blocking_wait(|_| {}), service)
 }
 
 #[cfg(test)]

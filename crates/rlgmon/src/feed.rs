@@ -41,7 +41,7 @@ impl std::fmt::Debug for Feed {
     }
 }
 
-fn open<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+fn open<T: rlg_ipc::Payload>(
     node: &Node<ipc::Service>,
     service: &Service<T>,
     buffer: usize,
@@ -114,10 +114,7 @@ impl Feed {
 
 /// Hands every pending message to `f`; false if receiving failed (the
 /// subscription is then let go and opened again later).
-fn drain<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    sub: &Option<Subscription<T>>,
-    mut f: impl FnMut(T),
-) -> bool {
+fn drain<T: rlg_ipc::Payload>(sub: &Option<Subscription<T>>, mut f: impl FnMut(T)) -> bool {
     let Some(s) = sub else {
         return true;
     };

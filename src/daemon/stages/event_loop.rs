@@ -53,7 +53,7 @@ pub fn run<T, E, const N: usize>(
     step: impl FnMut([&Subscription<T>; N]) -> Result<bool, E>,
 ) -> Result<()>
 where
-    T: Debug + ZeroCopySend + Copy + 'static,
+    T: rlg_ipc::Payload,
     anyhow::Error: From<E>,
 {
     let stop = realtime::stop_flag()?;
@@ -69,7 +69,7 @@ fn run_until<T, E, const N: usize>(
     mut step: impl FnMut([&Subscription<T>; N]) -> Result<bool, E>,
 ) -> Result<()>
 where
-    T: Debug + ZeroCopySend + Copy + 'static,
+    T: rlg_ipc::Payload,
     anyhow::Error: From<E>,
 {
     let (stage, axis) = (how.stage, how.axis);
