@@ -13,15 +13,17 @@ use rlg_ipc::{Inbox, StrippedRate};
 
 /// At most this many tests that start processes or use iceoryx2 run at once.
 ///
-/// Four at a time on this 2-core VM (the test threads of
+/// Six at a time on this 2-core VM (the test threads of
 /// `.cargo/config.toml`): a pipeline's stages use a few percent of a core
-/// (they sleep between samples), so four pipelines or CPU-bound tests
-/// side by side still meet the shipped `[fusion] late_ms` (the tests count
-/// the samples stood in for: `assert_few_stand_ins`); measured, the e2e
-/// tests then keep the CPU at ~1.5 cores and take 53 s instead of 99 s.
+/// (they sleep between samples), so six pipelines or CPU-bound tests side
+/// by side still meet the shipped `[fusion] late_ms` (the tests count the
+/// samples stood in for: `assert_few_stand_ins`). Measured: the e2e tests
+/// take 40-41 s (99 s two at a time), and no run stood in for a sample
+/// beyond the faults the tests inject.
+///
 /// Each test passes its prefix explicitly: to its own nodes through an
 /// `rlg_ipc::IpcContext`, to its children through their environment.
-pub const TURNS: usize = 4;
+pub const TURNS: usize = 6;
 
 static TAKEN: Mutex<usize> = Mutex::new(0);
 static FREED: Condvar = Condvar::new();

@@ -49,18 +49,28 @@ fn paper_long_run_stays_within_two_pulses_of_truth() {
 fn paper_baselines_drift_far_beyond_the_estimator() {
     let cfg = Scenario::Paper.config(7);
     let c = cfgs(&cfg);
-    let est = run(&cfg, estimator(c.clone()), WARMUP_S);
-    let std = run(
-        &cfg,
-        boxed(c.clone().map(|c| StdRatio::new(&c, 30.0))),
-        WARMUP_S,
-    );
-    let paper = run(&cfg, boxed(c.clone().map(|c| PaperLse::new(&c))), WARMUP_S);
-    let diff = run(
-        &cfg,
-        boxed(c.map(|c| Differentiation::new(&c, 30.0))),
-        WARMUP_S,
-    );
+    // four 2000 s runs, the test binary's longest: side by side
+    let (cfg, c) = (&cfg, &c);
+    let (est, std, paper, diff) = std::thread::scope(|s| {
+        let est = s.spawn(|| run(cfg, estimator(c.clone()), WARMUP_S));
+        let std = s.spawn(|| {
+            run(
+                cfg,
+                boxed(c.clone().map(|c| StdRatio::new(&c, 30.0))),
+                WARMUP_S,
+            )
+        });
+        let paper = s.spawn(|| run(cfg, boxed(c.clone().map(|c| PaperLse::new(&c))), WARMUP_S));
+        let diff = s.spawn(|| {
+            run(
+                cfg,
+                boxed(c.clone().map(|c| Differentiation::new(&c, 30.0))),
+                WARMUP_S,
+            )
+        });
+        let join = |h: std::thread::ScopedJoinHandle<'_, _>| h.join().expect("run");
+        (join(est), join(std), join(paper), join(diff))
+    });
     report("estimator", &est);
     report("std-ratio", &std);
     report("paper-lse", &paper);
