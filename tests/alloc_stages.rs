@@ -7,10 +7,6 @@
 //! which its public API does not let a publisher avoid: asserted exactly, so
 //! that both a regression of ours and a change of iceoryx2's show.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use gyro_sim::{Scenario, Simulator};
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings};
 use rlg_fusion::{Fusion, HealthState};
@@ -18,41 +14,12 @@ use rlg_ipc::{
     AxisMsg, Inbox, IpcContext, Outbox, Qos, RawMsg, Service, SourceHealth, StrippedRate,
 };
 
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-struct Counting;
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: rlg_alloc_count::Counting = rlg_alloc_count::Counting;
 
-/// Allocations of the armed thread while `f` runs.
+/// Allocations of this thread while `f` runs.
 fn count(f: impl FnOnce()) -> u64 {
-    let before = ALLOCS.load(Ordering::Relaxed);
-    f();
-    ALLOCS.load(Ordering::Relaxed) - before
+    rlg_alloc_count::count(f).1.allocs
 }
 
 #[test]
@@ -134,11 +101,9 @@ fn worker_and_fusion_sample_path_allocates_nothing_but_iceoryx2_loans() {
     for (k, s) in samples.iter().enumerate().take(6000) {
         step(k, s, &mut warm);
     }
-    ARMED.with(|a| a.set(true));
     for (k, s) in samples.iter().enumerate().skip(6000) {
         step(k, s, &mut tally);
     }
-    ARMED.with(|a| a.set(false));
     let (in_publish, elsewhere, publishes) = tally;
     assert_eq!(
         elsewhere, 0,

@@ -1,8 +1,8 @@
 //! `AxisEstimator::update` performs no heap allocation after construction.
 //!
-//! A counting global allocator (wrapping [`System`]) counts every `alloc`,
-//! `alloc_zeroed`, `realloc` and `dealloc` made by the test thread while it is
-//! armed. All inputs are generated (simulator, merging, gaps) and every
+//! A counting global allocator (`rlg_alloc_count`, wrapping `System`) counts
+//! every `alloc`, `alloc_zeroed`, `realloc` and `dealloc` made by the test
+//! thread while it is armed. All inputs are generated (simulator, merging, gaps) and every
 //! estimator is constructed before arming; the armed region covers warm-up,
 //! convergence (the warm-up replay), CSV gaps (short and longer than a
 //! window), multi-period samples (`span` 2..=4, while warming and while
@@ -13,76 +13,18 @@
 //! the test harness or of tests running in parallel cannot leak into the
 //! count.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
-use std::sync::atomic::{AtomicU64, Ordering};
-
 use gyro_sim::{Scenario, Simulator, StreamFaults};
 use rlg_estimator::{
     AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings, State, WarmStart, WindowKind,
 };
 
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-static FREES: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-#[inline]
-fn armed() -> bool {
-    ARMED.try_with(Cell::get).unwrap_or(false)
-}
-
-struct Counting;
-
-// SAFETY: every call is forwarded unchanged to `System`; the counters have no
-// effect on the memory handed out.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        if armed() {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        if armed() {
-            FREES.fetch_add(1, Ordering::Relaxed);
-        }
-        // SAFETY: same contract as the caller's.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: rlg_alloc_count::Counting = rlg_alloc_count::Counting;
 
 /// Counts the allocations (and frees) of the current thread during `f`.
 fn count<R>(f: impl FnOnce() -> R) -> (u64, u64, R) {
-    let (a0, f0) = (ALLOCS.load(Ordering::SeqCst), FREES.load(Ordering::SeqCst));
-    ARMED.with(|a| a.set(true));
-    let r = f();
-    ARMED.with(|a| a.set(false));
-    let (a1, f1) = (ALLOCS.load(Ordering::SeqCst), FREES.load(Ordering::SeqCst));
-    (a1 - a0, f1 - f0, r)
+    let (r, n) = rlg_alloc_count::count(f);
+    (n.allocs, n.frees, r)
 }
 
 const RATE_HZ: f64 = 2000.0;

@@ -4,51 +4,19 @@
 //! batch receive, the thread check, and that receiving allocates nothing,
 //! counted by a global allocator over 4000 samples after a warm-up.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::ffi::{c_char, CStr};
 use std::ptr::{null, null_mut};
-use std::sync::atomic::{AtomicU64, Ordering};
 
 use rlg_client_c::*;
 use rlg_ipc::{IpcContext, Outbox, RateFlags, StrippedRate, RATE};
 
-static ALLOCS: AtomicU64 = AtomicU64::new(0);
-
-thread_local! {
-    static ARMED: Cell<bool> = const { Cell::new(false) };
-}
-
-struct Counting;
-
-// SAFETY: forwards to the system allocator; only counts.
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.alloc(l) }
-    }
-    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
-        unsafe { System.dealloc(p, l) }
-    }
-    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        if ARMED.try_with(|a| a.get()).unwrap_or(false) {
-            ALLOCS.fetch_add(1, Ordering::Relaxed);
-        }
-        unsafe { System.realloc(p, l, n) }
-    }
-}
-
 #[global_allocator]
-static GLOBAL: Counting = Counting;
+static GLOBAL: rlg_alloc_count::Counting = rlg_alloc_count::Counting;
 
+/// `f`'s result and the allocations this thread made while it ran.
 fn armed<T>(f: impl FnOnce() -> T) -> (T, u64) {
-    let before = ALLOCS.load(Ordering::Relaxed);
-    ARMED.with(|a| a.set(true));
-    let r = f();
-    ARMED.with(|a| a.set(false));
-    (r, ALLOCS.load(Ordering::Relaxed) - before)
+    let (r, n) = rlg_alloc_count::count(f);
+    (r, n.allocs)
 }
 
 fn msg(seq: u64, flags: u16) -> StrippedRate {
@@ -128,6 +96,8 @@ fn abi_against_a_real_publisher() {
     let mut total = 0;
     let mut allocs = 0;
     let mut got = Vec::with_capacity(512);
+    // positive control: the counter sees an allocation
+    assert!(armed(|| drop(std::hint::black_box(Box::new(7u64)))).1 >= 1);
     for r in 1..=40u64 {
         publish(r * 100, r * 100 + 100);
         let ((), n) = armed(|| drain_into(c, &mut got));
