@@ -352,16 +352,16 @@ fn check_config_fills_in_every_default_of_a_file() {
     assert!(o.status.success(), "{}", stderr(&o));
     let out = String::from_utf8_lossy(&o.stdout);
     for line in [
-        "rate_hz = 2000",
-        "dither_hz = 617",
+        "rate_hz = 2000.0",
+        "dither_hz = 617.0",
         "window_s = 0.25",
-        "gain_tau_s = 2",
-        "max_freq_offset_hz = 5",
+        "gain_tau_s = 2.0",
+        "max_freq_offset_hz = 5.0",
         "[realtime.fusion]",
         "mlockall = false",
         "# late_ms: default min(100 ms, 200 periods) = 100 ms",
         "level = \"info\"",
-        "max_rate_dps = 1000",
+        "max_rate_dps = 1000.0",
     ] {
         assert!(
             out.lines().any(|l| l.trim() == line),

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use rlg_estimator::{EstimatorConfig, EstimatorSettings, WindowKind};
 use rlg_types::Axis;
 use rlg_wire::FrameLayout;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_path_to_error::Segment;
 use toml::Spanned;
 
@@ -131,8 +131,8 @@ pub struct CanConfig {
     pub max_rate_dps: f64,
 }
 
-/// One axis as configured.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// One axis as configured (`[axis.<name>]`, serialised by its TOML keys).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct AxisConfig {
     /// Nominal dither frequency, Hz.
     pub dither_hz: f64,
@@ -196,9 +196,10 @@ pub struct Config {
 /// Real-time settings of one stage (`[realtime.<stage>]`); all optional and
 /// applied at the stage's start, with a warning (and continued service) when
 /// the system does not permit them.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize)]
 pub struct Realtime {
     /// SCHED_FIFO priority 1..=99 (`None`: the default scheduler).
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub priority: Option<i32>,
     /// CPUs to pin the stage to (empty: no pinning).
     pub cpus: Vec<usize>,
@@ -673,69 +674,110 @@ impl Config {
         counts.ceil().clamp(1.0, u32::MAX as f64) as u32
     }
 
-    /// The effective settings as TOML, defaults filled in.
+    /// The effective settings as TOML, defaults filled in: each section's
+    /// values written by `toml`'s serializer, and as a comment what TOML
+    /// cannot hold as a value (a default that is a rule, the embedded DBC,
+    /// `RUST_LOG`'s precedence). Loads back as the same configuration
+    /// (test).
     pub fn effective_toml(&self) -> String {
-        let mut s = format!(
-            "# effective configuration of {}\n[sampling]\nrate_hz = {}\n",
-            self.source, self.rate_hz
-        );
-        for (name, a) in Axis::ALL.into_iter().zip(&self.axes) {
-            s += &format!(
-                "\n[axis.{name}]\ndither_hz = {}\nrlg_pulse_arcsec = {}\nvf_pulse_arcsec = {}\n",
-                a.dither_hz, a.rlg_pulse_arcsec, a.vf_pulse_arcsec
-            );
+        #[derive(Serialize)]
+        struct Sampling {
+            rate_hz: f64,
+        }
+        #[derive(Serialize)]
+        struct Estimator {
+            window: &'static str,
+            window_s: f64,
+            ramp: bool,
+            gain_tau_s: f64,
+            track_frequency: bool,
+            freq_tau_s: f64,
+            max_freq_offset_hz: f64,
+            phase_compensation: bool,
+            converge_s: f64,
+            max_gain_error: f64,
+            min_dither_fraction: f64,
+            dither_peak_rate_dps: f64,
+        }
+        #[derive(Serialize)]
+        struct Fusion {
+            #[serde(skip_serializing_if = "Option::is_none")]
+            late_ms: Option<f64>,
+        }
+        #[derive(Serialize)]
+        struct Log<'a> {
+            level: &'a str,
+        }
+        #[derive(Serialize)]
+        struct Can {
+            #[serde(skip_serializing_if = "Option::is_none")]
+            dbc: Option<String>,
+            max_rate_dps: f64,
+        }
+        /// `[header]`, the comment lines, the values.
+        fn section(out: &mut String, header: &str, comments: &[String], values: &impl Serialize) {
+            out.push_str(&format!("\n[{header}]\n"));
+            for c in comments {
+                out.push_str(&format!("# {c}\n"));
+            }
+            // plain structs of numbers, booleans, strings and arrays: the
+            // serializer cannot fail on them
+            out.push_str(&toml::to_string(values).unwrap_or_default());
+        }
+        let mut out = format!("# effective configuration of {}\n", self.source);
+        let rate_hz = self.rate_hz;
+        section(&mut out, "sampling", &[], &Sampling { rate_hz });
+        for (axis, a) in Axis::ALL.into_iter().zip(&self.axes) {
+            section(&mut out, &format!("axis.{axis}"), &[], a);
         }
         let e = &self.estimators[0].settings;
-        s += &format!(
-            "\n[estimator]\nwindow = \"{}\"\nwindow_s = {}\nramp = {}\ngain_tau_s = {}\ntrack_frequency = {}\n\
-             freq_tau_s = {}\nmax_freq_offset_hz = {}\nphase_compensation = {}\nconverge_s = {}\n\
-             max_gain_error = {}\nmin_dither_fraction = {}\ndither_peak_rate_dps = {}\n",
-            match e.window {
+        let estimator = Estimator {
+            window: match e.window {
                 WindowKind::Rectangular => "rectangular",
                 WindowKind::Exponential => "exponential",
             },
-            e.window_s,
-            e.ramp,
-            e.gain_tau_s,
-            e.track_frequency,
-            e.freq_tau_s,
-            e.max_freq_offset_hz,
-            e.phase_compensation,
-            e.converge_s,
-            e.max_gain_error,
-            e.min_dither_fraction,
-            e.dither_peak_rate_dps
-        );
-        for (name, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
-            s += &format!(
-                "\n[realtime.{name}]\n{}cpus = {:?}\nmlockall = {}\nspin = {}\n",
-                r.priority
-                    .map(|p| format!("priority = {p}\n"))
-                    .unwrap_or_else(|| "# priority: default scheduler\n".into()),
-                r.cpus,
-                r.mlockall,
-                r.spin
-            );
-        }
-        s += &match self.fusion_late_ms {
-            Some(ms) => format!("\n[fusion]\nlate_ms = {ms}\n"),
-            None => format!(
-                "\n[fusion]\n# late_ms: default min(100 ms, 200 periods) = {} ms\n",
-                (100.0f64).min(200.0 * 1000.0 / self.rate_hz)
-            ),
+            window_s: e.window_s,
+            ramp: e.ramp,
+            gain_tau_s: e.gain_tau_s,
+            track_frequency: e.track_frequency,
+            freq_tau_s: e.freq_tau_s,
+            max_freq_offset_hz: e.max_freq_offset_hz,
+            phase_compensation: e.phase_compensation,
+            converge_s: e.converge_s,
+            max_gain_error: e.max_gain_error,
+            min_dither_fraction: e.min_dither_fraction,
+            dither_peak_rate_dps: e.dither_peak_rate_dps,
         };
-        s += &format!(
-            "\n[log]\n# RUST_LOG, when set, overrides this\nlevel = \"{}\"\n",
-            self.log_level.as_deref().unwrap_or(DEFAULT_LEVEL)
-        );
+        section(&mut out, "estimator", &[], &estimator);
+        for (stage, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
+            let comments = match r.priority {
+                Some(_) => vec![],
+                None => vec!["priority: default scheduler".to_string()],
+            };
+            section(&mut out, &format!("realtime.{stage}"), &comments, r);
+        }
+        let late = match self.fusion_late_ms {
+            Some(_) => vec![],
+            None => vec![format!(
+                "late_ms: default min(100 ms, 200 periods) = {} ms",
+                (100.0f64).min(200.0 * 1000.0 / self.rate_hz)
+            )],
+        };
+        let late_ms = self.fusion_late_ms;
+        section(&mut out, "fusion", &late, &Fusion { late_ms });
+        let level = self.log_level.as_deref().unwrap_or(DEFAULT_LEVEL);
+        let rust_log = ["RUST_LOG, when set, overrides this".to_string()];
+        section(&mut out, "log", &rust_log, &Log { level });
         // the embedded DBC as a comment: a `dbc = "<embedded ...>"` key
         // named a file that does not exist, so the output did not load back
-        let dbc = match &self.can.dbc {
-            Some(p) => format!("dbc = {}\n", toml::Value::from(p.display().to_string())),
-            None => "# dbc: the embedded config/rlg.dbc\n".into(),
+        let dbc = self.can.dbc.as_ref().map(|p| p.display().to_string());
+        let embedded = match dbc {
+            Some(_) => vec![],
+            None => vec!["dbc: the embedded config/rlg.dbc".to_string()],
         };
-        s += &format!("\n[can]\n{dbc}max_rate_dps = {}\n", self.can.max_rate_dps);
-        s
+        let max_rate_dps = self.can.max_rate_dps;
+        section(&mut out, "can", &embedded, &Can { dbc, max_rate_dps });
+        out
     }
 }
 

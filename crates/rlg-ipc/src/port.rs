@@ -262,7 +262,7 @@ pub enum Wake {
 /// its service configuration's (de)serialisers and the ports' drop code
 /// again (85 % of `rlg-client`'s code was such copies). Each payload's ports
 /// are therefore built here, in non-generic functions behind this trait
-/// ([`payloads!`]), and held as trait objects: the other crates compile a
+/// (the macro `payloads!`), and held as trait objects: the other crates compile a
 /// call through a vtable instead (one indirect call per publish or
 /// receive; neither allocates).
 ///
