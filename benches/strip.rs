@@ -24,11 +24,15 @@ fn cpu_s() -> f64 {
     tv(ru.user_time()) + tv(ru.system_time())
 }
 
-/// Median of a handful of runs (3 to 5), a sort: an HDR histogram would
-/// quantise the figures it prints beside their runs and gain nothing.
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+/// Median of the runs by the project's one percentile
+/// implementation, hdrhistogram: values in units of 1e-9, 5 significant
+/// digits (1e-5 relative, below what the figures print).
+fn median(v: Vec<f64>) -> f64 {
+    let mut h = hdrhistogram::Histogram::<u64>::new(5).expect("5 significant digits");
+    for x in v {
+        h.saturating_record((x * 1e9).round() as u64);
+    }
+    h.value_at_quantile(0.5) as f64 * 1e-9
 }
 
 /// `rlgd strip` throughput on the paper preset (benches/README.md).
