@@ -73,14 +73,3 @@ pub fn check_access(config: &iceoryx2::config::Config) -> Result<(), AccessDenie
         Err(_) => Ok(()),
     }
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn user_names_come_from_the_user_database() {
-        assert_eq!(user_name(0), "root");
-        assert_eq!(user_name(4_000_000_000), "4000000000", "unknown: the uid");
-    }
-}

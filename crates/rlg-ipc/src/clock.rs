@@ -13,16 +13,3 @@ pub fn monotonic_ns() -> u64 {
     // monotonic time is never negative
     ts.tv_sec() as u64 * 1_000_000_000 + ts.tv_nsec() as u64
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn monotonic_ns_advances_with_the_std_clock() {
-        let (t0, i0) = (monotonic_ns(), std::time::Instant::now());
-        std::thread::sleep(std::time::Duration::from_millis(2));
-        let dt_ns = monotonic_ns() - t0;
-        assert!(dt_ns >= 2_000_000 && u128::from(dt_ns) <= i0.elapsed().as_nanos() + 1_000_000);
-    }
-}

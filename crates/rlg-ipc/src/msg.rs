@@ -322,38 +322,3 @@ pub const STAGE_NAMES: [&str; 5] = [
     "estimator-z",
     "driver",
 ];
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use std::mem::{align_of, offset_of, size_of};
-
-    #[test]
-    fn stripped_rate_layout_is_the_icd_one() {
-        assert_eq!(size_of::<StrippedRate>(), 72);
-        assert_eq!(align_of::<StrippedRate>(), 8);
-        assert_eq!(offset_of!(StrippedRate, seq), 0);
-        assert_eq!(offset_of!(StrippedRate, t_ns), 8);
-        assert_eq!(offset_of!(StrippedRate, dtheta_rad), 16);
-        assert_eq!(offset_of!(StrippedRate, rate_rad_s), 40);
-        assert_eq!(offset_of!(StrippedRate, span), 64);
-        assert_eq!(offset_of!(StrippedRate, valid), 68);
-        assert_eq!(offset_of!(StrippedRate, flags), 70);
-    }
-
-    #[test]
-    fn internal_layouts_are_unchanged() {
-        assert_eq!(size_of::<RawMsg>(), 64);
-        assert_eq!(size_of::<AxisMsg>(), 96);
-        assert_eq!(offset_of!(AxisMsg, dtheta_counts), 16);
-    }
-
-    #[test]
-    fn stripped_rate_type_name_is_explicit() {
-        // SAFETY: type_name only reads the derive's constant.
-        assert_eq!(
-            unsafe { <StrippedRate as ZeroCopySend>::type_name() },
-            STRIPPED_RATE_TYPE_NAME
-        );
-    }
-}

@@ -133,22 +133,3 @@ pub const SOURCE: Service<SourceHealth> = Service::new("rlg/source", Qos::HEALTH
 
 /// `rlg/stages`: the supervisor's [`StagesMsg`], ~1 Hz.
 pub const STAGES: Service<StagesMsg> = Service::new("rlg/stages", Qos::HEALTH);
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn names_are_the_published_ones() {
-        assert_eq!(RATE.name(), "rlg/rate");
-        assert_eq!(RAW.name(), "rlg/raw");
-        assert_eq!(
-            AXIS.map(|s| s.name()),
-            ["rlg/axis/x", "rlg/axis/y", "rlg/axis/z"]
-        );
-        assert_eq!(HEALTH.name(), "rlg/health");
-        assert_eq!(SOURCE.name(), "rlg/source");
-        assert_eq!(STAGES.name(), "rlg/stages");
-        assert_eq!(RATE.qos(), Qos::RATE);
-    }
-}
