@@ -527,7 +527,10 @@ fn run(cli: Cli) -> Result<()> {
                 Some(p) => Config::load(p)?,
                 None => Config::embedded_default(),
             };
-            print!("{}", cfg.effective_toml());
+            let text = cfg
+                .effective_toml()
+                .with_context(|| format!("writing the effective settings of {}", cfg.source))?;
+            print!("{text}");
         }
     }
     Ok(())

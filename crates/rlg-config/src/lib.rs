@@ -679,7 +679,7 @@ impl Config {
     /// cannot hold as a value (a default that is a rule, the embedded DBC,
     /// `RUST_LOG`'s precedence). Loads back as the same configuration
     /// (test).
-    pub fn effective_toml(&self) -> String {
+    pub fn effective_toml(&self) -> Result<String, toml::ser::Error> {
         #[derive(Serialize)]
         struct Sampling {
             rate_hz: f64,
@@ -715,20 +715,24 @@ impl Config {
             max_rate_dps: f64,
         }
         /// `[header]`, the comment lines, the values.
-        fn section(out: &mut String, header: &str, comments: &[String], values: &impl Serialize) {
+        fn section(
+            out: &mut String,
+            header: &str,
+            comments: &[String],
+            values: &impl Serialize,
+        ) -> Result<(), toml::ser::Error> {
             out.push_str(&format!("\n[{header}]\n"));
             for c in comments {
                 out.push_str(&format!("# {c}\n"));
             }
-            // plain structs of numbers, booleans, strings and arrays: the
-            // serializer cannot fail on them
-            out.push_str(&toml::to_string(values).unwrap_or_default());
+            out.push_str(&toml::to_string(values)?);
+            Ok(())
         }
         let mut out = format!("# effective configuration of {}\n", self.source);
         let rate_hz = self.rate_hz;
-        section(&mut out, "sampling", &[], &Sampling { rate_hz });
+        section(&mut out, "sampling", &[], &Sampling { rate_hz })?;
         for (axis, a) in Axis::ALL.into_iter().zip(&self.axes) {
-            section(&mut out, &format!("axis.{axis}"), &[], a);
+            section(&mut out, &format!("axis.{axis}"), &[], a)?;
         }
         let e = &self.estimators[0].settings;
         let estimator = Estimator {
@@ -748,13 +752,13 @@ impl Config {
             min_dither_fraction: e.min_dither_fraction,
             dither_peak_rate_dps: e.dither_peak_rate_dps,
         };
-        section(&mut out, "estimator", &[], &estimator);
+        section(&mut out, "estimator", &[], &estimator)?;
         for (stage, r) in ["driver", "estimator", "fusion"].iter().zip(&self.realtime) {
             let comments = match r.priority {
                 Some(_) => vec![],
                 None => vec!["priority: default scheduler".to_string()],
             };
-            section(&mut out, &format!("realtime.{stage}"), &comments, r);
+            section(&mut out, &format!("realtime.{stage}"), &comments, r)?;
         }
         let late = match self.fusion_late_ms {
             Some(_) => vec![],
@@ -764,10 +768,10 @@ impl Config {
             )],
         };
         let late_ms = self.fusion_late_ms;
-        section(&mut out, "fusion", &late, &Fusion { late_ms });
+        section(&mut out, "fusion", &late, &Fusion { late_ms })?;
         let level = self.log_level.as_deref().unwrap_or(DEFAULT_LEVEL);
         let rust_log = ["RUST_LOG, when set, overrides this".to_string()];
-        section(&mut out, "log", &rust_log, &Log { level });
+        section(&mut out, "log", &rust_log, &Log { level })?;
         // the embedded DBC as a comment: a `dbc = "<embedded ...>"` key
         // named a file that does not exist, so the output did not load back
         let dbc = self.can.dbc.as_ref().map(|p| p.display().to_string());
@@ -776,8 +780,8 @@ impl Config {
             None => vec!["dbc: the embedded config/rlg.dbc".to_string()],
         };
         let max_rate_dps = self.can.max_rate_dps;
-        section(&mut out, "can", &embedded, &Can { dbc, max_rate_dps });
-        out
+        section(&mut out, "can", &embedded, &Can { dbc, max_rate_dps })?;
+        Ok(out)
     }
 }
 
@@ -857,7 +861,7 @@ mod tests {
         )
         .expect("valid");
         for c in [embedded, tuned] {
-            let text = c.effective_toml();
+            let text = c.effective_toml().expect("serialises");
             let back = Config::parse(&text, &c.source).unwrap_or_else(|e| panic!("{e}\n{text}"));
             let mut want = c.clone();
             want.log_level.get_or_insert_with(|| DEFAULT_LEVEL.into());

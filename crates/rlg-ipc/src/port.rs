@@ -704,12 +704,16 @@ struct Listening {
 }
 
 impl Listening {
+    /// Opens the listener, already as the trait object: the coercion (and
+    /// with it the vtable and the drop) happens here, in a non-generic
+    /// function, not in the generic `Inbox::open` of the caller's crate.
+    #[inline(never)]
     fn open(
         node: &Node<ipc::Service>,
         service: &'static str,
         q: Qos,
         access: Access,
-    ) -> Result<Box<Self>, OpenError> {
+    ) -> Result<Box<dyn Listen>, OpenError> {
         let ev = event(node, service, q, access)?;
         let listener = ev
             .listener_builder()
