@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Where the instructions of an icount case go, by part of the estimator.
 
-    benches/icount.sh --case update            # writes target/icount/callgrind.update.out
+    CARGO_PROFILE_BENCH_DEBUG=1 benches/icount.sh --case update   # writes target/icount/callgrind.update.out
     python3 benches/icount-attribute.py update # the parts table (benches/README.md)
     python3 benches/icount-attribute.py update --functions   # per inlined function
     python3 benches/icount-attribute.py update OUT --binary BIN --samples N
@@ -11,8 +11,9 @@ so a `Complex64` product inlined into the frequency loop counts as
 `core/src/ops/arith.rs` and most of `update_one` as lines of other files.
 This script reads callgrind's per-instruction costs (`--dump-instr=yes`,
 which benches/icount.rs sets) and asks `addr2line -i` for each
-instruction's inline stack (the bench profile has `debug = 1`, which
-keeps the inline scopes): the instruction goes to the innermost frame in
+instruction's inline stack (`CARGO_PROFILE_BENCH_DEBUG=1` builds rlgd's
+crates with the line tables and inline scopes it needs; the profile has
+none): the instruction goes to the innermost frame in
 the estimator crate (or the bench), std and num-complex frames skipped.
 Costs are divided by the case's sample count, `--samples N` (default 2000,
 that of `fit` and `update`; benches/icount.sh prints each case's). Needs
@@ -121,6 +122,10 @@ def main():
     path = args[1] if len(args) > 1 else f"target/icount/callgrind.{case}.out"
     cost, ran = costs(path)
     binary = binary or ran
+    sections = subprocess.run(["readelf", "-S", binary], capture_output=True, text=True).stdout
+    if ".debug_line" not in sections:
+        sys.exit(f"{binary} has no line tables: measure with "
+                 f"CARGO_PROFILE_BENCH_DEBUG=1 benches/icount.sh --case {case}")
     addrs = [a for a in cost if cost[a]]
     stacks = inline_stacks(binary, addrs)
     per_fn = collections.Counter()

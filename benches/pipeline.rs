@@ -39,8 +39,6 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use iceoryx2::port::listener::Listener;
-use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
@@ -179,8 +177,8 @@ fn role_consumer(stuck: bool) {
     while !stopped() {
         let _ = ws.wait_and_process_once_with_timeout(
             |_| {
-                input.consume();
-                while input.recv().is_some() {
+                consume(&input);
+                while recv(&input).is_some() {
                     n += 1;
                 }
                 CallbackProgression::Stop
@@ -745,78 +743,26 @@ impl Rec {
     }
 }
 
-/// Anything that yields `StrippedRate` and has a listener to wait on.
-trait RateIn {
-    fn recv(&self) -> Option<StrippedRate>;
-    fn consume(&self);
-    fn listener(&self) -> &Listener<ipc::Service>;
+/// `rlg/rate`, opened (never created) with the daemon's own QoS as
+/// requirements, once the daemon publishes it.
+fn open_rlgd_rate(node: &Node<ipc::Service>) -> Result<Inbox<StrippedRate>, String> {
+    Inbox::open_existing(node, &rlg_ipc::RATE, RATE_BUFFER).map_err(|e| e.to_string())
 }
 
-impl RateIn for Inbox<StrippedRate> {
-    fn recv(&self) -> Option<StrippedRate> {
-        self.receive().unwrap_or_else(|e| die("receive", e))
-    }
-    fn consume(&self) {
-        self.consume_events().unwrap_or_else(|e| die("events", e));
-    }
-    fn listener(&self) -> &Listener<ipc::Service> {
-        Inbox::listener(self)
-    }
+/// The next message (the bench dies on a receive error).
+fn recv(input: &Inbox<StrippedRate>) -> Option<StrippedRate> {
+    input.receive().unwrap_or_else(|e| die("receive", e))
 }
 
-/// `rlg/rate`, opened (never created) with the daemon's own settings.
-struct RlgdRate {
-    subscriber: Subscriber<ipc::Service, StrippedRate, ()>,
-    listener: Listener<ipc::Service>,
-}
-
-impl RateIn for RlgdRate {
-    fn recv(&self) -> Option<StrippedRate> {
-        self.subscriber
-            .receive()
-            .unwrap_or_else(|e| die("receive", e))
-            .map(|s| *s)
-    }
-    fn consume(&self) {
-        let _ = self.listener.try_wait(|_| {});
-    }
-    fn listener(&self) -> &Listener<ipc::Service> {
-        &self.listener
-    }
-}
-
-fn open_rlgd_rate(node: &Node<ipc::Service>) -> Result<RlgdRate, String> {
-    let name = ServiceName::new(rlg_ipc::RATE.name()).map_err(|e| format!("{e:?}"))?;
-    let ps = node
-        .service_builder(&name)
-        .publish_subscribe::<StrippedRate>()
-        .open()
-        .map_err(|e| format!("open publish-subscribe: {e:?}"))?;
-    let buffer = RATE_BUFFER.min(ps.static_config().subscriber_max_buffer_size());
-    let subscriber = ps
-        .subscriber_builder()
-        .buffer_size(buffer)
-        .create()
-        .map_err(|e| format!("subscriber: {e:?}"))?;
-    let ev = node
-        .service_builder(&name)
-        .event()
-        .open()
-        .map_err(|e| format!("open event: {e:?}"))?;
-    let listener = ev
-        .listener_builder()
-        .create()
-        .map_err(|e| format!("listener: {e:?}"))?;
-    Ok(RlgdRate {
-        subscriber,
-        listener,
-    })
+/// Consumes the pending notifications (the bench dies on an error).
+fn consume(input: &Inbox<StrippedRate>) {
+    input.consume_events().unwrap_or_else(|e| die("events", e));
 }
 
 /// Receives in a WaitSet (or, with `spin`, busy-polling) until `done` says
 /// so; CPU snapshots between wake-ups.
-fn measure<R: RateIn>(
-    input: &R,
+fn measure(
+    input: &Inbox<StrippedRate>,
     cpu: &mut CpuTracker,
     spin: bool,
     mut done: impl FnMut(&Rec, u64) -> bool,
@@ -825,13 +771,13 @@ fn measure<R: RateIn>(
         let mut rec = Rec::new();
         let mut polls = 0u32;
         loop {
-            match input.recv() {
+            match recv(input) {
                 Some(m) => rec.record(m.seq, m.t_ns, mono_ns()),
                 None => rlgd::daemon::realtime::spin_idle(),
             }
             polls = polls.wrapping_add(1);
             if polls.is_multiple_of(1024) {
-                input.consume();
+                consume(input);
                 let now = mono_ns();
                 if rec.first_seq.is_some() {
                     cpu.tick(now);
@@ -855,9 +801,9 @@ fn measure<R: RateIn>(
         let r = ws.wait_and_process_once_with_timeout(
             |id| {
                 if id.has_event_from(&guard) {
-                    input.consume();
+                    consume(input);
                 }
-                while let Some(m) = input.recv() {
+                while let Some(m) = recv(input) {
                     rec.record(m.seq, m.t_ns, mono_ns());
                 }
                 CallbackProgression::Continue
@@ -866,7 +812,7 @@ fn measure<R: RateIn>(
         );
         r.map_err(|e| format!("wait: {e:?}"))?;
         // Also what arrived without a notification (counted like the rest).
-        while let Some(m) = input.recv() {
+        while let Some(m) = recv(input) {
             rec.record(m.seq, m.t_ns, mono_ns());
         }
         let now = mono_ns();

@@ -19,8 +19,6 @@ use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
 use hdrhistogram::Histogram;
-use iceoryx2::node::NodeView;
-use iceoryx2::prelude::*;
 use nix::sys::signal::{kill, Signal};
 use nix::unistd::Pid;
 use rlg_ipc::{
@@ -207,19 +205,10 @@ fn common_args(o: &RunOptions) -> Vec<String> {
 
 /// Live rlgd stage nodes (another `rlgd run` with this prefix).
 fn live_stage_nodes(ipc: &IpcContext) -> usize {
-    let mut n = 0;
-    let _ = Node::<ipc::Service>::list(ipc.config(), |s| {
-        if let NodeState::Alive(v) = s {
-            if v.details()
-                .as_ref()
-                .is_some_and(|d| d.name().as_str().starts_with("rlgd-"))
-            {
-                n += 1;
-            }
-        }
-        CallbackProgression::Continue
-    });
-    n
+    ipc.alive_node_names()
+        .iter()
+        .filter(|n| n.starts_with("rlgd-"))
+        .count()
 }
 
 /// The latency histogram's range, us (1 us to 60 s, 3 significant digits).

@@ -12,8 +12,6 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::Duration;
 
-use iceoryx2::node::NodeView;
-use iceoryx2::prelude::*;
 use rlg_ipc::{Inbox, IpcContext, StrippedRate, RATE};
 
 fn rlgd(args: &[&str]) -> Output {
@@ -419,7 +417,6 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
         err
     });
     let ctx = IpcContext::with_prefix(p).expect("prefix");
-    let cfg = ctx.config();
     let mut seen: Vec<String> = Vec::new();
     let mut published = 0;
     let t = std::time::Instant::now();
@@ -427,16 +424,11 @@ fn run_watched(p: &str, args: &[&str], rate: &Inbox<StrippedRate>) -> (Output, V
         while rate.receive().expect("receive").is_some() {
             published += 1;
         }
-        let _ = Node::<ipc::Service>::list(cfg, |s| {
-            if let NodeState::Alive(v) = s {
-                if let Some(name) = v.details().as_ref().map(|d| d.name().as_str().to_owned()) {
-                    if name.starts_with("rlgd-") && !seen.contains(&name) {
-                        seen.push(name);
-                    }
-                }
+        for name in ctx.alive_node_names() {
+            if name.starts_with("rlgd-") && !seen.contains(&name) {
+                seen.push(name);
             }
-            CallbackProgression::Continue
-        });
+        }
         if let Some(st) = child.try_wait().expect("wait") {
             break st;
         }

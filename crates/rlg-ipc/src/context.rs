@@ -8,9 +8,10 @@ use std::path::{Path, PathBuf};
 
 use iceoryx2::config::{Config, ConfigCreationError};
 use iceoryx2::node::NodeCreationFailure;
+use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::prelude::{
-    ipc, FileName, FilePath, Node, NodeBuilder, NodeName, SemanticString, SemanticStringError,
-    SignalHandlingMode,
+    ipc, CallbackProgression, FileName, FilePath, Node, NodeBuilder, NodeName, SemanticString,
+    SemanticStringError, SignalHandlingMode,
 };
 
 use crate::access::{check_access, AccessDenied};
@@ -202,6 +203,27 @@ impl IpcContext {
     /// [`check_access`] on this instance's root path.
     pub fn check_access(&self) -> Result<(), AccessDenied> {
         check_access(&self.config)
+    }
+
+    /// The names of the nodes alive in this instance now, in iceoryx2's
+    /// listing order; a node whose details cannot be read is left out, and
+    /// a listing that fails part way gives what it read.
+    ///
+    /// Compiled here once (iceoryx2's listing reads each node's details
+    /// with its TOML deserializer: generic code that every crate calling
+    /// `Node::list` would compile again).
+    #[inline(never)]
+    pub fn alive_node_names(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        let _ = Node::<ipc::Service>::list(&self.config, |s| {
+            if let NodeState::Alive(v) = s {
+                if let Some(d) = v.details() {
+                    names.push(d.name().as_str().to_owned());
+                }
+            }
+            CallbackProgression::Continue
+        });
+        names
     }
 
     /// A node named `name`; signals are left to the caller.
