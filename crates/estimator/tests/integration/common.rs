@@ -99,11 +99,23 @@ pub fn run(cfg: &SimConfig, m: Method<'_>, warmup_s: f64) -> [AxisErr; 3] {
 /// `span = 2` periods with all their pulses).
 pub fn run_merged(
     cfg: &SimConfig,
-    mut m: Method<'_>,
+    m: Method<'_>,
     warmup_s: f64,
     merge_p: f64,
     seed: u64,
 ) -> [AxisErr; 3] {
+    run_many(cfg, vec![m], warmup_s, merge_p, seed)[0]
+}
+
+/// Every method of `ms` on one simulation of `cfg` (as [`run_merged`]
+/// each): the errors of each, in the order of `ms`.
+pub fn run_many(
+    cfg: &SimConfig,
+    mut ms: Vec<Method<'_>>,
+    warmup_s: f64,
+    merge_p: f64,
+    seed: u64,
+) -> Vec<[AxisErr; 3]> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
     let mut pending: Option<rlg_types::RawSample> = None;
@@ -126,60 +138,75 @@ pub fn run_merged(
         });
     let w_rlg: [f64; 3] =
         std::array::from_fn(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
-    let mut sum = [0.0f64; 3];
-    let mut out = [AxisErr::default(); 3];
-    let mut sq = [0.0f64; 3];
+    /// One method's running figures.
+    #[derive(Default)]
+    struct Tally {
+        sum: [f64; 3],
+        out: [AxisErr; 3],
+        sq: [f64; 3],
+        buf: [Vec<f64>; 3],
+        amp_sum: [f64; 3],
+    }
+    let mut tallies: Vec<Tally> = ms.iter().map(|_| Tally::default()).collect();
     let mut n = 0u64;
     let block = cfg.rate_hz as usize;
-    let mut buf: [Vec<f64>; 3] = Default::default();
     let mut wsum = [0.0f64; 3];
+    let mut filled = 0usize;
     let mut blocks = 0usize;
-    let mut amp_sum = [0.0f64; 3];
     let mut case_prev = [0.0f64; 3];
     for (s, t) in sim {
-        let mut after = t.t_s >= warmup_s;
+        let after = t.t_s >= warmup_s;
         for a in 0..3 {
-            let (d, valid) = m(a, input(&s, a), &t);
-            sum[a] += d;
             let case = t.case_angle_rad[a] / w_rlg[a];
-            let d_err = d - (case - case_prev[a]);
+            let d_case = case - case_prev[a];
             case_prev[a] = case;
-            let err = sum[a] - case;
-            if after {
-                out[a].max = out[a].max.max(err.abs());
-                sq[a] += err * err;
-                out[a].last = err;
-                if !valid {
-                    out[a].invalid += 1;
+            let i = input(&s, a);
+            for (m, y) in ms.iter_mut().zip(tallies.iter_mut()) {
+                let (d, valid) = m(a, i, &t);
+                y.sum[a] += d;
+                let err = y.sum[a] - case;
+                if after {
+                    let o = &mut y.out[a];
+                    o.max = o.max.max(err.abs());
+                    y.sq[a] += err * err;
+                    o.last = err;
+                    if !valid {
+                        o.invalid += 1;
+                    }
+                    y.buf[a].push(d - d_case);
                 }
-                buf[a].push(d_err);
+            }
+            if after {
                 wsum[a] += std::f64::consts::TAU * t.dither_hz[a] / cfg.rate_hz;
             }
         }
         if after {
             n += 1;
+            filled += 1;
         }
-        if buf[0].len() == block {
+        if filled == block {
             blocks += 1;
             for a in 0..3 {
                 let w = wsum[a] / block as f64;
-                let amp = tone_amplitude(&buf[a], w);
-                if std::env::var("BLOCKS").is_ok() && a == 0 {
-                    eprintln!("block {blocks} axis 0 residual {amp:.4}");
+                for y in tallies.iter_mut() {
+                    y.amp_sum[a] += tone_amplitude(&y.buf[a], w);
+                    y.buf[a].clear();
                 }
-                amp_sum[a] += amp;
-                buf[a].clear();
                 wsum[a] = 0.0;
             }
+            filled = 0;
         }
-        after = false;
-        let _ = after;
     }
-    for a in 0..3 {
-        out[a].rms = (sq[a] / n.max(1) as f64).sqrt();
-        out[a].residual_dither = amp_sum[a] / blocks.max(1) as f64;
-    }
-    out
+    tallies
+        .into_iter()
+        .map(|mut y| {
+            for a in 0..3 {
+                y.out[a].rms = (y.sq[a] / n.max(1) as f64).sqrt();
+                y.out[a].residual_dither = y.amp_sum[a] / blocks.max(1) as f64;
+            }
+            y.out
+        })
+        .collect()
 }
 
 /// Like [`run`] on a stream with CSV gaps (`cfg.faults.drop_fraction`):

@@ -32,11 +32,28 @@ fn min_of(e: &[AxisErr; 3]) -> f64 {
     e.iter().map(|x| x.max).fold(f64::INFINITY, f64::min)
 }
 
+/// The 2000 s `paper` run (seed 7), the test binary's longest, simulated
+/// once for the estimator and the three baselines (in that order) by
+/// whichever of the two tests below gets here first; the other waits.
+fn paper_runs() -> &'static [[AxisErr; 3]] {
+    static ERRORS: std::sync::OnceLock<Vec<[AxisErr; 3]>> = std::sync::OnceLock::new();
+    ERRORS.get_or_init(|| {
+        let cfg = Scenario::Paper.config(7);
+        assert_eq!(cfg.duration_s, 2000.0);
+        let c = cfgs(&cfg);
+        let methods = vec![
+            estimator(c.clone()),
+            boxed(c.clone().map(|c| StdRatio::new(&c, 30.0))),
+            boxed(c.clone().map(|c| PaperLse::new(&c))),
+            boxed(c.map(|c| Differentiation::new(&c, 30.0))),
+        ];
+        run_many(&cfg, methods, WARMUP_S, 0.0, 0)
+    })
+}
+
 #[test]
 fn paper_long_run_stays_within_two_pulses_of_truth() {
-    let cfg = Scenario::Paper.config(7);
-    assert_eq!(cfg.duration_s, 2000.0);
-    let e = run(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
+    let e = paper_runs()[0];
     report("estimator", &e);
     for (a, x) in e.iter().enumerate() {
         assert!(x.max < 2.0, "axis {a}: max {} pulses", x.max);
@@ -47,48 +64,27 @@ fn paper_long_run_stays_within_two_pulses_of_truth() {
 
 #[test]
 fn paper_baselines_drift_far_beyond_the_estimator() {
-    let cfg = Scenario::Paper.config(7);
-    let c = cfgs(&cfg);
-    // four 2000 s runs, the test binary's longest: side by side
-    let (cfg, c) = (&cfg, &c);
-    let (est, std, paper, diff) = std::thread::scope(|s| {
-        let est = s.spawn(|| run(cfg, estimator(c.clone()), WARMUP_S));
-        let std = s.spawn(|| {
-            run(
-                cfg,
-                boxed(c.clone().map(|c| StdRatio::new(&c, 30.0))),
-                WARMUP_S,
-            )
-        });
-        let paper = s.spawn(|| run(cfg, boxed(c.clone().map(|c| PaperLse::new(&c))), WARMUP_S));
-        let diff = s.spawn(|| {
-            run(
-                cfg,
-                boxed(c.clone().map(|c| Differentiation::new(&c, 30.0))),
-                WARMUP_S,
-            )
-        });
-        let join = |h: std::thread::ScopedJoinHandle<'_, _>| h.join().expect("run");
-        (join(est), join(std), join(paper), join(diff))
-    });
-    report("estimator", &est);
-    report("std-ratio", &std);
-    report("paper-lse", &paper);
-    report("differentiation", &diff);
+    let [est, std, paper, diff] = paper_runs() else {
+        unreachable!("four methods")
+    };
+    report("estimator", est);
+    report("std-ratio", std);
+    report("paper-lse", paper);
+    report("differentiation", diff);
     // eq. (1) without bias compensation integrates the V/F offset
     assert!(
-        min_of(&std) > 1000.0 * max_of(&est),
+        min_of(std) > 1000.0 * max_of(est),
         "STD ratio should drift by thousands of pulses"
     );
     // the published fixed-frequency LSE with per-sample K and per-increment
     // stripping: bias jitter and frequency offset leave tens of pulses
     assert!(
-        min_of(&paper) > 10.0 * max_of(&est),
+        min_of(paper) > 10.0 * max_of(est),
         "paper LSE should degrade"
     );
     // differentiation: AM of the dither and the drifting bias
     assert!(
-        min_of(&diff) > 10.0 * max_of(&est),
+        min_of(diff) > 10.0 * max_of(est),
         "differentiation should degrade"
     );
 }
