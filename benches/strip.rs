@@ -24,15 +24,18 @@ fn cpu_s() -> f64 {
     tv(ru.user_time()) + tv(ru.system_time())
 }
 
-/// Median of the runs by the project's one percentile
-/// implementation, hdrhistogram: values in units of 1e-9, 5 significant
-/// digits (1e-5 relative, below what the figures print).
+/// Median of the runs by the project's one percentile implementation,
+/// hdrhistogram: values in units of 1e-6 of theirs (s: ~2 s is 2 000 000 units), 4
+/// significant digits (1e-4 relative, below what the figures print). The
+/// histogram resizes itself as `record` needs (`saturating_record` would
+/// clamp every value to its initial range).
 fn median(v: Vec<f64>) -> f64 {
-    let mut h = hdrhistogram::Histogram::<u64>::new(5).expect("5 significant digits");
+    let mut h = hdrhistogram::Histogram::<u64>::new(4).expect("4 significant digits");
     for x in v {
-        h.saturating_record((x * 1e9).round() as u64);
+        h.record((x * 1e6).round().max(1.0) as u64)
+            .expect("a finite time in range");
     }
-    h.value_at_quantile(0.5) as f64 * 1e-9
+    h.value_at_quantile(0.5) as f64 / 1e6
 }
 
 /// `rlgd strip` throughput on the paper preset (benches/README.md).
