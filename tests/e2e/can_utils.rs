@@ -69,7 +69,12 @@ fn frames(log: &Path) -> Vec<(i64, String)> {
         .map(|l| {
             let (ts, rest) = l[1..].split_once(") ").expect("(ts) rest");
             let (s, us) = ts.split_once('.').expect("sec.usec");
-            assert_eq!(us.len(), 6, "6 decimals: {l}");
+            // asc2log before can-utils 9c2de07 (2021; Debian ships
+            // 2020.11) carries microseconds into the second only above
+            // 1 000 000, not at it: a frame whose time base (the current
+            // time, without de_DE) plus offset is a whole second prints
+            // `(s.1000000)`, which is still its time
+            assert!(us.len() == 6 || us == "1000000", "6 decimals: {l}");
             let t = s.parse::<i64>().expect("sec") * 1_000_000 + us.parse::<i64>().expect("usec");
             let mut w = rest.split_whitespace();
             let frame = format!("{} {}", w.next().expect("iface"), w.next().expect("frame"));
