@@ -9,14 +9,10 @@ use std::path::Path;
 #[test]
 fn committed_header_is_what_cbindgen_generates() {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let config = cbindgen::Config::from_file(dir.join("cbindgen.toml")).expect("cbindgen.toml");
-    let bindings = cbindgen::Builder::new()
-        .with_config(config)
-        .with_src(dir.join("src/lib.rs"))
-        .generate()
-        .expect("cbindgen parses src/lib.rs");
-    let mut generated = Vec::new();
-    bindings.write(&mut generated);
+    let generated = rlg_c_header::generate(dir).unwrap_or_else(|e| {
+        let cause = std::error::Error::source(&e).map(|s| format!(": {s}"));
+        panic!("{e}{}", cause.unwrap_or_default())
+    });
     let header = dir.join("../../include/rlg_client.h");
     if std::env::var_os("RLG_BLESS").is_some() {
         std::fs::write(&header, &generated).expect("write include/rlg_client.h");

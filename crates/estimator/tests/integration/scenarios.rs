@@ -276,8 +276,15 @@ fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
     let mut failed = Vec::new();
     for seed in 1..=20 {
         let cfg = Scenario::Random.config(seed);
-        let e = run(&cfg, estimator(cfgs(&cfg)), WARMUP_S);
-        let o = run(&cfg, oracle(cfgs(&cfg)), WARMUP_S);
+        let [e, o] = run_many(
+            &cfg,
+            vec![estimator(cfgs(&cfg)), oracle(cfgs(&cfg))],
+            WARMUP_S,
+            0.0,
+            0,
+        )[..] else {
+            unreachable!("two methods")
+        };
         report(&format!("random {seed}"), &e);
         report("oracle", &o);
         for (a, x) in e.iter().enumerate() {
