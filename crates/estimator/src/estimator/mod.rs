@@ -400,8 +400,7 @@ impl AxisEstimator {
         self.push_increment(delta, span, missing);
         if self.health.state == State::Warming {
             entry.bias = b_sum;
-            self.warmup
-                .push(entry, (self.recon.u, self.recon.v), self.osc.cs().0);
+            self.warmup.push(entry, self.osc.cs().0);
         }
         if let (Some(f), true) = (w.sol, w.full) {
             self.learn(&f, &input, (missing + span as u64) as f64);
@@ -585,6 +584,7 @@ impl AxisEstimator {
         self.recon.k = k;
         let cs = self.cfg.settings.phase_compensation.then(|| self.osc.cs());
         self.recon.set_taps((g.re, g.im), k, cs);
+        self.recon.refresh_start();
     }
 
     /// The output of a processed sample: `R_k`, the stripped increment (or
@@ -730,6 +730,9 @@ impl AxisEstimator {
         // Theta + a_0 is the tracker's dither angle (see `Bias`)
         self.recon.a0 = self.bias.angle() - rb.theta;
         self.recon.k0a0 = k0 * self.recon.a0;
+        self.recon.k0 = k0;
+        self.recon.start = rb.start;
+        self.recon.refresh_start();
         self.recon.corr = rb.corr;
         self.recon.refine = None;
         self.warmup.reset();

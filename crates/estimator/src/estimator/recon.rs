@@ -18,7 +18,8 @@
 //! (unobserved) increments before the segment start, continued backwards by
 //! the sinusoid recursion `delta_{k-1} = 2 cos(Omega) delta_k - delta_{k+1}`;
 //! their terms, and those of every segment boundary (missing periods), are
-//! the constant `c` ([`Recon::corr`]).
+//! the constant `c` ([`Recon::corr`]), except the converged estimator's
+//! start, whose term follows the taps ([`Recon::refresh_start`]).
 //!
 //! The output increment is `dtheta_k = rlg_k - (R_k - R_{k-1})`, so
 //! `sum dtheta = sum rlg - R_k` **exactly**: no pulse is ever lost, and any
@@ -32,7 +33,8 @@
 /// bit):
 ///
 /// * [`crate::AxisEstimator`], converged: `R_k = K_k (Theta_k + a_0) - K_0
-///   a_0 + u delta_k + v delta_{k-1} + c` ([`Recon::angle_anchored`]; `a_0`
+///   a_0 + u delta_k + v delta_{k-1} - (K_0 / K) (u delta_{-1} + v
+///   delta_{-2}) + c` ([`Recon::angle_anchored`]; `a_0`
 ///   the warm-up's start offset, see `AxisEstimator::converge`); while
 ///   warming `R_k = K Theta_k` ([`Recon::angle_warming`]); it refines a
 ///   gap's forward prediction by the backward recursion from the two
@@ -62,6 +64,14 @@ pub(crate) struct Recon {
     pub a0: f64,
     /// `K_0 a_0` (estimator only).
     pub k0a0: f64,
+    /// `K_0` (estimator only).
+    pub k0: f64,
+    /// The virtual increments `(delta_{-1}, delta_{-2})` before the
+    /// warm-up's start (estimator only).
+    pub start: (f64, f64),
+    /// The start's phase term `(K_0 / K) (u delta_{-1} + v delta_{-2})`
+    /// (estimator only; [`Recon::refresh_start`]).
+    pub start_term: f64,
     /// The forward prediction `(delta_{a-1}, delta_{a-2})` across the last
     /// gap, until the next sample refines it (estimator only).
     pub refine: Option<(f64, f64)>,
@@ -152,14 +162,35 @@ impl Recon {
         self.k * self.theta
     }
 
-    /// `R_k = K (Theta_k + a_0) - K_0 a_0 + u delta_k + v delta_{k-1} + c`
-    /// (the estimator, converged).
+    /// `R_k = K (Theta_k + a_0) - K_0 a_0 + u delta_k + v delta_{k-1} -
+    /// (K_0 / K) (u delta_{-1} + v delta_{-2}) + c` (the estimator,
+    /// converged), `c` the constants of the gaps since.
     #[inline]
     pub fn angle_anchored(&self) -> f64 {
-        self.k * (self.theta + self.a0) - self.k0a0
-            + self.u * self.d_last
-            + self.v * self.d_prev
+        self.k * (self.theta + self.a0) - self.k0a0 + self.u * self.d_last + self.v * self.d_prev
+            - self.start_term
             + self.corr
+    }
+
+    /// The start's phase term with the taps of now, at the start's gain:
+    /// `(K_0 / K) (u delta_{-1} + v delta_{-2})` (the taps are `K` times
+    /// the phase lag's part; called whenever they change).
+    ///
+    /// The lag is a property of the pickoff's electronics, constant or
+    /// slowly changing, and its estimate at convergence the worst it will
+    /// be: 0.115 deg off on random gyro 14's z axis (1 kHz sampling of a
+    /// 320 Hz dither, 2-arcsec V/F pulses), 0.005 deg after 10 s. Kept
+    /// from the convergence, that error stayed in the angle as `A
+    /// delta_phi`, 0.36 of its 180-pulse dither; the start's gain is `K_0`
+    /// for the same reason as in `K_0 a_0`. The taps move little at each
+    /// refresh, so the term never steps.
+    #[inline]
+    pub fn refresh_start(&mut self) {
+        self.start_term = if self.k > 0.0 {
+            self.k0 / self.k * (self.u * self.start.0 + self.v * self.start.1)
+        } else {
+            0.0
+        };
     }
 
     /// `R_k = K Theta_k + u delta_k + v delta_{k-1} + c` (the stand-in).

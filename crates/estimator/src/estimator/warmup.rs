@@ -55,8 +55,9 @@ pub(crate) struct Warmup {
     pub start: u64,
     /// After a drain: the last two frozen increments `(delta_{k-1}, delta_k)`.
     frozen_tail: Option<(f64, f64)>,
-    /// The taps' start constant, taken before the first drain.
-    start_corr: f64,
+    /// The virtual increments `(delta_{-1}, delta_{-2})` before the first
+    /// entry, taken before the first drain.
+    start_virtual: (f64, f64),
 }
 
 /// `Theta` recomputed over the buffer ([`Warmup::rebuild`]).
@@ -65,8 +66,12 @@ pub(crate) struct Rebuilt {
     pub theta: f64,
     pub d_last: f64,
     pub d_prev: f64,
-    /// The segment constants.
+    /// The constants of the segment boundaries inside the warm-up (gaps).
     pub corr: f64,
+    /// The virtual increments `(delta_{-1}, delta_{-2})` before the start,
+    /// whose taps' term the reconstruction adds with the taps of the moment
+    /// ([`super::recon::Recon::start`]).
+    pub start: (f64, f64),
 }
 
 impl Warmup {
@@ -79,7 +84,7 @@ impl Warmup {
             cap,
             start: 0,
             frozen_tail: None,
-            start_corr: 0.0,
+            start_virtual: (0.0, 0.0),
         }
     }
 
@@ -89,7 +94,7 @@ impl Warmup {
         self.idx.clear();
         self.theta_frozen = 0.0;
         self.frozen_tail = None;
-        self.start_corr = 0.0;
+        self.start_virtual = (0.0, 0.0);
     }
 
     /// Appends to the buffer; a full buffer (a warm-up longer than it
@@ -100,23 +105,23 @@ impl Warmup {
     /// the live sum over all of them and is not touched: each pulse counts
     /// once. `taps` are the current `(u, v)`, `cw = cos Omega`.
     #[inline]
-    pub fn push(&mut self, e: Entry, taps: (f64, f64), cw: f64) {
+    pub fn push(&mut self, e: Entry, cw: f64) {
         // the capacity given at construction (a clone's Vec may have less)
         if self.buf.len() >= self.cap {
-            self.freeze_oldest(self.buf.len() / 2, taps, cw);
+            self.freeze_oldest(self.buf.len() / 2, cw);
         }
         self.buf.push(e);
     }
 
     /// Freezes the buffer's oldest `count` entries (see [`Self::push`]);
     /// the replay then starts after them.
-    fn freeze_oldest(&mut self, count: usize, taps: (f64, f64), cw: f64) {
+    fn freeze_oldest(&mut self, count: usize, cw: f64) {
         let count = count.min(self.buf.len());
         if count == 0 {
             return;
         }
         if self.frozen_tail.is_none() {
-            self.start_corr = self.start_corr(taps, cw);
+            self.start_virtual = self.start_virtual(cw);
         }
         let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
         let mut frozen = 0.0;
@@ -131,21 +136,20 @@ impl Warmup {
         self.idx.clear();
     }
 
-    /// The taps' constant for the virtual increments before the warm-up's
-    /// first real entry, `-(u delta_{-1} + v delta_{-2})`, continued
-    /// backwards by the sinusoid recursion from its first two increments.
-    fn start_corr(&self, (u, v): (f64, f64), cw: f64) -> f64 {
+    /// The virtual increments before the warm-up's first real entry,
+    /// `(delta_{-1}, delta_{-2})`, continued backwards by the sinusoid
+    /// recursion from its first two increments.
+    fn start_virtual(&self, cw: f64) -> (f64, f64) {
         let mut real = self.buf.iter();
         let (Some(e0), Some(e1)) = (real.next(), real.next()) else {
-            return 0.0;
+            return (0.0, 0.0);
         };
         if e0.span != 1 || e1.span != 1 || e1.missing != 0 {
-            return 0.0;
+            return (0.0, 0.0);
         }
         let (d0, d1) = (e0.vf - e0.bias, e1.vf - e1.bias);
         let dm1 = 2.0 * cw * d0 - d1;
-        let dm2 = 2.0 * cw * dm1 - d0;
-        -(u * dm1 + v * dm2)
+        (dm1, 2.0 * cw * dm1 - d0)
     }
 
     /// Replays the buffer through the rectangular fit `rf` at the acquired
@@ -183,18 +187,22 @@ impl Warmup {
         osc
     }
 
-    /// `Theta` in order and the segment constants: the virtual
-    /// increments before the start and around every gap of the warm-up
-    /// (backward recursion from the two increments after it), with the
-    /// taps `(u, v)` of now. A drained buffer continues the frozen part's
-    /// increments and keeps the start constant taken before the first
-    /// drain.
+    /// `Theta` in order, the virtual increments before the start and the
+    /// segment constants of every gap of the warm-up (backward recursion
+    /// from the two increments after it), the latter with the taps `(u,
+    /// v)` of now. A drained buffer continues the frozen part's increments
+    /// and keeps the virtual increments taken before the first drain.
     pub fn rebuild(&self, (u, v): (f64, f64), cw: f64, n: usize) -> Rebuilt {
         let len = self.buf.len();
         let drained = self.frozen_tail.is_some();
         let mut theta = self.theta_frozen;
         let (mut d_prev, mut d_last) = self.frozen_tail.unwrap_or((0.0, 0.0));
-        let mut corr = if drained { self.start_corr } else { 0.0 };
+        let mut corr = 0.0;
+        let mut start = if drained {
+            self.start_virtual
+        } else {
+            (0.0, 0.0)
+        };
         let mut first = !drained;
         for i in 0..len {
             let e = self.buf[i];
@@ -218,7 +226,11 @@ impl Warmup {
                     }
                     _ => (0.0, 0.0),
                 };
-                corr -= u * v1 + v * v2;
+                if first {
+                    start = (v1, v2);
+                } else {
+                    corr -= u * v1 + v * v2;
+                }
                 d_last = v1;
                 d_prev = v2;
                 first = false;
@@ -230,8 +242,8 @@ impl Warmup {
             theta,
             d_last,
             d_prev,
-
             corr,
+            start,
         }
     }
 }

@@ -263,10 +263,6 @@ fn fixed_frequency_paper_lse_degrades_when_the_frequency_is_off() {
 }
 
 #[test]
-#[ignore = "issue 12 point 7, not met: 1 of 60 axes misses (seed 14 z: max 3.46 vs oracle 2.82, \
-rms 1.43 vs 1.09): a constant offset of ~0.4 pulse against the oracle, the level filter's error at \
-the warm-up's start (1 kHz sampling of a 320 Hz dither, 2-arcsec V/F pulses; \
-`examples/ablate.rs -- trace 2 random 14`); run with --ignored"]
 fn random_gyros_within_the_icd_ranges_stay_within_the_oracle_bounds() {
     // Gyros drawn within the ICD ranges (rate 1-4 kHz, dither 300-800 Hz,
     // pulses 1-2 arcsec, random counter phases c0), seeds 1-20, none left
