@@ -20,6 +20,9 @@
 //!   whatever else the machine runs) and in wall time. `cargo bench --bench estimator -- ratio` runs only
 //!   this (the filter matches no criterion bench).
 
+#[path = "common/median.rs"]
+mod median;
+
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
@@ -29,6 +32,8 @@ use rlg_estimator::lse::{batch_solve, Row, SlidingFit};
 use rlg_estimator::osc::Osc;
 use rlg_estimator::{AxisEstimator, AxisInput, EstimatorConfig, EstimatorSettings, State};
 use rlg_estimator::{Reason, WindowKind};
+
+use median::median;
 
 /// Axis of the paper gyro used (x: 412 Hz nominal, 2 kHz rate).
 const AXIS: usize = 0;
@@ -273,20 +278,6 @@ fn benches(c: &mut Criterion) {
 /// Rounds of the alternating `ratio` measurement.
 const RATIO_ROUNDS: usize = 201;
 
-/// Median of the runs by the project's one percentile implementation,
-/// hdrhistogram: values in units of 1e-3 of theirs (ns: ~150 ns is 150 000 units), 4
-/// significant digits (1e-4 relative, below what the figures print). The
-/// histogram resizes itself as `record` needs (`saturating_record` would
-/// clamp every value to its initial range).
-fn median(v: Vec<f64>) -> f64 {
-    let mut h = hdrhistogram::Histogram::<u64>::new(4).expect("4 significant digits");
-    for x in v {
-        h.record((x * 1e3).round().max(1.0) as u64)
-            .expect("a finite time in range");
-    }
-    h.value_at_quantile(0.5) as f64 / 1e3
-}
-
 /// The whole update vs the bare fit in one run: each round times both over
 /// the same buffer (update, fit; the order alternates round by round), so a
 /// change of the machine's speed during the run hits both alike.
@@ -333,7 +324,8 @@ fn ratio(quick: bool) {
                 tu.push(time_update());
             }
         }
-        let (mu, mf) = (median(tu), median(tf));
+        // times in ns, recorded in units of 1e-3 ns
+        let (mu, mf) = (median(tu, 1e-3), median(tf, 1e-3));
         println!(
             "ratio ({name}): estimator_update/rectangular median {mu:.1} ns, \
              sliding_fit4_push_solve/rectangular median {mf:.1} ns per sample \

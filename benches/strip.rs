@@ -7,7 +7,12 @@
 //!
 //! `cargo bench --bench strip` (writes ~0.5 GB to a temp folder, removed after).
 
+#[path = "common/median.rs"]
+mod median;
+
 use std::time::Instant;
+
+use median::median;
 
 use rlg_config::Config;
 use rlgd::cli::sim::{Scenario, SimOptions};
@@ -22,20 +27,6 @@ fn cpu_s() -> f64 {
     let ru = getrusage(UsageWho::RUSAGE_SELF).expect("getrusage(RUSAGE_SELF)");
     let tv = |t: nix::sys::time::TimeVal| t.tv_sec() as f64 + t.tv_usec() as f64 * 1e-6;
     tv(ru.user_time()) + tv(ru.system_time())
-}
-
-/// Median of the runs by the project's one percentile implementation,
-/// hdrhistogram: values in units of 1e-6 of theirs (s: ~2 s is 2 000 000 units), 4
-/// significant digits (1e-4 relative, below what the figures print). The
-/// histogram resizes itself as `record` needs (`saturating_record` would
-/// clamp every value to its initial range).
-fn median(v: Vec<f64>) -> f64 {
-    let mut h = hdrhistogram::Histogram::<u64>::new(4).expect("4 significant digits");
-    for x in v {
-        h.record((x * 1e6).round().max(1.0) as u64)
-            .expect("a finite time in range");
-    }
-    h.value_at_quantile(0.5) as f64 / 1e6
 }
 
 /// `rlgd strip` throughput on the paper preset (benches/README.md).
@@ -124,10 +115,14 @@ fn main() -> anyhow::Result<()> {
     }
     println!(
         "strip      csv -> csv: median {:.2} M samples/s (runs: {})",
-        median(rates.clone()) / 1e6,
+        median(rates.clone(), 1.0) / 1e6,
         list(&rates, 1e6)
     );
-    let (me, mt) = (median(est_wall.clone()), median(trap_wall.clone()));
+    // times in s, recorded in units of 1 us
+    let (me, mt) = (
+        median(est_wall.clone(), 1e-6),
+        median(trap_wall.clone(), 1e-6),
+    );
     println!(
         "strip csv -> csv wall time, median of {RATIO_ROUNDS} alternating runs: estimator \
          {me:.2} s (runs: {}), --method trapping {mt:.2} s (runs: {}): estimator / trapping \
@@ -136,7 +131,10 @@ fn main() -> anyhow::Result<()> {
         list(&trap_wall, 1.0),
         me / mt
     );
-    let (ce, ct) = (median(est_cpu.clone()), median(trap_cpu.clone()));
+    let (ce, ct) = (
+        median(est_cpu.clone(), 1e-6),
+        median(trap_cpu.clone(), 1e-6),
+    );
     println!(
         "strip csv -> csv CPU time (all threads), median of {RATIO_ROUNDS} alternating runs: \
          estimator {ce:.2} s (runs: {}), --method trapping {ct:.2} s (runs: {}): estimator \
@@ -153,7 +151,7 @@ fn main() -> anyhow::Result<()> {
     }
     println!(
         "strip  candump -> csv: median {:.2} M samples/s (runs: {})",
-        median(rates.clone()) / 1e6,
+        median(rates.clone(), 1.0) / 1e6,
         list(&rates, 1e6)
     );
     Ok(())

@@ -60,8 +60,10 @@ fn run(c: &mut Command, what: &str) -> String {
 }
 
 /// `(µs timestamp, "iface id#data")` of every frame line of a candump log
-/// (the direction field asc2log appends, ` R`, dropped).
-fn frames(log: &Path) -> Vec<(i64, String)> {
+/// (the direction field asc2log appends, ` R`, dropped). `now_based`: a log
+/// asc2log wrote on the current time (no `de_DE`), where its unnormalised
+/// whole second can occur (below).
+fn frames(log: &Path, now_based: bool) -> Vec<(i64, String)> {
     std::fs::read_to_string(log)
         .expect("log")
         .lines()
@@ -73,8 +75,10 @@ fn frames(log: &Path) -> Vec<(i64, String)> {
             // 2020.11) carries microseconds into the second only above
             // 1 000 000, not at it: a frame whose time base (the current
             // time, without de_DE) plus offset is a whole second prints
-            // `(s.1000000)`, which is still its time
-            assert!(us.len() == 6 || us == "1000000", "6 decimals: {l}");
+            // `(s.1000000)`, which is still its time. On an ASC date the
+            // base has no microseconds and every line has 6 decimals.
+            let carried = now_based && us == "1000000";
+            assert!(us.len() == 6 || carried, "6 decimals: {l}");
             let t = s.parse::<i64>().expect("sec") * 1_000_000 + us.parse::<i64>().expect("usec");
             let mut w = rest.split_whitespace();
             let frame = format!("{} {}", w.next().expect("iface"), w.next().expect("frame"));
@@ -157,7 +161,7 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
     asc2log(&no_de, &empty);
 
     // every frame, in order, at its time; without de_DE, at one offset
-    let a = frames(&log);
+    let a = frames(&log, false);
     assert_eq!(a.len(), 16_000, "frames written by rlgd sim");
     assert_eq!(a[0].0 % 1_000_000, 0, "the first latch on a whole second");
     let offset_of = |b: &[(i64, String)]| -> i64 {
@@ -169,8 +173,8 @@ fn candump_log_survives_log2asc_asc2log_and_strips_the_same() {
         }
         offset
     };
-    assert_eq!(offset_of(&frames(&back)), 0, "timestamps exact");
-    let off_no_de = offset_of(&frames(&no_de));
+    assert_eq!(offset_of(&frames(&back, false)), 0, "timestamps exact");
+    let off_no_de = offset_of(&frames(&no_de, true));
 
     // strip both: the same bytes
     let strip = |input: &Path, out: &Path| {

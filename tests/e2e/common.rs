@@ -14,12 +14,13 @@ use rlg_ipc::{Inbox, StrippedRate};
 /// At most this many tests that start processes or use iceoryx2 run at once.
 ///
 /// Six at a time on this 2-core VM (the test threads of
-/// `.cargo/config.toml`): a pipeline's stages use a few percent of a core
-/// (they sleep between samples), so six pipelines or CPU-bound tests side
-/// by side still meet the shipped `[fusion] late_ms` (the tests count the
-/// samples stood in for: `assert_few_stand_ins`). Measured: the e2e tests
-/// take 40-41 s (99 s two at a time), and no run stood in for a sample
-/// beyond the faults the tests inject.
+/// `.cargo/config.toml`): a running 2 kHz pipeline takes about a third of
+/// a core (4 s of CPU in a 12 s test: its stages sleep between samples),
+/// so six side by side keep both cores busy without starving a stage, and
+/// still meet the shipped `[fusion] late_ms` (the tests count the samples
+/// stood in for: `assert_few_stand_ins`). Measured: the e2e tests take
+/// 39-42 s (99 s two at a time) at 1.74 cores, and no run stood in for a
+/// sample beyond the faults the tests inject.
 ///
 /// Each test passes its prefix explicitly: to its own nodes through an
 /// `rlg_ipc::IpcContext`, to its children through their environment.

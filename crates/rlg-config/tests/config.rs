@@ -9,6 +9,7 @@ use rlg_config::{Config, DEFAULT_LEVEL, EMBEDDED_DEFAULT};
 #[test]
 fn settings_errors_name_their_own_key() {
     for (from, to, line, key) in [
+        ("rate_hz = 2000.0", "rate_hz = 0.0", 6, "sampling.rate_hz"),
         (
             "rlg_pulse_arcsec = 1.5\nvf_pulse_arcsec = 1.2\n\n[axis.z]",
             "rlg_pulse_arcsec = -1.5\nvf_pulse_arcsec = 1.2\n\n[axis.z]",
