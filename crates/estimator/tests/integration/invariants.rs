@@ -23,14 +23,19 @@ proptest! {
     /// gyro whose CAN frames are lost in runs (latched counters: one sample
     /// covering the run, every pulse in it) ends, against the true case
     /// angle, where the same gyro without the losses ends, and within the
-    /// stated bound.
+    /// stated bound. The losses end by 16 s and the run at 24 s: after a
+    /// span of seconds the level filter's bias rate takes seconds to
+    /// settle (the bias inside the span is its prediction), and the
+    /// difference with it. Measured on seed 353 with spans of 0.84 s and
+    /// 1.47 s, the last ending at 16.0 s: 0.052 pulse at 18 s, 0.019 at
+    /// 20 s, 0.003 at 22 s.
     #[test]
     fn no_pulse_is_lost(
         seed in 0u64..1000,
         losses in proptest::collection::vec((11_000u64..30_000, 1u64..3000), 1..6),
     ) {
         let mut cfg = Scenario::Static.config(seed);
-        cfg.duration_s = 18.0;
+        cfg.duration_s = 24.0;
         let w = std::array::from_fn::<f64, 3, _>(|a| cfg.axes[a].rlg_pulse_arcsec * std::f64::consts::PI / 648_000.0);
         let end_error = |lost: &[(u64, u64)]| -> [f64; 3] {
             let mut e = [0, 1, 2].map(|a| AxisEstimator::new(est_config(&cfg, a)));
