@@ -11,8 +11,13 @@ use crate::osc::Osc;
 /// ```text
 /// e   = arg(c_k c_{k-1}*) / m                 (rad per period, m periods)
 /// rho <- rho + nu e m                          (integrator, rad per period^2)
-/// Omega <- clamp(Omega + mu e + rho m, Omega_lo, Omega_hi)
+/// Omega <- clamp(Omega + (mu e + rho) m, Omega_lo, Omega_hi)
 /// ```
+///
+/// (`m` periods of the per-period loop `Omega <- Omega + mu e + rho` with
+/// `e` held: the loop runs on the live fit's solves, every
+/// `super::SOLVE_EVERY` periods after the warm-up, every sample during it;
+/// `mu m` stays far below 1: 0.008 at the defaults).
 ///
 /// with `mu = 1 / (freq_tau_s rate)` and `nu = w_n^2 / rate^2`,
 /// `w_n = 1 / (2 zeta freq_tau_s)`, `zeta = 0.7`: a drift of the dither
@@ -40,7 +45,7 @@ pub(crate) struct FreqLoop {
     /// The frequency error smoothed over 50 ms, rad per period (infinite:
     /// reseed from the next error).
     ef_smooth: f64,
-    /// Its gain per sample.
+    /// Its gain per period.
     ef_alpha: f64,
 }
 
@@ -114,13 +119,13 @@ impl FreqLoop {
             // back inwards
             let w0 = osc.omega();
             let rho = self.rho + self.nu * e * periods;
-            let w_free = w0 + self.mu * e + rho * periods;
+            let w_free = w0 + (self.mu * e + rho) * periods;
             let w = w_free.clamp(self.lo, self.hi);
             if w == w_free || (w_free > w) != (rho > self.rho) {
                 self.rho = rho;
             }
             osc.set_omega(w);
-            let a = self.ef_alpha;
+            let a = (self.ef_alpha * periods).min(1.0);
             if !self.ef_smooth.is_finite() {
                 self.ef_smooth = e;
             }

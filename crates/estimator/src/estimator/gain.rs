@@ -11,27 +11,30 @@ use crate::estimator::WarmStart;
 /// ([`GainTracker::gate`]).
 pub(crate) const GAIN_GATE: f64 = 0.9;
 
-/// Samples between refreshes of `K` and the phase taps.
+/// Periods between refreshes of `K` and the phase taps (at most: after the
+/// warm-up the gain learns every `super::SOLVE_EVERY` periods, and
+/// refreshes at each).
 pub(crate) const GAIN_EVERY: u32 = 4;
 
 /// The complex gain at the dither frequency,
 ///
 /// ```text
-/// P <- lam^m P + c_rlg c_vf*,   Q <- lam^m Q + |c_vf|^2,   G1 = P / Q
+/// P <- lam^m P + m c_rlg c_vf*,   Q <- lam^m Q + m |c_vf|^2,   G1 = P / Q
 /// G2 <- G2 + a (G1 - G2),       G = 2 G1 - G2
 /// ```
 ///
 /// with `c = x1 - j x2` the window's phasors (signal `Re(c e^{jp})`), `m`
 /// the sample's periods, `lam = exp(-dt / gain_tau_s)` and `a = 1 -
-/// lam^GAIN_EVERY`: `G1` is the `|c_vf|^2`-weighted average of the window
+/// lam^M`, `M` the periods since the last refresh (`>= GAIN_EVERY`): `G1` is the `|c_vf|^2`-weighted average of the window
 /// ratios `c_rlg / c_vf`, and the second stage (that of the crate's one
 /// zero-lag smoother, `ZeroLag::step_outer`, on complex numbers) makes `G`
 /// zero-lag for a gain that drifts linearly (temperature) with the same
 /// noise horizon. `K = |G|`
 /// and `arg G` is the V/F phase lag.
 ///
-/// Invariant: `G` (and with it `K` and the taps) is refreshed every
-/// [`GAIN_EVERY`] learning samples only, from whatever `P`, `Q` hold; while
+/// Invariant: `G` (and with it `K` and the taps) is refreshed once at least
+/// [`GAIN_EVERY`] periods have been learned since the last refresh, from
+/// whatever `P`, `Q` hold; while
 /// `Q = 0` nothing is known and the phase is the warm start's.
 #[derive(Debug, Clone)]
 pub(crate) struct GainTracker {
@@ -39,8 +42,8 @@ pub(crate) struct GainTracker {
     p: Complex64,
     /// `Q`.
     q: f64,
-    /// Learning samples seen (wrapping), for the refresh every `GAIN_EVERY`.
-    every: u32,
+    /// Periods learned since the last refresh, and `lam` to their power.
+    since: (f64, f64),
     /// The zero-lag stages: `e1` the last `G1`, `e2` the second stage `G2`
     /// (zero: empty, seeded from the next `G1`).
     g2: ZeroLag<Complex64>,
@@ -52,7 +55,7 @@ pub(crate) struct GainTracker {
     g_phase: f64,
     /// `lam` per period.
     lam: f64,
-    /// Consecutive samples with the gate closed (K, phase and frequency
+    /// Consecutive periods with the gate closed (K, phase and frequency
     /// held): the V/F's amplitude below `GAIN_GATE` of what `K` makes of the
     /// RLG's.
     gated: usize,
@@ -94,7 +97,7 @@ impl GainTracker {
         Self {
             p: Complex64::new(0.0, 0.0),
             q: 0.0,
-            every: 0,
+            since: (0.0, 1.0),
             g2: ZeroLag::default(),
             g: Complex64::new(0.0, 0.0),
             g_phase: 0.0,
@@ -111,6 +114,7 @@ impl GainTracker {
         self.g2 = ZeroLag::default();
         self.set_g(Complex64::new(0.0, 0.0));
         self.gated = 0;
+        self.since = (0.0, 1.0);
     }
 
     /// No dither (yet) while warming: the averages start anew (`G` stays).
@@ -150,21 +154,24 @@ impl GainTracker {
                 );
             }
         }
-        self.p = self.p * lam + x;
-        self.q = lam * self.q + cv.re * cv.re + cv.im * cv.im;
+        // the window stands for the sample's periods: weight `periods`
+        self.p = self.p * lam + x * periods;
+        self.q = lam * self.q + (cv.re * cv.re + cv.im * cv.im) * periods;
         lam
     }
 
-    /// Counts a learning sample; every [`GAIN_EVERY`] (or while `G2` is
-    /// empty) recomputes `G` and returns it. K and the taps change over
-    /// seconds: refreshing them every GAIN_EVERY samples keeps three
-    /// divisions and a square root off most samples (R stays exact: it uses
-    /// whatever K is current).
+    /// Counts a learning sample of `periods` (`lam = lam^periods` from
+    /// [`Self::accumulate`]); once [`GAIN_EVERY`] periods are learned (or
+    /// while `G2` is empty) recomputes `G` and returns it. K and the taps
+    /// change over seconds: refreshing them every GAIN_EVERY periods keeps
+    /// three divisions and a square root off most samples (R stays exact:
+    /// it uses whatever K is current).
     #[inline]
-    pub fn refresh(&mut self, lam: f64) -> Option<Complex64> {
-        self.every = self.every.wrapping_add(1);
+    pub fn refresh(&mut self, lam: f64, periods: f64) -> Option<Complex64> {
+        self.since.0 += periods;
+        self.since.1 *= lam;
         let zero = Complex64::new(0.0, 0.0);
-        if !(self.q > 0.0 && (self.every.is_multiple_of(GAIN_EVERY) || self.g2.e2 == zero)) {
+        if !(self.q > 0.0 && (self.since.0 >= f64::from(GAIN_EVERY) || self.g2.e2 == zero)) {
             return None;
         }
         // G1 = P/Q (|c_vf|^2-weighted EMA of the complex gain);
@@ -172,7 +179,8 @@ impl GainTracker {
         // linearly (temperature), same noise horizon
         let iq = 1.0 / self.q;
         let g1 = self.p * iq;
-        let a = 1.0 - lam.powi(GAIN_EVERY as i32);
+        let a = 1.0 - self.since.1;
+        self.since = (0.0, 1.0);
         if self.g2.e2.re == 0.0 && self.g2.e2.im == 0.0 {
             self.g2.e2 = g1;
         }
@@ -192,7 +200,7 @@ impl GainTracker {
     /// the change to fill it) while the RLG dither is healthy is the V/F's
     /// new gain, not a failure: the gain average restarts from the window
     /// ([`Self::reseed`]) and the gate opens.
-    pub fn gate(&mut self, e: GateView, cv: Complex64, cr: Complex64) -> Gate {
+    pub fn gate(&mut self, e: GateView, cv: Complex64, cr: Complex64, periods: usize) -> Gate {
         let (av, ar) = e.amp;
         if e.frozen {
             self.gated = 0;
@@ -208,8 +216,9 @@ impl GainTracker {
             return Gate::Open;
         }
         let n = e.n;
-        self.gated += 1;
-        if self.gated == n {
+        let before = self.gated;
+        self.gated += periods;
+        if before < n && self.gated >= n {
             self.gate_ratio = ratio;
         } else if self.gated >= 2 * n {
             if (ratio / self.gate_ratio - 1.0).abs() < 0.02 && ar >= GAIN_GATE * e.rlg_ref {

@@ -44,7 +44,7 @@ pub(crate) struct Health {
     floors: (f64, f64),
     /// The range `K` must stay in, `(1 -+ max_gain_error) k_nominal`.
     k_range: (f64, f64),
-    /// Consecutive healthy samples while degraded.
+    /// Consecutive healthy periods while degraded.
     healthy_run: usize,
     /// Samples still to output not valid (reason settling): the
     /// convergence sample, which carries the warm-up's correction.
@@ -173,10 +173,11 @@ impl Health {
         Reason::Ok
     }
 
-    /// One step of a converged or degraded axis; true when it recovered
-    /// (degraded to converged).
+    /// One step of a converged or degraded axis over `periods` (the
+    /// periods since the last step: the check runs on the live fit's
+    /// solves); true when it recovered (degraded to converged).
     #[inline]
-    pub fn step(&mut self, x: Seen<'_>, cfg: &EstimatorConfig) -> bool {
+    pub fn step(&mut self, x: Seen<'_>, cfg: &EstimatorConfig, periods: u64) -> bool {
         let s = &cfg.settings;
         let n = cfg.n_window;
         match self.state {
@@ -185,7 +186,7 @@ impl Health {
                 // the healthy level: 1 s averages, seeded at the first
                 // converged sample; the RLG's highest average is the
                 // reference (never lowered while the axis lives)
-                let a = 1.0 / s.rate_hz;
+                let a = (periods as f64 / s.rate_hz).min(1.0);
                 if self.amp_avg.1 == 0.0 {
                     self.amp_avg = x.amp;
                 } else {
@@ -204,7 +205,7 @@ impl Health {
             State::Degraded => {
                 let h = self.check(x, cfg);
                 if h == Reason::Ok {
-                    self.healthy_run += 1;
+                    self.healthy_run += periods as usize;
                     if self.healthy_run >= n {
                         self.state = State::Converged;
                         self.reason = Reason::Ok;

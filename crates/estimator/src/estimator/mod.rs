@@ -116,7 +116,35 @@ pub struct AxisEstimator {
     /// The V/F dither angle's unit phasor from the last window (see
     /// `bias::angle_phasor`).
     dhat: Option<Complex64>,
+    /// Periods since the live fit was last solved (and the gain, the
+    /// frequency and the health learned from it), see [`SOLVE_EVERY`].
+    since: u64,
+    /// The output's `(freq_hz, residual_counts)`, from the oscillator's
+    /// frequency and the last solution: both change only where the fit is
+    /// solved (and at a restart), so they are computed there
+    /// ([`Self::refresh_report`]), not per output.
+    report: (f64, f64),
 }
+
+/// After the warm-up, the live fit is solved, and the gain, phase,
+/// frequency and health learn from the solution, once this many periods
+/// have passed since the last solve (every sample while warming). Every
+/// other part runs every sample: the fit's sums, the level filter, `Theta`
+/// and the output, so no pulse is treated differently.
+///
+/// The parameters move over seconds (gain and frequency time constants
+/// 2 s and 0.5 s at the defaults; consecutive windows of 500 rows share
+/// all but the newest), so every 8th solution carries what every one
+/// does: each learning step stands for the periods since the last
+/// (`lam^m` and the weight `m` of the gain average, `m` periods of the
+/// frequency loop, the health's averages and counts in periods), and the
+/// health check sees a change 4 ms later at 2 kHz. Measured on the random
+/// gyros (seeds 1-20, the worst excess over the oracle's max; bound 0.5
+/// pulse): every period 0.45, every 4th 0.45, every 8th 0.45, every 16th
+/// 0.58 (seed 14 z: 3.40 pulses against the oracle's 2.82). Solving every
+/// 8th period took the per-sample update from 1516 to 1036 instructions
+/// (`benches/README.md`).
+pub(crate) const SOLVE_EVERY: u64 = 8;
 
 /// A sample covering up to this many periods (latched counters after lost
 /// frames or a driver restart) is split into one-period samples (see
@@ -253,6 +281,8 @@ impl AxisEstimator {
             last: Fitted::default(),
             amp: (0.0, 0.0),
             dhat: None,
+            since: 0,
+            report: (0.0, 0.0),
             cfg,
         };
         me.restart(None);
@@ -292,6 +322,18 @@ impl AxisEstimator {
         self.started = false;
         self.restarted = true;
         self.dhat = None;
+        self.since = 0;
+        self.refresh_report();
+    }
+
+    /// `report = (Omega rate / 2 pi, sqrt(rss_vf / (rows - 4)))`: the
+    /// output's frequency (Hz) and V/F residual (counts).
+    fn refresh_report(&mut self) {
+        let rows = count_f64(self.last.rows.max(1));
+        self.report = (
+            self.osc.omega() * self.cfg.settings.rate_hz / std::f64::consts::TAU,
+            (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
+        );
     }
 
     /// The reconstructed dither angle `R_k`, RLG counts: `sum dtheta_counts =
@@ -351,7 +393,6 @@ impl AxisEstimator {
     #[cold]
     #[inline(never)]
     fn output_skipped(&mut self) -> AxisOutput {
-        let s = &self.cfg.settings;
         AxisOutput {
             dtheta_rad: 0.0,
             dtheta_counts: 0.0,
@@ -361,7 +402,7 @@ impl AxisEstimator {
             reason: self.health.reason,
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
-            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            freq_hz: self.report.0,
             phase_rad: self.gain.phase(self.warm.as_ref()),
             residual_counts: 0.0,
             amp_vf_counts: self.amp.0,
@@ -374,6 +415,8 @@ impl AxisEstimator {
     fn update_one(&mut self, input: In) -> AxisOutput {
         let span = input.span.max(1);
         let missing = self.advance_period(&input, span);
+        self.since += missing + span as u64;
+        let due = self.health.state == State::Warming || self.since >= SOLVE_EVERY;
         let mut entry = Entry {
             vf: input.vf,
             rlg: input.rlg,
@@ -381,15 +424,15 @@ impl AxisEstimator {
             missing: missing.min(u32::MAX as u64) as u32,
             ..Entry::default()
         };
-        let w = self.push_row(&entry, span);
+        let w = self.push_row(&entry, span, due);
         if input.synthetic {
             entry.ph = (f64::NAN, f64::NAN);
         } else {
             entry.ph = (self.osc.re, self.osc.im);
             if self.health.state != State::Warming {
-                // the window's dither phasor moves slowly: refreshed every
-                // GAIN_EVERY periods
-                if self.period.is_multiple_of(u64::from(GAIN_EVERY)) || self.dhat.is_none() {
+                // the window's dither phasor moves slowly: refreshed at
+                // each solve
+                if due || self.dhat.is_none() {
                     self.dhat = bias::angle_phasor(&self.last, self.osc.cs());
                 }
                 entry.dither = bias::phasor_with(self.dhat, entry.ph);
@@ -402,10 +445,14 @@ impl AxisEstimator {
             entry.bias = b_sum;
             self.warmup.push(entry, self.osc.cs().0);
         }
-        if let (Some(f), true) = (w.sol, w.full) {
-            self.learn(&f, &input, (missing + span as u64) as f64);
+        if due {
+            if let (Some(f), true) = (w.sol, w.full) {
+                self.learn(&f, &input, self.since as f64);
+            }
+            self.step_state(w.sol.is_some(), w.full);
+            self.since = 0;
+            self.refresh_report();
         }
-        self.step_state(w.sol.is_some(), w.full);
         self.output(&input, span)
     }
 
@@ -429,12 +476,12 @@ impl AxisEstimator {
         missing
     }
 
-    /// The sample's row into the fits and their solutions. A row covering
-    /// more than a quarter window is left out (it holds the bias:
-    /// extrapolating the ramp over a long span multiplies its noise by the
-    /// span).
+    /// The sample's row into the fit, and its solution if `due` (see
+    /// [`SOLVE_EVERY`]). A row covering more than a quarter window is left
+    /// out (it holds the bias: extrapolating the ramp over a long span
+    /// multiplies its noise by the span).
     #[inline]
-    fn push_row(&mut self, entry: &Entry, span: u32) -> Window {
+    fn push_row(&mut self, entry: &Entry, span: u32, due: bool) -> Window {
         let n = self.cfg.n_window;
         let row = build_row(&mut self.osc, n, self.period, entry, entry.rlg);
         let m = row.h[2];
@@ -446,7 +493,7 @@ impl AxisEstimator {
         if in_fit {
             self.fit.push(row);
         }
-        let sol = if self.fit.len() > 4 {
+        let sol = if due && self.fit.len() > 4 {
             self.fit.solve().ok()
         } else {
             None
@@ -525,7 +572,7 @@ impl AxisEstimator {
         let cv = phasor(f, VF);
         let cr = phasor(f, RLG);
         self.amp = (cv.norm_sqr().sqrt(), cr.norm_sqr().sqrt());
-        let vf_sound = !input.synthetic && self.gain_gate(cv, cr);
+        let vf_sound = !input.synthetic && self.gain_gate(cv, cr, periods as usize);
         // no dither (yet): nothing to learn K, the phase or the
         // frequency from (a loop running on noise winds up at its limit
         // and takes seconds to come back once the dither is there), and
@@ -547,7 +594,7 @@ impl AxisEstimator {
                 (s.gain_tau_s, s.rate_hz),
             );
             self.freq.step(&mut self.osc, cv, periods);
-            if let Some(g) = self.gain.refresh(lam) {
+            if let Some(g) = self.gain.refresh(lam, periods) {
                 self.set_gain(g);
             }
         } else {
@@ -556,7 +603,7 @@ impl AxisEstimator {
     }
 
     /// The gain gate ([`GainTracker::gate`]); a reseed sets its gain.
-    fn gain_gate(&mut self, cv: Complex64, cr: Complex64) -> bool {
+    fn gain_gate(&mut self, cv: Complex64, cr: Complex64, periods: usize) -> bool {
         let view = GateView {
             frozen: self.health.frozen(),
             warming: self.health.state == State::Warming,
@@ -565,7 +612,7 @@ impl AxisEstimator {
             rlg_ref: self.health.rlg_ref,
             n: self.cfg.n_window,
         };
-        match self.gain.gate(view, cv, cr) {
+        match self.gain.gate(view, cv, cr, periods) {
             Gate::Open => true,
             Gate::Closed => false,
             Gate::Reseeded(g) => {
@@ -602,8 +649,6 @@ impl AxisEstimator {
         self.split.record(dcounts, span);
         let restarted = std::mem::take(&mut self.restarted);
         let (valid, reason) = self.health.output();
-        let s = &self.cfg.settings;
-        let rows = count_f64(self.last.rows.max(1));
         AxisOutput {
             dtheta_rad: dcounts * self.cfg.rlg_pulse_rad,
             dtheta_counts: dcounts,
@@ -613,9 +658,9 @@ impl AxisEstimator {
             reason,
             k_gain: self.recon.k,
             bias_counts: self.bias.now,
-            freq_hz: self.osc.omega() * s.rate_hz / std::f64::consts::TAU,
+            freq_hz: self.report.0,
             phase_rad: self.gain.phase(self.warm.as_ref()),
-            residual_counts: (self.last.rss[VF] / (rows - 4.0).max(1.0)).sqrt(),
+            residual_counts: self.report.1,
             amp_vf_counts: self.amp.0,
             amp_rlg_counts: self.amp.1,
         }
@@ -635,7 +680,7 @@ impl AxisEstimator {
                 k: self.recon.k,
                 freq: (&self.freq, self.osc.omega()),
             };
-            if self.health.step(seen, &self.cfg) {
+            if self.health.step(seen, &self.cfg, self.since) {
                 self.freq.hold();
             }
             return;
@@ -694,7 +739,7 @@ impl AxisEstimator {
                     let (cv, cr) = (phasor(f, VF), phasor(f, RLG));
                     start.push(cv, cr);
                     let lam = gain.accumulate(cv, cr, m, None, tau);
-                    g = gain.refresh(lam).or(g);
+                    g = gain.refresh(lam, m).or(g);
                 });
             if let Some(g) = g {
                 self.gain = gain;
