@@ -11,13 +11,16 @@ use crate::osc::Osc;
 /// ```text
 /// e   = arg(c_k c_{k-1}*) / m                 (rad per period, m periods)
 /// rho <- rho + nu e m                          (integrator, rad per period^2)
-/// Omega <- clamp(Omega + (mu e + rho) m, Omega_lo, Omega_hi)
+/// Omega <- clamp(Omega + mu e w + rho m, Omega_lo, Omega_hi)
 /// ```
 ///
 /// (`m` periods of the per-period loop `Omega <- Omega + mu e + rho` with
 /// `e` held: the loop runs on the live fit's solves, every
-/// `super::SOLVE_EVERY` periods after the warm-up, every sample during it;
-/// `mu m` stays far below 1: 0.008 at the defaults).
+/// `super::SOLVE_EVERY` periods after the warm-up, every sample during it.
+/// The proportional step counts `w = min(m, SOLVE_EVERY)` periods
+/// (`super::evidence`): `mu w` stays far below 1, 0.008 at the defaults,
+/// where `mu m` after a gap of 1000 periods would be 1, a step by the whole
+/// error.)
 ///
 /// with `mu = 1 / (freq_tau_s rate)` and `nu = w_n^2 / rate^2`,
 /// `w_n = 1 / (2 zeta freq_tau_s)`, `zeta = 0.7`: a drift of the dither
@@ -81,6 +84,18 @@ impl FreqLoop {
         self.prev_c = None;
     }
 
+    /// Coasts over `m = periods` without a measurement (a window over a
+    /// hole in the data, `super::AxisEstimator`'s gap hold), on the drift
+    /// the integrator has learned: `Omega <- clamp(Omega + rho m)`. The
+    /// discriminator starts anew after it.
+    #[inline]
+    pub fn coast(&mut self, osc: &mut Osc, periods: f64) {
+        self.prev_c = None;
+        if self.track && self.rho != 0.0 {
+            osc.set_omega((osc.omega() + self.rho * periods).clamp(self.lo, self.hi));
+        }
+    }
+
     /// The smoothed error reseeds from the next error (no dither yet).
     pub fn forget_error(&mut self) {
         self.ef_smooth = f64::INFINITY;
@@ -97,10 +112,11 @@ impl FreqLoop {
         self.track && (omega <= self.lo || omega >= self.hi)
     }
 
-    /// One step on the window's V/F phasor `cv` over `periods`, steering
-    /// `osc`.
+    /// One step on the window's V/F phasor `cv` over `(periods, weight)`
+    /// (the periods since the last step, and those it counts as evidence),
+    /// steering `osc`.
     #[inline]
-    pub fn step(&mut self, osc: &mut Osc, cv: Complex64, periods: f64) {
+    pub fn step(&mut self, osc: &mut Osc, cv: Complex64, (periods, weight): (f64, f64)) {
         if !self.track {
             return;
         }
@@ -119,13 +135,13 @@ impl FreqLoop {
             // back inwards
             let w0 = osc.omega();
             let rho = self.rho + self.nu * e * periods;
-            let w_free = w0 + (self.mu * e + rho) * periods;
+            let w_free = w0 + self.mu * e * weight + rho * periods;
             let w = w_free.clamp(self.lo, self.hi);
             if w == w_free || (w_free > w) != (rho > self.rho) {
                 self.rho = rho;
             }
             osc.set_omega(w);
-            let a = (self.ef_alpha * periods).min(1.0);
+            let a = (self.ef_alpha * weight).min(1.0);
             if !self.ef_smooth.is_finite() {
                 self.ef_smooth = e;
             }

@@ -19,14 +19,16 @@ pub(crate) const GAIN_EVERY: u32 = 4;
 /// The complex gain at the dither frequency,
 ///
 /// ```text
-/// P <- lam^m P + m c_rlg c_vf*,   Q <- lam^m Q + m |c_vf|^2,   G1 = P / Q
+/// P <- lam^m P + w c_rlg c_vf*,   Q <- lam^m Q + w |c_vf|^2,   G1 = P / Q
 /// G2 <- G2 + a (G1 - G2),       G = 2 G1 - G2
 /// ```
 ///
 /// with `c = x1 - j x2` the window's phasors (signal `Re(c e^{jp})`), `m`
-/// the sample's periods, `lam = exp(-dt / gain_tau_s)` and `a = 1 -
-/// lam^M`, `M` the periods since the last refresh (`>= GAIN_EVERY`): `G1` is the `|c_vf|^2`-weighted average of the window
-/// ratios `c_rlg / c_vf`, and the second stage (that of the crate's one
+/// the periods since the last learning step and `w = min(m, SOLVE_EVERY)`
+/// the periods it stands for as evidence (`super::evidence`), `lam =
+/// exp(-dt / gain_tau_s)` and `a = 1 - lam^M`, `M` the periods since the
+/// last refresh (`>= GAIN_EVERY`): `G1` is the `|c_vf|^2`-weighted average
+/// of the window ratios `c_rlg / c_vf` over time, and the second stage (that of the crate's one
 /// zero-lag smoother, `ZeroLag::step_outer`, on complex numbers) makes `G`
 /// zero-lag for a gain that drifts linearly (temperature) with the same
 /// noise horizon. `K = |G|`
@@ -124,16 +126,18 @@ impl GainTracker {
         self.g2 = ZeroLag::default();
     }
 
-    /// Accumulates one window's phasors `(cv, cr)` over `periods`; a warm
-    /// start's `(K, phase)` seeds an empty average with a prior worth one
-    /// gain time constant (`tau_samples = gain_tau_s rate_hz`). Returns
-    /// `lam^periods` for [`Self::refresh`].
+    /// Accumulates one window's phasors `(cv, cr)` over `(periods,
+    /// weight)`: the average decays by `lam^periods` and the window enters
+    /// with the weight (the periods it stands for as evidence, at most the
+    /// periods); a warm start's `(K, phase)` seeds an empty average with a
+    /// prior worth one gain time constant (`tau_samples = gain_tau_s
+    /// rate_hz`). Returns `lam^periods` for [`Self::refresh`].
     #[inline]
     pub fn accumulate(
         &mut self,
         cv: Complex64,
         cr: Complex64,
-        periods: f64,
+        (periods, weight): (f64, f64),
         warm: Option<&WarmStart>,
         tau_samples: (f64, f64),
     ) -> f64 {
@@ -154,9 +158,8 @@ impl GainTracker {
                 );
             }
         }
-        // the window stands for the sample's periods: weight `periods`
-        self.p = self.p * lam + x * periods;
-        self.q = lam * self.q + (cv.re * cv.re + cv.im * cv.im) * periods;
+        self.p = self.p * lam + x * weight;
+        self.q = lam * self.q + (cv.re * cv.re + cv.im * cv.im) * weight;
         lam
     }
 

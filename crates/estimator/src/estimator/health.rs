@@ -174,8 +174,9 @@ impl Health {
     }
 
     /// One step of a converged or degraded axis over `periods` (the
-    /// periods since the last step: the check runs on the live fit's
-    /// solves); true when it recovered (degraded to converged).
+    /// periods the step counts as evidence, `super::evidence`: the check
+    /// runs on the live fit's solves); true when it recovered (degraded to
+    /// converged).
     #[inline]
     pub fn step(&mut self, x: Seen<'_>, cfg: &EstimatorConfig, periods: u64) -> bool {
         let s = &cfg.settings;

@@ -135,16 +135,29 @@ pub struct AxisEstimator {
 /// The parameters move over seconds (gain and frequency time constants
 /// 2 s and 0.5 s at the defaults; consecutive windows of 500 rows share
 /// all but the newest), so every 8th solution carries what every one
-/// does: each learning step stands for the periods since the last
-/// (`lam^m` and the weight `m` of the gain average, `m` periods of the
-/// frequency loop, the health's averages and counts in periods), and the
-/// health check sees a change 4 ms later at 2 kHz. Measured on the random
+/// does: each learning step stands for the `m` periods since the last
+/// (the gain average's decay `lam^m`, the frequency loop's drift over
+/// `m`; as evidence, up to `SOLVE_EVERY` of them, [`evidence`]: the gain
+/// average's weight, the loop's proportional step, the gate's and the
+/// health's counts and averages), and the health check sees a change 4 ms
+/// later at 2 kHz. Measured on the random
 /// gyros (seeds 1-20, the worst excess over the oracle's max; bound 0.5
 /// pulse): every period 0.45, every 4th 0.45, every 8th 0.45, every 16th
 /// 0.58 (seed 14 z: 3.40 pulses against the oracle's 2.82). Solving every
 /// 8th period took the per-sample update from 1516 to 1036 instructions
 /// (`benches/README.md`).
 pub(crate) const SOLVE_EVERY: u64 = 8;
+
+/// The periods a learning step over `periods` counts as evidence for: as
+/// many, up to [`SOLVE_EVERY`]. A window after missing periods is one
+/// window, not the periods it missed: without the cap the first window
+/// after 500 missing rows would pass the gate's and the health's "a
+/// window of" counts by itself, and after 1000 the loop's proportional
+/// step would take the whole measured error at once (`mu m = 1`).
+#[inline]
+fn evidence(periods: f64) -> f64 {
+    periods.min(SOLVE_EVERY as f64)
+}
 
 /// A sample covering up to this many periods (latched counters after lost
 /// frames or a driver restart) is split into one-period samples (see
@@ -561,18 +574,22 @@ impl AxisEstimator {
         }
     }
 
-    /// Gain, phase and frequency from a full solved window over `periods`:
-    /// learned only from a measured (not synthetic) window with the gate
-    /// open and the dither there, and not while frozen; the frequency
-    /// discriminator compares consecutive windows, so after a hold the next
-    /// phasor starts it anew (the rotation over the hold is not one
-    /// sample's).
+    /// Gain, phase and frequency from a full solved window over `periods`
+    /// (since the last learning step): learned only from a measured (not
+    /// synthetic) window with the gate open and the dither there, and not
+    /// while frozen; the frequency discriminator compares consecutive
+    /// windows, so after a hold the next phasor starts it anew (the
+    /// rotation over the hold is not one sample's). What decays or drifts
+    /// goes by `periods`; what counts as evidence (the gain average's
+    /// weight, the loop's proportional step, the gate's and the health's
+    /// counts) by [`evidence`]`(periods)`.
     #[inline]
     fn learn(&mut self, f: &Fitted, input: &In, periods: f64) {
         let cv = phasor(f, VF);
         let cr = phasor(f, RLG);
         self.amp = (cv.norm_sqr().sqrt(), cr.norm_sqr().sqrt());
-        let vf_sound = !input.synthetic && self.gain_gate(cv, cr, periods as usize);
+        let weight = evidence(periods);
+        let vf_sound = !input.synthetic && self.gain_gate(cv, cr, weight as usize);
         // no dither (yet): nothing to learn K, the phase or the
         // frequency from (a loop running on noise winds up at its limit
         // and takes seconds to come back once the dither is there), and
@@ -583,17 +600,28 @@ impl AxisEstimator {
             self.gain.forget();
             self.freq.forget_error();
         }
+        // a window over a hole (a CSV gap or a long latched span, the gap
+        // hold): the dither's phase after it is off the model's by the
+        // frequency error times the hole, so the window's phasor turns as
+        // it slides across, which the loop would read as a frequency error
+        // (10 s of missing rows: 0.83 Hz off, valid). Gain and frequency
+        // hold for the window; the frequency coasts on its learned drift
+        let hole = self.health.gap_hold > 0;
+        if hole && vf_sound && dither && !self.health.frozen() {
+            self.freq.coast(&mut self.osc, periods);
+            return;
+        }
         let vf_sound = vf_sound && dither;
         if !self.health.frozen() && vf_sound {
             let s = &self.cfg.settings;
             let lam = self.gain.accumulate(
                 cv,
                 cr,
-                periods,
+                (periods, weight),
                 self.warm.as_ref(),
                 (s.gain_tau_s, s.rate_hz),
             );
-            self.freq.step(&mut self.osc, cv, periods);
+            self.freq.step(&mut self.osc, cv, (periods, weight));
             if let Some(g) = self.gain.refresh(lam, periods) {
                 self.set_gain(g);
             }
@@ -680,7 +708,10 @@ impl AxisEstimator {
                 k: self.recon.k,
                 freq: (&self.freq, self.osc.omega()),
             };
-            if self.health.step(seen, &self.cfg, self.since) {
+            if self
+                .health
+                .step(seen, &self.cfg, evidence(self.since as f64) as u64)
+            {
                 self.freq.hold();
             }
             return;
@@ -738,7 +769,7 @@ impl AxisEstimator {
                 .replay(&mut self.replay_fit, self.osc.omega(), n, |f, m| {
                     let (cv, cr) = (phasor(f, VF), phasor(f, RLG));
                     start.push(cv, cr);
-                    let lam = gain.accumulate(cv, cr, m, None, tau);
+                    let lam = gain.accumulate(cv, cr, (m, evidence(m)), None, tau);
                     g = gain.refresh(lam, m).or(g);
                 });
             if let Some(g) = g {

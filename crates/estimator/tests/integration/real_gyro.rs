@@ -326,3 +326,67 @@ fn the_frequency_loop_is_not_kicked_when_the_gain_gate_reopens() {
     assert!(gated, "the V/F dip was seen");
     assert!(worst_after < 0.01, "kicked: {worst_after} Hz");
 }
+
+#[test]
+fn a_long_csv_gap_kicks_neither_the_frequency_nor_the_gain() {
+    // 10 s of CSV rows missing (their pulses gone, ICD §3). While no data
+    // comes the dither's frequency and K drift on unseen (the frequency
+    // coasts on the loop's learned drift): the error at the first sample
+    // after the gap is what the gap left. From there it may only shrink,
+    // within the noise before the gap. Before the learning was held for
+    // the window over the hole, the loop read the phase the dither had
+    // drifted by over the gap as a frequency error while the window slid
+    // across it: 0.83 Hz off, valid. The integrated angle from the gap on
+    // stays within 2 pulses of the truth's (the missing pulses are gone)
+    let mut cfg = Scenario::Static.config(8);
+    cfg.duration_s = 24.0;
+    let w = w_rlg(&cfg, 0);
+    let mut e = AxisEstimator::new(est_config(&cfg, 0));
+    let mut missing = 0u32;
+    let (mut f_before, mut k_before) = (0.0f64, 0.0f64);
+    let mut at_gap: Option<(f64, f64)> = None;
+    let (mut f_after, mut k_after) = (0.0f64, 0.0f64);
+    let (mut base, mut sum, mut worst_valid) = (None::<f64>, 0.0f64, 0.0f64);
+    for (s, t) in Simulator::new(&cfg).expect("sim") {
+        if (8.0..18.0).contains(&t.t_s) {
+            missing += 1;
+            continue;
+        }
+        let mut i = input(&s, 0);
+        i.missing = std::mem::take(&mut missing);
+        let o = e.update(i);
+        let ef = (o.freq_hz - t.dither_hz[0]).abs();
+        let ek = (o.k_gain / t.k[0] - 1.0).abs();
+        if (5.0..8.0).contains(&t.t_s) {
+            f_before = f_before.max(ef);
+            k_before = k_before.max(ek);
+        } else if t.t_s >= 18.0 {
+            at_gap.get_or_insert((ef, ek));
+            f_after = f_after.max(ef);
+            k_after = k_after.max(ek);
+            let b = *base.get_or_insert(t.case_angle_rad[0] / w);
+            sum += o.dtheta_counts;
+            if o.valid {
+                worst_valid = worst_valid.max((sum - (t.case_angle_rad[0] / w - b)).abs());
+            }
+        }
+    }
+    let (f0, k0) = at_gap.expect("samples after the gap");
+    eprintln!(
+        "10 s gap: frequency error before {f_before:.4} Hz, at the gap's end {f0:.4}, after {f_after:.4}; \
+         K error before {:.3} %, at the gap's end {:.3} %, after {:.3} %; \
+         worst valid angle error from the gap on {worst_valid:.2} pulses",
+        100.0 * k_before,
+        100.0 * k0,
+        100.0 * k_after
+    );
+    assert!(
+        f_after <= f0 + f_before,
+        "frequency kicked: {f_after} Hz after, {f0} at the gap's end"
+    );
+    assert!(
+        k_after <= k0 + k_before,
+        "K kicked: {k_after} after, {k0} at the gap's end"
+    );
+    assert!(worst_valid < 2.0, "{worst_valid} pulses");
+}
