@@ -28,11 +28,11 @@ pub(crate) const GAIN_EVERY: u32 = 4;
 /// the periods it stands for as evidence (`super::evidence`), `lam =
 /// exp(-dt / gain_tau_s)` and `a = 1 - lam^M`, `M` the periods since the
 /// last refresh (`>= GAIN_EVERY`): `G1` is the `|c_vf|^2`-weighted average
-/// of the window ratios `c_rlg / c_vf` over time, and the second stage (that of the crate's one
-/// zero-lag smoother, `ZeroLag::step_outer`, on complex numbers) makes `G`
-/// zero-lag for a gain that drifts linearly (temperature) with the same
-/// noise horizon. `K = |G|`
-/// and `arg G` is the V/F phase lag.
+/// of the window ratios `c_rlg / c_vf` over time, and the second stage
+/// (that of the crate's one zero-lag smoother, `ZeroLag::step_outer`, on
+/// complex numbers) makes `G` zero-lag for a gain that drifts linearly
+/// (temperature) with the same noise horizon. `K = |G|` and `arg G` is the
+/// V/F phase lag.
 ///
 /// Invariant: `G` (and with it `K` and the taps) is refreshed once at least
 /// [`GAIN_EVERY`] periods have been learned since the last refresh, from
