@@ -600,19 +600,19 @@ impl AxisEstimator {
             self.gain.forget();
             self.freq.forget_error();
         }
-        // a window over a hole (a CSV gap or a long latched span, the gap
-        // hold): the dither's phase after it is off the model's by the
-        // frequency error times the hole, so the window's phasor turns as
-        // it slides across, which the loop would read as a frequency error
-        // (10 s of missing rows: 0.83 Hz off, valid). Gain and frequency
-        // hold for the window; the frequency coasts on its learned drift
-        let hole = self.health.gap_hold > 0;
-        if hole && vf_sound && dither && !self.health.frozen() {
-            self.freq.coast(&mut self.osc, periods);
-            return;
-        }
         let vf_sound = vf_sound && dither;
         if !self.health.frozen() && vf_sound {
+            // a window over a hole (a CSV gap or a long latched span, the
+            // gap hold): the dither's phase after it is off the model's by
+            // the frequency error times the hole, so the window's phasor
+            // turns as it slides across, which the loop would read as a
+            // frequency error (10 s of missing rows: 0.83 Hz off, valid).
+            // Gain and frequency hold for the window; the frequency coasts
+            // on its learned drift
+            if self.health.gap_hold > 0 {
+                self.freq.coast(&mut self.osc, periods);
+                return;
+            }
             let s = &self.cfg.settings;
             let lam = self.gain.accumulate(
                 cv,

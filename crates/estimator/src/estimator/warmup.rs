@@ -100,10 +100,10 @@ impl Warmup {
     /// Appends to the buffer; a full buffer (a warm-up longer than it
     /// holds) first freezes its oldest half: their increments `vf - b`
     /// (with the biases they were stripped with live) leave the replay and
-    /// are kept as `theta_frozen`, the taps' start constant and the last
-    /// two frozen increments are kept for the replay's start. `Theta` is
-    /// the live sum over all of them and is not touched: each pulse counts
-    /// once. `taps` are the current `(u, v)`, `cw = cos Omega`.
+    /// are kept as `theta_frozen`; the virtual increments before the start
+    /// and the last two frozen increments are kept for the replay's start.
+    /// `Theta` is the live sum over all of them and is not touched: each
+    /// pulse counts once. `cw = cos Omega`.
     #[inline]
     pub fn push(&mut self, e: Entry, cw: f64) {
         // the capacity given at construction (a clone's Vec may have less)
