@@ -242,7 +242,7 @@ fn bench_batch(c: &mut Criterion, d: &Data) {
     let kind = WindowKind::Rectangular;
     let cfg = config(d, kind);
     let rows = rows(d, &cfg);
-    let fit = filled_fit(d, &cfg, kind, &rows);
+    let mut fit = filled_fit(d, &cfg, kind, &rows);
     let ones = vec![1.0; cfg.n_window];
     // the oracle agrees with the recursive solve on this window
     let xb = batch_solve(&fit.rows_now(), &ones).expect("batch solvable");

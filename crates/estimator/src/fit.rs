@@ -36,6 +36,16 @@ pub enum Fit {
 /// pushed without a conversion); the plain fit drops `h[3]`.
 pub type Row4 = Row<4>;
 
+/// The plain fit's row: the four-column row without its ramp.
+#[inline(always)]
+fn plain(r: Row4) -> Row<3> {
+    Row {
+        h: [r.h[0], r.h[1], r.h[2]],
+        end: r.end,
+        z: r.z,
+    }
+}
+
 impl Fit {
     /// A fit of `n` rows, with or without the ramp column.
     pub fn new(kind: WindowKind, n: usize, ramp: bool) -> Self {
@@ -50,22 +60,24 @@ impl Fit {
     #[inline]
     pub fn push(&mut self, r: Row4) {
         match self {
-            Fit::Plain(f) => {
-                f.push(Row {
-                    h: [r.h[0], r.h[1], r.h[2]],
-                    end: r.end,
-                    z: r.z,
-                });
-            }
-            Fit::Ramp(f) => {
-                f.push(r);
-            }
+            Fit::Plain(f) => f.push(plain(r)),
+            Fit::Ramp(f) => f.push(r),
+        }
+    }
+
+    /// Adds a row, its sums deferred to the next solve or push (see
+    /// [`SlidingFit::push_deferred`]).
+    #[inline]
+    pub fn push_deferred(&mut self, r: Row4) {
+        match self {
+            Fit::Plain(f) => f.push_deferred(plain(r)),
+            Fit::Ramp(f) => f.push_deferred(r),
         }
     }
 
     /// Solves the window.
     #[inline]
-    pub fn solve(&self) -> Result<Fitted, SolveError> {
+    pub fn solve(&mut self) -> Result<Fitted, SolveError> {
         match self {
             Fit::Plain(f) => f.solve().map(|s| Fitted {
                 x: [

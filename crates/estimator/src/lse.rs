@@ -17,9 +17,22 @@
 //! * the new row is added and (rectangular window) the oldest removed, or
 //!   (exponential forgetting) `M <- lambda^periods M` first.
 //!
+//! A caller that solves only every few rows may defer the sums
+//! ([`SlidingFit::push_deferred`]): the row is stored, and the sums are
+//! brought up to date at the next solve or push, or once [`LAZY_ROWS`] rows
+//! wait: one shift by all the periods since, then the rows that left the
+//! window out and the new ones in, relative to now. `T` composes (`T(d1)
+//! T(d2) = T(d1 + d2)`) and a row's regressor relative to now is the same
+//! whichever way it got there, so the sums are the eager ones up to
+//! rounding. A batch keeps its sums in registers across its rows, where a
+//! row at a time loads and stores all 21 of them, twice (the row in, the
+//! oldest out).
+//!
 //! Invariant: `M`, `r` equal the sums over the rows in the window, up to
-//! rounding; the rectangular window recomputes them from its ring buffer every
-//! `4 n` rows, so rounding drift stays bounded (amortised O(1)).
+//! rounding, whenever they are read ([`SlidingFit::solve`] brings them up
+//! to date first); the rectangular window recomputes them from its ring
+//! buffer every `4 n` rows, so rounding drift stays bounded (amortised
+//! O(1)).
 
 use crate::config::WindowKind;
 
@@ -27,6 +40,13 @@ use crate::config::WindowKind;
 /// `REFRESH_WINDOWS * n` rows (amortised O(1); the drift between refreshes
 /// stays below 1e-9 relative, `tests/integration/oracle.rs`).
 pub const REFRESH_WINDOWS: usize = 4;
+
+/// A rectangular window's sums wait for at most this many pushed rows
+/// before they are brought up to date (see the module doc); the ring holds
+/// as many rows beyond the window, the ones that left it since. The
+/// estimator solves every 8th period (`SOLVE_EVERY`), so its pushes wait
+/// for the solve.
+pub const LAZY_ROWS: usize = 16;
 
 /// Number of right-hand sides: V/F and RLG.
 pub const CHANNELS: usize = 2;
@@ -63,8 +83,11 @@ impl<const P: usize> Row<P> {
     fn h_at(&self, now: u64, inv_n: f64) -> [f64; P] {
         let mut h = self.h;
         if P == 4 {
-            // periods end-m+1..=end, each (p - now)/n
-            h[3] += h[2] * ((self.end as f64) - (now as f64)) * inv_n;
+            // periods end-m+1..=end, each (p - now)/n; `end - now` in
+            // one signed conversion (exact: periods stay far below 2^53),
+            // not two unsigned ones of five instructions each
+            let back = self.end.wrapping_sub(now) as i64 as f64;
+            h[3] += h[2] * back * inv_n;
         }
         h
     }
@@ -108,15 +131,120 @@ pub struct SlidingFit<const P: usize> {
     n: usize,
     inv_n: f64,
     lambda: f64,
-    m: [[f64; P]; P],
-    r: [[f64; P]; CHANNELS],
-    zz: [f64; CHANNELS],
+    sums: Sums<P>,
+    /// The last `n + LAZY_ROWS` rows, `head` the next slot.
     ring: Vec<Row<P>>,
     head: usize,
     len: usize,
+    /// Rows pushed since the sums were last brought up to date (the
+    /// window's newest), rows that left the window since (the ones just
+    /// before its oldest), and the periods the ramp origin moved since.
+    fresh: usize,
+    stale: usize,
+    shift: u64,
     since_refresh: usize,
     now: u64,
+}
+
+/// The window's sums: `M = sum h h^T` (lower triangle), `r_c = sum h z_c`,
+/// `zz_c = sum z_c^2` and the row count (weight).
+#[derive(Debug, Clone, Copy)]
+struct Sums<const P: usize> {
+    m: [[f64; P]; P],
+    r: [[f64; P]; CHANNELS],
+    zz: [f64; CHANNELS],
     weight: f64,
+}
+
+impl<const P: usize> Sums<P> {
+    const ZERO: Self = Self {
+        m: [[0.0; P]; P],
+        r: [[0.0; P]; CHANNELS],
+        zz: [0.0; CHANNELS],
+        weight: 0.0,
+    };
+
+    /// Adds (`sign` = 1) or removes (-1) the row `(h, z)`.
+    #[inline(always)]
+    fn accumulate(&mut self, h: &[f64; P], z: &[f64; CHANNELS], sign: f64) {
+        // lower triangle only (M is symmetric)
+        for i in 0..P {
+            let hi = sign * h[i];
+            for j in 0..=i {
+                self.m[i][j] += hi * h[j];
+            }
+            for c in 0..CHANNELS {
+                self.r[c][i] += hi * z[c];
+            }
+        }
+        for c in 0..CHANNELS {
+            self.zz[c] += sign * z[c] * z[c];
+        }
+        self.weight += sign;
+    }
+
+    /// Adds `sign` times the `count` rows of `ring` from slot `first` on
+    /// (wrapping), relative to period `at.0` (`at.1 = 1/n`).
+    #[inline(always)]
+    fn add_rows(&mut self, ring: &[Row<P>], first: usize, count: usize, sign: f64, at: (u64, f64)) {
+        if count == 0 {
+            return;
+        }
+        let first = first.min(ring.len());
+        let (wrapped, tail) = ring.split_at(first);
+        let in_tail = count.min(tail.len());
+        let mut batch = Sums::ZERO;
+        batch.add_slice(&tail[..in_tail], at);
+        batch.add_slice(&wrapped[..(count - in_tail).min(wrapped.len())], at);
+        for i in 0..P {
+            for j in 0..=i {
+                self.m[i][j] += sign * batch.m[i][j];
+            }
+        }
+        for c in 0..CHANNELS {
+            for i in 0..P {
+                self.r[c][i] += sign * batch.r[c][i];
+            }
+            self.zz[c] += sign * batch.zz[c];
+        }
+        self.weight += sign * count_f64(count);
+    }
+
+    /// Adds the rows of `rows`, relative to period `at.0`, in two passes:
+    /// `M`'s ten sums, then `r`'s eight and `zz`'s two, so that each
+    /// pass's sums stay in registers across the rows (all 21 at once do
+    /// not).
+    #[inline(always)]
+    fn add_slice(&mut self, rows: &[Row<P>], at: (u64, f64)) {
+        let mut m = self.m;
+        for row in rows {
+            let h = row.h_at(at.0, at.1);
+            for i in 0..P {
+                for j in 0..=i {
+                    m[i][j] += h[i] * h[j];
+                }
+            }
+        }
+        self.m = m;
+        let (mut r, mut zz) = (self.r, self.zz);
+        for row in rows {
+            let h = row.h_at(at.0, at.1);
+            for c in 0..CHANNELS {
+                for i in 0..P {
+                    r[c][i] += h[i] * row.z[c];
+                }
+                zz[c] += row.z[c] * row.z[c];
+            }
+        }
+        (self.r, self.zz) = (r, zz);
+    }
+}
+
+/// `x as f64` for a row count (far below `2^53`): exact, in one
+/// instruction (the signed conversion).
+#[inline(always)]
+fn count_f64(x: usize) -> f64 {
+    x as i64 as f64
 }
 
 impl<const P: usize> SlidingFit<P> {
@@ -129,15 +257,15 @@ impl<const P: usize> SlidingFit<P> {
             n,
             inv_n: 1.0 / n as f64,
             lambda: 1.0 - 1.0 / n as f64,
-            m: [[0.0; P]; P],
-            r: [[0.0; P]; CHANNELS],
-            zz: [0.0; CHANNELS],
-            ring: vec![Row::default(); n],
+            sums: Sums::ZERO,
+            ring: vec![Row::default(); n + LAZY_ROWS],
             head: 0,
             len: 0,
+            fresh: 0,
+            stale: 0,
+            shift: 0,
             since_refresh: 0,
             now: 0,
-            weight: 0.0,
         }
     }
 
@@ -169,7 +297,7 @@ impl<const P: usize> SlidingFit<P> {
     /// The oldest row still in the ring (rectangular windows keep the last
     /// `n` rows; exponential ones keep them too, for warm-up bookkeeping).
     pub fn oldest(&self) -> Option<&Row<P>> {
-        (self.len > 0).then(|| &self.ring[(self.head + self.n - self.len) % self.n])
+        (self.len > 0).then(|| &self.ring[self.slot_back(self.len)])
     }
 
     /// Ramp value (`tau`, window units) of period `p` relative to now.
@@ -178,18 +306,32 @@ impl<const P: usize> SlidingFit<P> {
         ((p as f64) - (self.now as f64)) * self.inv_n
     }
 
-    /// Moves the ramp origin forward by `periods` and applies forgetting.
+    /// The ring slot `back` rows before `head` (`1 <= back <= ring.len()`).
+    #[inline(always)]
+    fn slot_back(&self, back: usize) -> usize {
+        let c = self.ring.len();
+        let i = self.head + c - back;
+        if i >= c {
+            i - c
+        } else {
+            i
+        }
+    }
+
+    /// Moves the sums' ramp origin forward by `periods` and applies
+    /// forgetting.
     #[inline(always)]
     fn advance(&mut self, periods: u64) {
+        let s = &mut self.sums;
         if P == 4 {
             let d = periods as f64 * self.inv_n;
             // M <- T M T^T with T = I - d e3 e2^T; r <- T r (lower triangle)
-            self.m[3][3] += d * (d * self.m[2][2] - 2.0 * self.m[3][2]);
+            s.m[3][3] += d * (d * s.m[2][2] - 2.0 * s.m[3][2]);
             for j in 0..3 {
-                self.m[3][j] -= d * self.m[2][j];
+                s.m[3][j] -= d * s.m[2][j];
             }
             for c in 0..CHANNELS {
-                self.r[c][3] -= d * self.r[c][2];
+                s.r[c][3] -= d * s.r[c][2];
             }
         }
         if self.kind == WindowKind::Exponential {
@@ -198,72 +340,111 @@ impl<const P: usize> SlidingFit<P> {
             } else {
                 self.lambda.powi(periods.min(i32::MAX as u64) as i32)
             };
-            for row in self.m.iter_mut() {
+            for row in s.m.iter_mut() {
                 for v in row.iter_mut() {
                     *v *= l;
                 }
             }
-            for rc in self.r.iter_mut() {
+            for rc in s.r.iter_mut() {
                 for v in rc.iter_mut() {
                     *v *= l;
                 }
             }
-            for v in self.zz.iter_mut() {
+            for v in s.zz.iter_mut() {
                 *v *= l;
             }
-            self.weight *= l;
+            s.weight *= l;
         }
-        self.now += periods;
-    }
-
-    #[inline(always)]
-    fn accumulate(&mut self, h: &[f64; P], z: &[f64; CHANNELS], sign: f64) {
-        // lower triangle only (M is symmetric)
-        for i in 0..P {
-            let hi = sign * h[i];
-            for j in 0..=i {
-                self.m[i][j] += hi * h[j];
-            }
-            for c in 0..CHANNELS {
-                self.r[c][i] += hi * z[c];
-            }
-        }
-        for c in 0..CHANNELS {
-            self.zz[c] += sign * z[c] * z[c];
-        }
-        self.weight += sign;
     }
 
     /// Advances to period `end` (the new row's last period, `> now`), removes
-    /// the oldest row if the rectangular window is full and adds `row`.
-    /// Returns the removed row, if any.
+    /// the oldest row if the rectangular window is full and adds `row`: the
+    /// sums are up to date after it (rows deferred before it are brought in
+    /// first).
     #[inline(always)]
-    pub fn push(&mut self, row: Row<P>) -> Option<Row<P>> {
+    pub fn push(&mut self, row: Row<P>) {
+        if self.fresh > 0 || self.shift > 0 {
+            self.bring_up_to_date();
+        }
         let periods = row.end.saturating_sub(self.now).max(1);
         self.advance(periods);
         self.now = row.end;
-        let mut removed = None;
         if self.len == self.n {
-            let old = self.ring[self.head];
             if self.kind == WindowKind::Rectangular {
+                let old = &self.ring[self.slot_back(self.n)];
                 let h = old.h_at(self.now, self.inv_n);
-                self.accumulate(&h, &old.z, -1.0);
+                let z = old.z;
+                self.sums.accumulate(&h, &z, -1.0);
             }
-            removed = Some(old);
         } else {
             self.len += 1;
         }
+        self.store(row);
+        self.sums
+            .accumulate(&row.h_at(self.now, self.inv_n), &row.z, 1.0);
+        self.count_refresh();
+    }
+
+    /// [`Self::push`] with the sums deferred to the next solve or push (see
+    /// the module doc): for a caller that solves every few rows. An
+    /// exponential window, or [`LAZY_ROWS`] rows already waiting, push now.
+    #[inline(always)]
+    pub fn push_deferred(&mut self, row: Row<P>) {
+        if self.kind != WindowKind::Rectangular || self.fresh >= LAZY_ROWS {
+            return self.push(row);
+        }
+        self.shift += row.end.saturating_sub(self.now).max(1);
+        self.now = row.end;
+        if self.len == self.n {
+            self.stale += 1;
+        } else {
+            self.len += 1;
+        }
+        self.store(row);
+        self.fresh += 1;
+        self.count_refresh();
+    }
+
+    /// `row` into the ring's next slot.
+    #[inline(always)]
+    fn store(&mut self, row: Row<P>) {
         self.ring[self.head] = row;
-        self.head = (self.head + 1) % self.n;
-        let h = row.h_at(self.now, self.inv_n);
-        self.accumulate(&h, &row.z, 1.0);
+        self.head += 1;
+        if self.head == self.ring.len() {
+            self.head = 0;
+        }
+    }
+
+    /// Counts a rectangular window's push towards the next refresh.
+    #[inline(always)]
+    fn count_refresh(&mut self) {
         if self.kind == WindowKind::Rectangular {
             self.since_refresh += 1;
             if self.since_refresh >= REFRESH_WINDOWS * self.n {
                 self.refresh();
             }
         }
-        removed
+    }
+
+    /// The deferred rows into the sums: shifted by the periods since, the
+    /// rows that left the window out and the new ones in, relative to now
+    /// ([`Sums::add_rows`]).
+    #[inline(never)]
+    fn bring_up_to_date(&mut self) {
+        if self.shift > 0 {
+            self.advance(self.shift);
+            self.shift = 0;
+        }
+        // the rows that left are the ones just before the window's oldest
+        let first_stale = self.slot_back(self.len + self.stale);
+        let first_fresh = self.slot_back(self.fresh);
+        let at = (self.now, self.inv_n);
+        self.sums
+            .add_rows(&self.ring, first_stale, self.stale, -1.0, at);
+        self.sums
+            .add_rows(&self.ring, first_fresh, self.fresh, 1.0, at);
+        self.fresh = 0;
+        self.stale = 0;
     }
 
     /// Recomputes `M`, `r` from the ring (rectangular windows only): bounds
@@ -272,24 +453,29 @@ impl<const P: usize> SlidingFit<P> {
         if self.kind != WindowKind::Rectangular {
             return;
         }
-        self.m = [[0.0; P]; P];
-        self.r = [[0.0; P]; CHANNELS];
-        self.zz = [0.0; CHANNELS];
-        self.weight = 0.0;
-        for i in 0..self.len {
-            let row = self.ring[(self.head + self.n - self.len + i) % self.n];
-            let h = row.h_at(self.now, self.inv_n);
-            self.accumulate(&h, &row.z, 1.0);
+        let mut s = Sums::ZERO;
+        for back in (1..=self.len).rev() {
+            let row = &self.ring[self.slot_back(back)];
+            s.accumulate(&row.h_at(self.now, self.inv_n), &row.z, 1.0);
         }
+        self.sums = s;
+        self.fresh = 0;
+        self.stale = 0;
+        self.shift = 0;
         self.since_refresh = 0;
     }
 
-    /// Solves `M x_c = r_c` for both channels (Cholesky, `M = L L^T`).
+    /// Solves `M x_c = r_c` for both channels (`M = L D L^T`), the sums
+    /// brought up to date first.
     #[inline]
-    pub fn solve(&self) -> Result<Solution<P>, SolveError> {
+    pub fn solve(&mut self) -> Result<Solution<P>, SolveError> {
         if self.len < P + 1 {
             return Err(SolveError::TooFewRows);
         }
+        if self.fresh > 0 || self.shift > 0 {
+            self.bring_up_to_date();
+        }
+        let sums = &self.sums;
         // M = L D L^T (unit L, no square roots: the pivot chain is one
         // reciprocal per column); `inv` holds 1 / D_ii
         let mut l = [[0.0f64; P]; P];
@@ -297,18 +483,18 @@ impl<const P: usize> SlidingFit<P> {
         let mut inv = [0.0f64; P];
         for i in 0..P {
             for j in 0..i {
-                let mut s = self.m[i][j];
+                let mut s = sums.m[i][j];
                 for k in 0..j {
                     s -= l[i][k] * l[j][k] * d[k];
                 }
                 l[i][j] = s * inv[j];
             }
-            let mut s = self.m[i][i];
+            let mut s = sums.m[i][i];
             for k in 0..i {
                 s -= l[i][k] * l[i][k] * d[k];
             }
             // relative pivot test: guards against a singular window
-            if s.is_nan() || s <= 1e-12 * self.m[i][i].abs().max(1e-300) {
+            if s.is_nan() || s <= 1e-12 * sums.m[i][i].abs().max(1e-300) {
                 return Err(SolveError::IllConditioned);
             }
             d[i] = s;
@@ -318,7 +504,7 @@ impl<const P: usize> SlidingFit<P> {
         for c in 0..CHANNELS {
             let mut y = [0.0f64; P];
             for i in 0..P {
-                let mut s = self.r[c][i];
+                let mut s = sums.r[c][i];
                 for k in 0..i {
                     s -= l[i][k] * y[k];
                 }
@@ -337,9 +523,9 @@ impl<const P: usize> SlidingFit<P> {
         for c in 0..CHANNELS {
             let mut xr = 0.0;
             for i in 0..P {
-                xr += x[c][i] * self.r[c][i];
+                xr += x[c][i] * sums.r[c][i];
             }
-            rss[c] = (self.zz[c] - xr).max(0.0);
+            rss[c] = (sums.zz[c] - xr).max(0.0);
         }
         Ok(Solution {
             x,
@@ -351,9 +537,10 @@ impl<const P: usize> SlidingFit<P> {
     /// Rows of the window in order, oldest first, with regressors relative to
     /// now (for the batch oracle and tests; allocates).
     pub fn rows_now(&self) -> Vec<([f64; P], [f64; CHANNELS], u64)> {
-        (0..self.len)
-            .map(|i| {
-                let row = self.ring[(self.head + self.n - self.len + i) % self.n];
+        (1..=self.len)
+            .rev()
+            .map(|back| {
+                let row = self.ring[self.slot_back(back)];
                 (row.h_at(self.now, self.inv_n), row.z, self.now - row.end)
             })
             .collect()
@@ -374,25 +561,25 @@ impl<const P: usize> SlidingFit<P> {
     pub fn copy_from(&mut self, other: &Self, kind: WindowKind) {
         debug_assert_eq!(self.n, other.n);
         self.kind = kind;
-        self.m = other.m;
-        self.r = other.r;
-        self.zz = other.zz;
+        self.sums = other.sums;
         self.ring.copy_from_slice(&other.ring);
         self.head = other.head;
         self.len = other.len;
+        self.fresh = other.fresh;
+        self.stale = other.stale;
+        self.shift = other.shift;
         self.since_refresh = other.since_refresh;
         self.now = other.now;
-        self.weight = other.weight;
     }
 
     /// Empties the window.
     pub fn reset(&mut self, now: u64) {
-        self.m = [[0.0; P]; P];
-        self.r = [[0.0; P]; CHANNELS];
-        self.zz = [0.0; CHANNELS];
-        self.weight = 0.0;
+        self.sums = Sums::ZERO;
         self.head = 0;
         self.len = 0;
+        self.fresh = 0;
+        self.stale = 0;
+        self.shift = 0;
         self.since_refresh = 0;
         self.now = now;
     }

@@ -144,8 +144,9 @@ pub struct AxisEstimator {
 /// gyros (seeds 1-20, the worst excess over the oracle's max; bound 0.5
 /// pulse): every period 0.45, every 4th 0.45, every 8th 0.45, every 16th
 /// 0.58 (seed 14 z: 3.40 pulses against the oracle's 2.82). Solving every
-/// 8th period took the per-sample update from 1516 to 1036 instructions
-/// (`benches/README.md`).
+/// 8th period took the per-sample update from 1516 to 1036 instructions,
+/// and the fit's sums deferred to the solve between (`push_row`,
+/// [`crate::lse::SlidingFit::push_deferred`]) to 983 (`benches/README.md`).
 pub(crate) const SOLVE_EVERY: u64 = 8;
 
 /// The periods a learning step over `periods` counts as evidence for: as
@@ -504,7 +505,12 @@ impl AxisEstimator {
         // the ramp over a long span multiplies its noise by the span
         let tau_rel = if in_fit { row.h[3] } else { 0.0 };
         if in_fit {
-            self.fit.push(row);
+            // the sums are read only where the window is solved
+            if due {
+                self.fit.push(row);
+            } else {
+                self.fit.push_deferred(row);
+            }
         }
         let sol = if due && self.fit.len() > 4 {
             self.fit.solve().ok()

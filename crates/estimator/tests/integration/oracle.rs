@@ -1,5 +1,7 @@
 //! The recursive window against the paper's batch solve (eq. 11) with
-//! nalgebra, over long runs: rounding drift must stay bounded (1e-9 relative).
+//! nalgebra, over long runs: rounding drift must stay bounded (1e-9 relative),
+//! whether each row's sums follow at once or wait for the solve
+//! ([`SlidingFit::push_deferred`]).
 
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64;
@@ -8,8 +10,11 @@ use rlg_estimator::WindowKind;
 
 /// Feeds `samples` rows of a chirping sinusoid with bias ramp, case-motion-like
 /// RLG content, quantisation and occasional multi-period rows; compares with
-/// the batch oracle every ~10^4 rows. Returns the worst relative deviation.
-fn run<const P: usize>(kind: WindowKind, n: usize, samples: usize, seed: u64) -> f64 {
+/// the batch oracle every ~10^4 rows. With `defer` > 0, rows are pushed
+/// deferred but every `defer`-th (the estimator's pattern: a solve every
+/// 8th), and periods go missing now and then (the ramp's origin moves over
+/// them). Returns the worst relative deviation.
+fn run<const P: usize>(kind: WindowKind, n: usize, samples: usize, seed: u64, defer: usize) -> f64 {
     let mut rng = Pcg64::seed_from_u64(seed);
     let mut sut = SlidingFit::<P>::new(kind, n);
     let mut hist: Vec<Row<P>> = Vec::new();
@@ -35,6 +40,13 @@ fn run<const P: usize>(kind: WindowKind, n: usize, samples: usize, seed: u64) ->
             hs += phase.sin();
         }
         end += span as u64;
+        if defer > 0 && rng.random_bool(0.001) {
+            let missing = rng.random_range(1..3 * n as u64);
+            for _ in 0..missing {
+                phase += omega;
+            }
+            end += missing;
+        }
         let m = span as f64;
         let mut h = [0.0; P];
         h[0] = hc;
@@ -50,7 +62,11 @@ fn run<const P: usize>(kind: WindowKind, n: usize, samples: usize, seed: u64) ->
                 .round(),
         ];
         let row = Row { h, end, z };
-        sut.push(row);
+        if defer > 0 && k % defer != 0 {
+            sut.push_deferred(row);
+        } else {
+            sut.push(row);
+        }
         hist.push(row);
         if hist.len() > 2 * keep {
             hist.drain(..keep);
@@ -87,16 +103,29 @@ fn run<const P: usize>(kind: WindowKind, n: usize, samples: usize, seed: u64) ->
     worst
 }
 
-#[test]
-fn rectangular_window_matches_batch_over_a_long_run() {
-    let worst = run::<4>(WindowKind::Rectangular, 200, 2_000_000, 1);
-    assert!(worst < 1e-9, "relative deviation {worst:e}");
-    let worst = run::<3>(WindowKind::Rectangular, 97, 500_000, 2);
+/// The recursive solution within rounding (1e-9 relative) of the batch's.
+fn within_rounding(worst: f64) {
     assert!(worst < 1e-9, "relative deviation {worst:e}");
 }
 
 #[test]
+fn rectangular_window_matches_batch_over_a_long_run() {
+    within_rounding(run::<4>(WindowKind::Rectangular, 200, 2_000_000, 1, 0));
+    within_rounding(run::<3>(WindowKind::Rectangular, 97, 500_000, 2, 0));
+}
+
+/// Deferred rows: every 8th pushed at once (the estimator's), and a window
+/// shorter than the rows that may wait (`LAZY_ROWS`), whose deferred rows
+/// leave it again before they reach the sums.
+#[test]
+fn deferred_rows_match_batch_over_a_long_run() {
+    within_rounding(run::<4>(WindowKind::Rectangular, 200, 1_000_000, 4, 8));
+    within_rounding(run::<4>(WindowKind::Rectangular, 5, 200_000, 5, 40));
+    within_rounding(run::<3>(WindowKind::Rectangular, 97, 300_000, 6, 3));
+    within_rounding(run::<4>(WindowKind::Exponential, 50, 200_000, 7, 8));
+}
+
+#[test]
 fn exponential_forgetting_matches_weighted_batch() {
-    let worst = run::<4>(WindowKind::Exponential, 50, 400_000, 3);
-    assert!(worst < 1e-9, "relative deviation {worst:e}");
+    within_rounding(run::<4>(WindowKind::Exponential, 50, 400_000, 3, 0));
 }
