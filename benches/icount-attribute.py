@@ -26,9 +26,11 @@ import sys
 
 # (part, {file: [functions] or '*'}), first match wins
 PARTS = [
-    ("fit: push (ramp shift, remove the oldest row, add the new; refresh every 4 windows)",
-     {"lse.rs": ["accumulate", "push", "advance", "h_at", "refresh", "is_full", "len"],
-      "fit.rs": ["push", "is_full", "len"]}),
+    ("fit: push (store the row; where solved: ramp shift, rows out and in; refresh every 4 windows)",
+     {"lse.rs": ["accumulate", "push", "push_deferred", "store", "count_refresh", "bring_up_to_date",
+                 "add_rows", "add_slice", "slot_back", "count_f64", "advance", "h_at", "refresh",
+                 "is_full", "len"],
+      "fit.rs": ["push", "push_deferred", "plain", "is_full", "len"]}),
     ("fit: solve (LDL^T 4x4, 2 channels, RSS) and its Fitted",
      {"lse.rs": ["solve"], "fit.rs": ["solve"]}),
     ("frequency loop (FreqLoop::step, Osc::set_omega)",

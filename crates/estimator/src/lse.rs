@@ -125,17 +125,22 @@ pub enum SolveError {
 
 /// The sliding fit. `P` = 3 (paper) or 4 (with ramp). Allocates only in
 /// [`SlidingFit::new`].
+///
+/// `repr(C)` with the counts first: they sit at the same offsets in both
+/// shapes, so [`crate::fit::Fit`]'s per-sample questions (`len`,
+/// `is_full`) compile to one load, not a branch on the shape.
 #[derive(Debug, Clone)]
+#[repr(C)]
 pub struct SlidingFit<const P: usize> {
-    kind: WindowKind,
     n: usize,
+    len: usize,
+    kind: WindowKind,
     inv_n: f64,
     lambda: f64,
     sums: Sums<P>,
     /// The last `n + LAZY_ROWS` rows, `head` the next slot.
     ring: Vec<Row<P>>,
     head: usize,
-    len: usize,
     /// Rows pushed since the sums were last brought up to date (the
     /// window's newest), rows that left the window since (the ones just
     /// before its oldest), and the periods the ramp origin moved since.
@@ -454,10 +459,8 @@ impl<const P: usize> SlidingFit<P> {
             return;
         }
         let mut s = Sums::ZERO;
-        for back in (1..=self.len).rev() {
-            let row = &self.ring[self.slot_back(back)];
-            s.accumulate(&row.h_at(self.now, self.inv_n), &row.z, 1.0);
-        }
+        let oldest = self.slot_back(self.len);
+        s.add_rows(&self.ring, oldest, self.len, 1.0, (self.now, self.inv_n));
         self.sums = s;
         self.fresh = 0;
         self.stale = 0;

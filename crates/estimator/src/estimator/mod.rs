@@ -505,8 +505,9 @@ impl AxisEstimator {
         // the ramp over a long span multiplies its noise by the span
         let tau_rel = if in_fit { row.h[3] } else { 0.0 };
         if in_fit {
-            // the sums are read only where the window is solved
-            if due {
+            // after the warm-up the sums are read only where the window
+            // is solved: its solve brings the rows since in, in one batch
+            if self.health.state == State::Warming {
                 self.fit.push(row);
             } else {
                 self.fit.push_deferred(row);
