@@ -235,6 +235,131 @@ pub(crate) fn push_display<T: std::fmt::Display>(buf: &mut Vec<u8>, v: T) {
     let _ = write!(VecFmt(buf), "{v}");
 }
 
+/// Appends `v` exactly as Rust's `{}` prints an `f64` (ICD §4): the
+/// shortest digits that parse back to `v`, laid out without an exponent.
+///
+/// The digits are ryu's (`ryu::Buffer::format_finite`, the same shortest
+/// round-trip digits as std's), in std's layout. ryu writes `|v|` in
+/// `[1e-5, 1e16)` as std does, but for the `.0` it gives an integer, and
+/// outside that range as `d.ddde-7` or `de30`; with the digits `d_1..d_n`
+/// and the exponent `x` of that form, std writes
+///
+/// ```text
+/// x < 0:   0.(-x - 1 zeros)d_1..d_n
+/// x >= 16: d_1..d_n(x + 1 - n zeros)
+/// ```
+///
+/// Both pick, of the shortest digits that round-trip, those closest to `v`;
+/// they differ only where two are equally close, `v` exactly halfway
+/// (`3969282355703.78125`: ryu rounds to even, `...7812`, std up,
+/// `...7813`). Such a `v` has a decimal expansion of at most 18
+/// significant digits ([`may_be_a_tie`]): those, NaN and the infinities
+/// go to `{}` itself. The stripped CSV's increments (a full mantissa times
+/// about `2^-72`, for a few microradians) and times never are.
+pub(crate) fn push_f64(buf: &mut Vec<u8>, v: f64) {
+    if v == 0.0 {
+        buf.extend_from_slice(if v.is_sign_negative() { b"-0" } else { b"0" });
+        return;
+    }
+    if !v.is_finite() || may_be_a_tie(v) {
+        return push_display(buf, v);
+    }
+    let mut ryu_buf = ryu::Buffer::new();
+    let text = ryu_buf.format_finite(v).as_bytes();
+    // ryu's exponent is at most `e-324`: its `e` is among the last 5 bytes
+    let tail = text.len().saturating_sub(5);
+    let Some(e) = text[tail..]
+        .iter()
+        .rposition(|&c| c == b'e')
+        .map(|i| tail + i)
+    else {
+        // std's layout already; an integer without ryu's `.0`
+        let text = text.strip_suffix(b".0").unwrap_or(text);
+        buf.extend_from_slice(text);
+        return;
+    };
+    let (mantissa, x) = (&text[..e], ryu_exponent(&text[e + 1..]));
+    let (neg, mantissa) = match mantissa.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, mantissa),
+    };
+    // `d` or `d.ddd`: the first digit and the rest (at most 16)
+    let (first, rest) = match mantissa {
+        [d, b'.', rest @ ..] => (*d, rest),
+        [d, ..] => (*d, &[][..]),
+        [] => return push_display(buf, v),
+    };
+    // laid out in one local buffer, written at once; a run of zeros longer
+    // than it allows (|v| < 1e-40 or >= 1e40) goes to `{}`
+    let zeros = if x < 0 { -x - 1 } else { x - rest.len() as i64 };
+    if !(0..=40).contains(&zeros) || rest.len() > 16 {
+        return push_display(buf, v);
+    }
+    let zeros = zeros as usize;
+    let mut out = [b'0'; 64];
+    if neg {
+        out[0] = b'-';
+    }
+    let mut i = usize::from(neg);
+    if x < 0 {
+        out[i + 1] = b'.';
+        i += 2 + zeros;
+        out[i] = first;
+        out[i + 1..i + 1 + rest.len()].copy_from_slice(rest);
+        i += 1 + rest.len();
+    } else {
+        out[i] = first;
+        out[i + 1..i + 1 + rest.len()].copy_from_slice(rest);
+        i += 1 + rest.len() + zeros;
+    }
+    buf.extend_from_slice(&out[..i]);
+}
+
+/// Whether the finite, nonzero `v` may lie exactly halfway between two
+/// shortest-digit candidates: `v = M 2^E` (`M` odd) is then `(10c + 5)
+/// 10^j` with at most 18 significant digits.
+///
+/// * `E >= 0`: `v`'s 2-adic valuation `E` is `j`, so `5^(E+1)` divides `M`
+///   (`< 2^53`: only for `E <= 21`).
+/// * `E < 0`: `v = M 5^(-E) / 10^(-E)`, whose significant digits are those
+///   of `M 5^(-E)`: fewer than 19 only for `-E <= 26`.
+#[inline]
+fn may_be_a_tie(v: f64) -> bool {
+    let bits = v.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i64;
+    let frac = bits & ((1u64 << 52) - 1);
+    let (m, e) = if biased == 0 {
+        (frac, -1074)
+    } else {
+        (frac | (1u64 << 52), biased - 1075)
+    };
+    let tz = m.trailing_zeros();
+    let (m, e) = (m >> tz, e + i64::from(tz));
+    if e < -26 {
+        false
+    } else if e < 0 {
+        u128::from(m) * 5u128.pow((-e) as u32) < 10u128.pow(18)
+    } else {
+        e <= 21 && m % 5u64.pow(e as u32 + 1) == 0
+    }
+}
+
+/// The exponent of ryu's `e` notation (`-7`, `30`).
+fn ryu_exponent(b: &[u8]) -> i64 {
+    let (neg, digits) = match b.split_first() {
+        Some((b'-', rest)) => (true, rest),
+        _ => (false, b),
+    };
+    let e = digits
+        .iter()
+        .fold(0i64, |e, &c| e * 10 + i64::from(c.wrapping_sub(b'0')));
+    if neg {
+        -e
+    } else {
+        e
+    }
+}
+
 /// Appends an unsigned integer in decimal (fast path for the hot loops).
 pub(crate) fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
     let mut tmp = [0u8; 20];
@@ -385,5 +510,67 @@ mod tests {
         push_i64(&mut b, i64::MIN);
         push_u64(&mut b, 0);
         assert_eq!(b, b"-92233720368547758080");
+    }
+
+    fn assert_as_display(v: f64) {
+        let mut b = Vec::new();
+        push_f64(&mut b, v);
+        assert_eq!(
+            std::str::from_utf8(&b).ok(),
+            Some(format!("{v}").as_str()),
+            "bits {:#018x}",
+            v.to_bits()
+        );
+    }
+
+    /// Every decade from the smallest subnormal to the largest double, each
+    /// with neighbours and mantissas of one to seventeen digits, both signs;
+    /// the special values; integers around 2^53.
+    #[test]
+    fn floats_print_as_display_does() {
+        let mut specials = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::MAX,
+            f64::MIN_POSITIVE,
+            f64::EPSILON,
+            5e-324,
+            1.0 / 3.0,
+            0.1,
+            0.2 + 0.1,
+            9007199254740992.0,
+            9007199254740993.0,
+            123456789012345680.0,
+        ];
+        for e in -324..=308 {
+            for m in [1.0, 1.5, 2.5, 9.999999999999999, 1.2345678901234567, 7.0] {
+                let v = m * 10f64.powi(e);
+                specials.extend([v, v.next_up(), v.next_down()]);
+            }
+        }
+        for v in specials {
+            assert_as_display(v);
+            assert_as_display(-v);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(20_000))]
+        /// Random bit patterns: every exponent, every mantissa.
+        #[test]
+        fn random_doubles_print_as_display_does(bits: u64) {
+            assert_as_display(f64::from_bits(bits));
+        }
+
+        /// The magnitudes of the stripped CSV's columns: increments of a
+        /// few pulses in rad, times in s.
+        #[test]
+        fn stripped_csv_values_print_as_display_does(v in -1e-2f64..1e-2, t in 0.0f64..1e6) {
+            assert_as_display(v);
+            assert_as_display(t);
+        }
     }
 }

@@ -5,8 +5,8 @@ use std::io::{Read, Write};
 use csv::ByteRecord;
 
 use crate::csv_util::{
-    field_error, find_column, map_csv_error, parse_f64, parse_i32, parse_u64, push_display,
-    push_i64, push_u64, CsvError, CsvWriteError, LineFilter,
+    field_error, find_column, map_csv_error, parse_f64, parse_i32, parse_u64, push_f64, push_i64,
+    push_u64, CsvError, CsvWriteError, LineFilter,
 };
 use rlg_types::{RawSample, SampleFlags};
 
@@ -200,7 +200,7 @@ impl<W: Write> RawCsvWriter<W> {
         b.clear();
         push_u64(b, s.seq);
         b.push(b',');
-        push_display(b, s.t_s);
+        push_f64(b, s.t_s);
         for &c in s.rlg.iter().chain(s.vf.iter()) {
             b.push(b',');
             push_i64(b, i64::from(c));

@@ -1,15 +1,16 @@
 //! Stripped CSV (ICD §4): `seq,t_s,dtheta_x,dtheta_y,dtheta_z,valid[,extra...]`.
 //!
-//! Floats are written with Rust's `{}` (shortest text that parses back to
-//! the same `f64`), so a write-read round trip is exact.
+//! Floats are written as Rust's `{}` prints them (the shortest text that
+//! parses back to the same `f64`, byte for byte; `csv_util::push_f64`), so
+//! a write-read round trip is exact.
 
 use std::io::{Read, Write};
 
 use csv::ByteRecord;
 
 use crate::csv_util::{
-    field_error, find_column, map_csv_error, parse_f64, parse_u64, push_display, push_u64,
-    CsvError, CsvWriteError, LineFilter,
+    field_error, find_column, map_csv_error, parse_f64, parse_u64, push_f64, push_u64, CsvError,
+    CsvWriteError, LineFilter,
 };
 use rlg_types::StrippedRow;
 
@@ -68,16 +69,16 @@ impl<W: Write> StrippedCsvWriter<W> {
         b.clear();
         push_u64(b, row.seq);
         b.push(b',');
-        push_display(b, row.t_s);
+        push_f64(b, row.t_s);
         for &d in &row.dtheta_rad {
             b.push(b',');
-            push_display(b, d);
+            push_f64(b, d);
         }
         b.push(b',');
         push_u64(b, u64::from(row.valid));
         for &v in extra {
             b.push(b',');
-            push_display(b, v);
+            push_f64(b, v);
         }
         b.push(b'\n');
         self.out.write_all(&self.buf)?;
