@@ -238,11 +238,12 @@ pub(crate) fn push_display<T: std::fmt::Display>(buf: &mut Vec<u8>, v: T) {
 /// Appends `v` exactly as Rust's `{}` prints an `f64` (ICD §4): the
 /// shortest digits that parse back to `v`, laid out without an exponent.
 ///
-/// The digits are ryu's (`ryu::Buffer::format_finite`, the same shortest
-/// round-trip digits as std's), in std's layout. ryu writes `|v|` in
-/// `[1e-5, 1e16)` as std does, but for the `.0` it gives an integer, and
-/// outside that range as `d.ddde-7` or `de30`; with the digits `d_1..d_n`
-/// and the exponent `x` of that form, std writes
+/// The digits are zmij's (`zmij::Buffer::format_finite`, Schubfach: the
+/// same shortest round-trip digits as std's, at ~45 % of ryu's cost), in
+/// std's layout. zmij writes `|v|` in `[1e-5, 1e16)` as std does, but for
+/// the `.0` it gives an integer, and outside that range as `d.ddde-7` or
+/// `de+30`; with the digits `d_1..d_n` and the exponent `x` of that form,
+/// std writes
 ///
 /// ```text
 /// x < 0:   0.(-x - 1 zeros)d_1..d_n
@@ -250,8 +251,8 @@ pub(crate) fn push_display<T: std::fmt::Display>(buf: &mut Vec<u8>, v: T) {
 /// ```
 ///
 /// Both pick, of the shortest digits that round-trip, those closest to `v`;
-/// they differ only where two are equally close, `v` exactly halfway
-/// (`3969282355703.78125`: ryu rounds to even, `...7812`, std up,
+/// they may differ only where two are equally close, `v` exactly halfway
+/// (`3969282355703.78125`: zmij rounds to even, `...7812`, std up,
 /// `...7813`). Such a `v` has a decimal expansion of at most 18
 /// significant digits ([`may_be_a_tie`]): those, NaN and the infinities
 /// go to `{}` itself. The stripped CSV's increments (a full mantissa times
@@ -264,21 +265,21 @@ pub(crate) fn push_f64(buf: &mut Vec<u8>, v: f64) {
     if !v.is_finite() || may_be_a_tie(v) {
         return push_display(buf, v);
     }
-    let mut ryu_buf = ryu::Buffer::new();
-    let text = ryu_buf.format_finite(v).as_bytes();
-    // ryu's exponent is at most `e-324`: its `e` is among the last 5 bytes
+    let mut z = zmij::Buffer::new();
+    let text = z.format_finite(v).as_bytes();
+    // zmij's exponent is at most `e-324`: its `e` is among the last 5 bytes
     let tail = text.len().saturating_sub(5);
     let Some(e) = text[tail..]
         .iter()
         .rposition(|&c| c == b'e')
         .map(|i| tail + i)
     else {
-        // std's layout already; an integer without ryu's `.0`
+        // std's layout already; an integer without zmij's `.0`
         let text = text.strip_suffix(b".0").unwrap_or(text);
         buf.extend_from_slice(text);
         return;
     };
-    let (mantissa, x) = (&text[..e], ryu_exponent(&text[e + 1..]));
+    let (mantissa, x) = (&text[..e], decimal_exponent(&text[e + 1..]));
     let (neg, mantissa) = match mantissa.split_first() {
         Some((b'-', rest)) => (true, rest),
         _ => (false, mantissa),
@@ -344,10 +345,11 @@ fn may_be_a_tie(v: f64) -> bool {
     }
 }
 
-/// The exponent of ryu's `e` notation (`-7`, `30`).
-fn ryu_exponent(b: &[u8]) -> i64 {
+/// The exponent of an `e` notation (`-7`, `+30`, `30`).
+fn decimal_exponent(b: &[u8]) -> i64 {
     let (neg, digits) = match b.split_first() {
         Some((b'-', rest)) => (true, rest),
+        Some((b'+', rest)) => (false, rest),
         _ => (false, b),
     };
     let e = digits
