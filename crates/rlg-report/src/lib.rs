@@ -7,8 +7,9 @@
 //! * [`metrics`]: the accumulators behind each number (equations on each).
 //! * [`plots`]: the PNGs.
 //!
-//! * [`Strippers`] ([`Method`]): the three axes' strippers of one method,
-//!   the same per-sample step as `rlgd strip` and the daemon.
+//! * [`Strippers`] ([`Method`]): the three axes' strippers of one method
+//!   (an [`AxisStrip`] each), the same per-sample step as `rlgd strip` and
+//!   the daemon.
 //!
 //! [`run`] feeds a run (a simulator preset in memory, or a recording with
 //! an optional truth CSV) through an [`Analyzer`] on a second thread, draws
@@ -36,7 +37,7 @@ use rlg_wire::{TruthError, TruthReader};
 
 pub use analysis::{Analyzer, ErrorSummary, MethodId, MethodRow, RunResult};
 pub use plots::PlotError;
-pub use strippers::{Method, Strippers};
+pub use strippers::{AxisStep, AxisStrip, Method, Strippers};
 
 /// Why `rlgd report` failed; each message names the file or the run.
 #[derive(Debug, thiserror::Error)]

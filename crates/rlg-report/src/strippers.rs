@@ -3,7 +3,7 @@
 
 use rlg_config::Config;
 use rlg_estimator::baselines::{AxisStripper, Differentiation, PaperLse, StdRatio, Trapping};
-use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput};
+use rlg_estimator::{AxisEstimator, AxisInput, AxisOutput, EstimatorConfig};
 use rlg_types::{Axis, RawSample, StrippedRow};
 
 /// Stripping method.
@@ -22,37 +22,85 @@ pub enum Method {
     Trapping,
 }
 
-/// The three axes' strippers.
-pub enum Strippers {
-    /// The estimator, with its per-sample diagnostics.
-    Estimator(Box<[AxisEstimator; 3]>),
+/// One axis' stripper of one method. Axes are independent: each sees only
+/// its own counters and the sample's flags, so the three may run on three
+/// threads, as the daemon's per-axis estimator workers do.
+pub enum AxisStrip {
+    /// The estimator.
+    Estimator(Box<AxisEstimator>),
     /// A baseline.
-    Baseline([Box<dyn AxisStripper>; 3]),
+    Baseline(Box<dyn AxisStripper + Send>),
 }
+
+/// What one axis' stripper made of one sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct AxisStep {
+    /// Stripped increment, rad.
+    pub dtheta_rad: f64,
+    /// The axis' valid bit for this sample.
+    pub valid: bool,
+}
+
+impl AxisStrip {
+    /// The method's stripper for one axis configured by `cfg`.
+    pub fn new(cfg: &EstimatorConfig, method: Method) -> Self {
+        match method {
+            Method::Estimator => AxisStrip::Estimator(Box::new(AxisEstimator::new(cfg.clone()))),
+            Method::Paper => AxisStrip::Baseline(Box::new(PaperLse::new(cfg))),
+            Method::StdRatio => AxisStrip::Baseline(Box::new(StdRatio::new(cfg, 30.0))),
+            Method::Differentiation => {
+                AxisStrip::Baseline(Box::new(Differentiation::new(cfg, 30.0)))
+            }
+            Method::Trapping => AxisStrip::Baseline(Box::new(Trapping::new(cfg))),
+        }
+    }
+
+    /// Strips `axis` of one sample; `w_rlg_rad` is the axis' RLG pulse
+    /// weight (a baseline's increment is in counts). Returns the step and
+    /// (estimator only) the estimator's output.
+    #[inline]
+    pub fn step(
+        &mut self,
+        s: &RawSample,
+        axis: Axis,
+        w_rlg_rad: f64,
+    ) -> (AxisStep, Option<AxisOutput>) {
+        let input = AxisInput::from_sample(s, axis);
+        match self {
+            AxisStrip::Estimator(e) => {
+                let o = e.update(input);
+                let step = AxisStep {
+                    dtheta_rad: o.dtheta_rad,
+                    valid: o.valid_for(s.flags),
+                };
+                (step, Some(o))
+            }
+            AxisStrip::Baseline(b) => {
+                let o = b.strip(input);
+                let step = AxisStep {
+                    dtheta_rad: o.dtheta_counts * w_rlg_rad,
+                    valid: o.valid,
+                };
+                (step, None)
+            }
+        }
+    }
+}
+
+/// The three axes' strippers.
+pub struct Strippers([AxisStrip; 3]);
 
 impl Strippers {
     /// The method's strippers for `cfg`.
     pub fn new(cfg: &Config, method: Method) -> Self {
-        let e = &cfg.estimators;
-        match method {
-            Method::Estimator => Strippers::Estimator(Box::new(e.clone().map(AxisEstimator::new))),
-            Method::Paper => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(PaperLse::new(&c)) as Box<dyn AxisStripper>),
-            ),
-            Method::StdRatio => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(StdRatio::new(&c, 30.0)) as Box<dyn AxisStripper>),
-            ),
-            Method::Differentiation => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(Differentiation::new(&c, 30.0)) as Box<dyn AxisStripper>),
-            ),
-            Method::Trapping => Strippers::Baseline(
-                e.clone()
-                    .map(|c| Box::new(Trapping::new(&c)) as Box<dyn AxisStripper>),
-            ),
-        }
+        Self(std::array::from_fn(|a| {
+            AxisStrip::new(&cfg.estimators[a], method)
+        }))
+    }
+
+    /// The three axes' strippers, x, y, z.
+    pub fn into_axes(self) -> [AxisStrip; 3] {
+        self.0
     }
 
     /// Strips one sample of all axes: the same per-sample step the daemon's
@@ -70,32 +118,17 @@ impl Strippers {
             dtheta_rad: [0.0; 3],
             valid: 0,
         };
-        let input = |a: usize| AxisInput::from_sample(s, Axis::ALL[a]);
-        match self {
-            Strippers::Estimator(e) => {
-                let o = [
-                    e[0].update(input(0)),
-                    e[1].update(input(1)),
-                    e[2].update(input(2)),
-                ];
-                for a in 0..3 {
-                    row.dtheta_rad[a] = o[a].dtheta_rad;
-                    if o[a].valid_for(s.flags) {
-                        row.valid |= 1 << a;
-                    }
-                }
-                (row, Some(o))
-            }
-            Strippers::Baseline(b) => {
-                for a in 0..3 {
-                    let o = b[a].strip(input(a));
-                    row.dtheta_rad[a] = o.dtheta_counts * w_rlg_rad[a];
-                    if o.valid {
-                        row.valid |= 1 << a;
-                    }
-                }
-                (row, None)
-            }
+        let mut outs = [None; 3];
+        for (a, (strip, out)) in self.0.iter_mut().zip(&mut outs).enumerate() {
+            let (step, o) = strip.step(s, Axis::ALL[a], w_rlg_rad[a]);
+            row.dtheta_rad[a] = step.dtheta_rad;
+            row.valid |= u8::from(step.valid) << a;
+            *out = o;
         }
+        let outs = match outs {
+            [Some(x), Some(y), Some(z)] => Some([x, y, z]),
+            _ => None,
+        };
+        (row, outs)
     }
 }
