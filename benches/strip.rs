@@ -3,7 +3,7 @@
 //! runs in samples/s. Target (issue 2): >= 1 M samples/s. CSV in and out is
 //! also run with `--method trapping` (the I/O floor) in alternation with the
 //! estimator, and the ratio of the median wall times printed (issue 12:
-//! <= 1.2x).
+//! <= 1.2x), with the median of each round's ratio beside it.
 //!
 //! `cargo bench --bench strip` (writes ~0.5 GB to a temp folder, removed after).
 
@@ -18,8 +18,9 @@ use rlg_config::Config;
 use rlgd::cli::sim::{Scenario, SimOptions};
 use rlgd::cli::strip::{Method, StripOptions};
 
-/// Alternating estimator / trapping runs of CSV in, CSV out.
-const RATIO_ROUNDS: usize = 5;
+/// Alternating estimator / trapping runs of CSV in, CSV out (the VM's
+/// speed moves by tens of % between runs a few seconds apart).
+const RATIO_ROUNDS: usize = 9;
 
 /// User + system CPU time of this process so far (all its threads), s.
 fn cpu_s() -> f64 {
@@ -130,6 +131,18 @@ fn main() -> anyhow::Result<()> {
         list(&est_wall, 1.0),
         list(&trap_wall, 1.0),
         me / mt
+    );
+    // each round's pair ran seconds apart: their ratio drifts less with the
+    // machine's speed than the medians do
+    let ratios: Vec<f64> = est_wall
+        .iter()
+        .zip(&trap_wall)
+        .map(|(e, t)| e / t)
+        .collect();
+    println!(
+        "strip csv -> csv wall time, each round's estimator / trapping: median {:.2}x (rounds: {})",
+        median(ratios.clone(), 1e-4),
+        list(&ratios, 1.0)
     );
     let (ce, ct) = (
         median(est_cpu.clone(), 1e-6),
