@@ -28,7 +28,7 @@ import sys
 PARTS = [
     ("fit: push (store the row; where solved: ramp shift, rows out and in; refresh every 4 windows)",
      {"lse.rs": ["accumulate", "push", "push_deferred", "store", "count_refresh", "bring_up_to_date",
-                 "add_rows", "add_slice", "slot_back", "count_f64", "advance", "h_at", "refresh",
+                 "add_rows", "add_slice", "add_slice_paired", "mac", "slot_back", "count_f64", "advance", "h_at", "refresh",
                  "is_full", "len"],
       "fit.rs": ["push", "push_deferred", "plain", "is_full", "len"]}),
     ("fit: solve (LDL^T 4x4, 2 channels, RSS) and its Fitted",

@@ -221,6 +221,9 @@ impl<const P: usize> Sums<P> {
     /// not).
     #[inline(always)]
     fn add_slice(&mut self, rows: &[Row<P>], at: (u64, f64)) {
+        if P == 4 {
+            return self.add_slice_paired(rows, at);
+        }
         let mut m = self.m;
         for row in rows {
             let h = row.h_at(at.0, at.1);
@@ -242,6 +245,60 @@ impl<const P: usize> Sums<P> {
             }
         }
         (self.r, self.zz) = (r, zz);
+    }
+
+    /// [`Sums::add_slice`] for the ramp regressor (`P` = 4) in one pass:
+    /// its 20 sums as ten pairs that SSE2 holds in ten registers, each
+    /// pair the lane-wise product of `lo = [h_0, h_1]`, `hi = [h_2, h_3]`
+    /// and `z`:
+    ///
+    /// ```text
+    /// [M00, M11] += lo lo    [M22, M33] += hi hi     [M20, M31] += hi lo
+    /// [M21, M30] += hi swap(lo)                      [M10, M32] += [h1, h3] [h0, h2]
+    /// [r_c0, r_c1] += lo z_c [r_c2, r_c3] += hi z_c  [zz_0, zz_1] += z z
+    /// ```
+    ///
+    /// Each sum gets the same products in the same order as in the two
+    /// passes, so the results are the same to the bit.
+    #[inline(always)]
+    fn add_slice_paired(&mut self, rows: &[Row<P>], at: (u64, f64)) {
+        #[inline(always)]
+        fn mac(acc: &mut [f64; 2], a: [f64; 2], b: [f64; 2]) {
+            acc[0] += a[0] * b[0];
+            acc[1] += a[1] * b[1];
+        }
+        let (m, r) = (&mut self.m, &mut self.r);
+        let mut d_lo = [m[0][0], m[1][1]];
+        let mut d_hi = [m[2][2], m[3][3]];
+        let mut hi_lo = [m[2][0], m[3][1]];
+        let mut hi_swap = [m[2][1], m[3][0]];
+        let mut odd_even = [m[1][0], m[3][2]];
+        let mut r0 = [[r[0][0], r[0][1]], [r[0][2], r[0][3]]];
+        let mut r1 = [[r[1][0], r[1][1]], [r[1][2], r[1][3]]];
+        let mut zz = self.zz;
+        for row in rows {
+            let h = row.h_at(at.0, at.1);
+            let (lo, hi) = ([h[0], h[1]], [h[2], h[3]]);
+            let z = row.z;
+            mac(&mut d_lo, lo, lo);
+            mac(&mut d_hi, hi, hi);
+            mac(&mut hi_lo, hi, lo);
+            mac(&mut hi_swap, hi, [lo[1], lo[0]]);
+            mac(&mut odd_even, [lo[1], hi[1]], [lo[0], hi[0]]);
+            mac(&mut r0[0], lo, [z[0]; 2]);
+            mac(&mut r0[1], hi, [z[0]; 2]);
+            mac(&mut r1[0], lo, [z[1]; 2]);
+            mac(&mut r1[1], hi, [z[1]; 2]);
+            mac(&mut zz, z, z);
+        }
+        [m[0][0], m[1][1]] = d_lo;
+        [m[2][2], m[3][3]] = d_hi;
+        [m[2][0], m[3][1]] = hi_lo;
+        [m[2][1], m[3][0]] = hi_swap;
+        [m[1][0], m[3][2]] = odd_even;
+        [[r[0][0], r[0][1]], [r[0][2], r[0][3]]] = r0;
+        [[r[1][0], r[1][1]], [r[1][2], r[1][3]]] = r1;
+        self.zz = zz;
     }
 }
 

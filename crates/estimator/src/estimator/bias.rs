@@ -249,10 +249,14 @@ impl Bias {
             p[3] + p[8] * s + p[9] * q,
         ];
         let sv = ph[0] + ph[2] * s + ph[3] * q + R_QUANT + R_REL * a2;
-        if !(sv > 0.0 && sv.is_finite()) {
+        // `sv` positive and finite (NaN fails both tests; `1 / sv` is 0
+        // only for an infinite `sv`, and positive for every finite
+        // positive one): two compares, where `sv.is_finite()` compiles to
+        // a classification of the bits
+        let inv = 1.0 / sv;
+        if !(sv > 0.0 && inv > 0.0) {
             return 0.0;
         }
-        let inv = 1.0 / sv;
         if s * s > 0.5 {
             // near the peaks the amplitude dominates the innovation: its
             // normalised square above 1 says the amplitude moves more than
