@@ -215,10 +215,10 @@ impl<const P: usize> Sums<P> {
         self.weight += sign * count_f64(count);
     }
 
-    /// Adds the rows of `rows`, relative to period `at.0`, in two passes:
-    /// `M`'s ten sums, then `r`'s eight and `zz`'s two, so that each
-    /// pass's sums stay in registers across the rows (all 21 at once do
-    /// not).
+    /// Adds the rows of `rows`, relative to period `at.0`. The ramp
+    /// regressor (`P` = 4) goes through [`Sums::add_slice_paired`]; the
+    /// paper's (`P` = 3) in two passes, `M`'s sums, then `r`'s and `zz`'s,
+    /// so that each pass's sums stay in registers across the rows.
     #[inline(always)]
     fn add_slice(&mut self, rows: &[Row<P>], at: (u64, f64)) {
         if P == 4 {
