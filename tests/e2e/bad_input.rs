@@ -515,6 +515,24 @@ fn truncated_candump_line_without_lenient_stops_strip_and_run_naming_file_and_li
     assert!(strip(cfg, &bad.path, &stripped, true).status.success());
     let rows = read_rows(&stripped);
     assert_daemon_is_strip(msgs, &rows[..msgs.len()]);
+    // the failed strip wrote every row before the error, in order, as the
+    // lenient run (which goes on past it) has them
+    let strict = read_rows(&d.path().join("s.csv"));
+    assert!(
+        strict.len() > B as usize,
+        "rows before the error: {}",
+        strict.len()
+    );
+    assert_eq!(
+        strict[..],
+        rows[..strict.len()],
+        "the rows before the error"
+    );
+    println!(
+        "strict strip: {} rows before the error, the daemon published {}",
+        strict.len(),
+        msgs.len()
+    );
 }
 
 /// `rec/bad.csv`: `rec/raw.csv` with garbage mid-file (the first bad line
