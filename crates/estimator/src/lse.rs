@@ -216,35 +216,17 @@ impl<const P: usize> Sums<P> {
     }
 
     /// Adds the rows of `rows`, relative to period `at.0`. The ramp
-    /// regressor (`P` = 4) goes through [`Sums::add_slice_paired`]; the
-    /// paper's (`P` = 3) in two passes, `M`'s sums, then `r`'s and `zz`'s,
-    /// so that each pass's sums stay in registers across the rows.
+    /// regressor (`P` = 4), the estimator's, goes through
+    /// [`Sums::add_slice_paired`]; the paper's (`P` = 3) a row at a time
+    /// ([`Sums::accumulate`]: the same products, in the same order).
     #[inline(always)]
     fn add_slice(&mut self, rows: &[Row<P>], at: (u64, f64)) {
         if P == 4 {
             return self.add_slice_paired(rows, at);
         }
-        let mut m = self.m;
         for row in rows {
-            let h = row.h_at(at.0, at.1);
-            for i in 0..P {
-                for j in 0..=i {
-                    m[i][j] += h[i] * h[j];
-                }
-            }
+            self.accumulate(&row.h_at(at.0, at.1), &row.z, 1.0);
         }
-        self.m = m;
-        let (mut r, mut zz) = (self.r, self.zz);
-        for row in rows {
-            let h = row.h_at(at.0, at.1);
-            for c in 0..CHANNELS {
-                for i in 0..P {
-                    r[c][i] += h[i] * row.z[c];
-                }
-                zz[c] += row.z[c] * row.z[c];
-            }
-        }
-        (self.r, self.zz) = (r, zz);
     }
 
     /// [`Sums::add_slice`] for the ramp regressor (`P` = 4) in one pass:
@@ -258,8 +240,9 @@ impl<const P: usize> Sums<P> {
     /// [r_c0, r_c1] += lo z_c [r_c2, r_c3] += hi z_c  [zz_0, zz_1] += z z
     /// ```
     ///
-    /// Each sum gets the same products in the same order as in the two
-    /// passes, so the results are the same to the bit.
+    /// Each sum gets the same products in the same order as
+    /// [`Sums::accumulate`] gives it, so the results are the same to the
+    /// bit.
     #[inline(always)]
     fn add_slice_paired(&mut self, rows: &[Row<P>], at: (u64, f64)) {
         #[inline(always)]
