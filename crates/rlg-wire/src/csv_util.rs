@@ -267,13 +267,13 @@ pub(crate) fn push_f64(buf: &mut Vec<u8>, v: f64) {
     }
     let mut z = zmij::Buffer::new();
     let text = z.format_finite(v).as_bytes();
-    // zmij's exponent is at most `e-324`: its `e` is among the last 5 bytes
-    let tail = text.len().saturating_sub(5);
-    let Some(e) = text[tail..]
-        .iter()
-        .rposition(|&c| c == b'e')
-        .map(|i| tail + i)
-    else {
+    // zmij's exponent, `e-7` to `e-324` or `e+16` to `e+308`, begins 3 to 5
+    // bytes from the end
+    let n = text.len();
+    let e = (3..=5)
+        .map(|k| n.wrapping_sub(k))
+        .find(|&i| text.get(i) == Some(&b'e'));
+    let Some(e) = e else {
         // std's layout already; an integer without zmij's `.0`
         let text = text.strip_suffix(b".0").unwrap_or(text);
         buf.extend_from_slice(text);
@@ -290,14 +290,16 @@ pub(crate) fn push_f64(buf: &mut Vec<u8>, v: f64) {
         [d, ..] => (*d, &[][..]),
         [] => return push_display(buf, v),
     };
-    // laid out in one local buffer, written at once; a run of zeros longer
-    // than it allows (|v| < 1e-40 or >= 1e40) goes to `{}`
+    // laid out in place, on a run of zeros long enough for any of them; a
+    // run longer than it allows (|v| < 1e-40 or >= 1e40) goes to `{}`
     let zeros = if x < 0 { -x - 1 } else { x - rest.len() as i64 };
     if !(0..=40).contains(&zeros) || rest.len() > 16 {
         return push_display(buf, v);
     }
     let zeros = zeros as usize;
-    let mut out = [b'0'; 64];
+    let at = buf.len();
+    buf.extend_from_slice(&[b'0'; 64]);
+    let out = &mut buf[at..];
     if neg {
         out[0] = b'-';
     }
@@ -305,15 +307,14 @@ pub(crate) fn push_f64(buf: &mut Vec<u8>, v: f64) {
     if x < 0 {
         out[i + 1] = b'.';
         i += 2 + zeros;
-        out[i] = first;
-        out[i + 1..i + 1 + rest.len()].copy_from_slice(rest);
-        i += 1 + rest.len();
-    } else {
-        out[i] = first;
-        out[i + 1..i + 1 + rest.len()].copy_from_slice(rest);
-        i += 1 + rest.len() + zeros;
     }
-    buf.extend_from_slice(&out[..i]);
+    out[i] = first;
+    out[i + 1..i + 1 + rest.len()].copy_from_slice(rest);
+    i += 1 + rest.len();
+    if x >= 0 {
+        i += zeros;
+    }
+    buf.truncate(at + i);
 }
 
 /// Whether the finite, nonzero `v` may lie exactly halfway between two
@@ -362,27 +363,14 @@ fn decimal_exponent(b: &[u8]) -> i64 {
     }
 }
 
-/// Appends an unsigned integer in decimal (fast path for the hot loops).
-pub(crate) fn push_u64(buf: &mut Vec<u8>, mut v: u64) {
-    let mut tmp = [0u8; 20];
-    let mut i = tmp.len();
-    loop {
-        i -= 1;
-        tmp[i] = b'0' + (v % 10) as u8;
-        v /= 10;
-        if v == 0 {
-            break;
-        }
-    }
-    buf.extend_from_slice(&tmp[i..]);
+/// Appends an unsigned integer in decimal (itoa's digits: two at a time).
+pub(crate) fn push_u64(buf: &mut Vec<u8>, v: u64) {
+    buf.extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
 }
 
 /// Appends a signed integer in decimal.
 pub(crate) fn push_i64(buf: &mut Vec<u8>, v: i64) {
-    if v < 0 {
-        buf.push(b'-');
-    }
-    push_u64(buf, v.unsigned_abs());
+    buf.extend_from_slice(itoa::Buffer::new().format(v).as_bytes());
 }
 
 /// Finds a required column by name in a header; errors if absent or repeated.
