@@ -601,9 +601,11 @@ impl<const P: usize> SlidingFit<P> {
 
     /// Becomes a copy of `other` (same `n`) with window kind `kind`, without
     /// allocating: used to hand a replayed warm-up window to the live fit.
+    /// Rows `other` deferred are brought in under its own kind first: only
+    /// a rectangular window defers, and the rows that left it are removed.
     pub fn copy_from(&mut self, other: &Self, kind: WindowKind) {
         debug_assert_eq!(self.n, other.n);
-        self.kind = kind;
+        self.kind = other.kind;
         self.sums = other.sums;
         self.ring.copy_from_slice(&other.ring);
         self.head = other.head;
@@ -613,6 +615,10 @@ impl<const P: usize> SlidingFit<P> {
         self.shift = other.shift;
         self.since_refresh = other.since_refresh;
         self.now = other.now;
+        if self.fresh > 0 || self.shift > 0 {
+            self.bring_up_to_date();
+        }
+        self.kind = kind;
     }
 
     /// Empties the window.

@@ -129,3 +129,52 @@ fn deferred_rows_match_batch_over_a_long_run() {
 fn exponential_forgetting_matches_weighted_batch() {
     within_rounding(run::<4>(WindowKind::Exponential, 50, 400_000, 3, 0));
 }
+
+/// A rectangular window with rows still deferred, copied as an exponential
+/// one (the warm-up's hand-over to the live fit): the copy holds the
+/// rectangular window's sums, its deferred rows in and the rows that left
+/// out, not the deferred state read under the other kind.
+#[test]
+fn a_copy_with_deferred_rows_keeps_the_window_it_copied() {
+    let n = 50;
+    let mut rng = Pcg64::seed_from_u64(8);
+    let mut rect = SlidingFit::<4>::new(WindowKind::Rectangular, n);
+    let mut hist = Vec::new();
+    for k in 0..(3 * n + 7) as u64 {
+        let p = 0.9 * k as f64;
+        let h = [p.cos(), p.sin(), 1.0, 0.0];
+        let z = [
+            (80.0 * h[0] + 30.0 * h[1] + 0.4 + rng.random_range(-0.5..0.5)).round(),
+            (70.0 * h[0] - 20.0 * h[1] + rng.random_range(-0.5..0.5)).round(),
+        ];
+        let row = Row { h, end: k + 1, z };
+        // every 8th at once; the last 7 wait
+        if k % 8 == 0 {
+            rect.push(row);
+        } else {
+            rect.push_deferred(row);
+        }
+        hist.push(row);
+    }
+    let end = hist.last().map_or(0, |r| r.end);
+    let rows: Vec<_> = hist[hist.len() - n..]
+        .iter()
+        .map(|r| {
+            let mut h = r.h;
+            h[3] += h[2] * (r.end as f64 - end as f64) / n as f64;
+            (h, r.z, end - r.end)
+        })
+        .collect();
+    let oracle = batch_solve::<4>(&rows, &vec![1.0; n]).expect("oracle solvable");
+    let mut copy = SlidingFit::<4>::new(WindowKind::Exponential, n);
+    copy.copy_from(&rect, WindowKind::Exponential);
+    let got = copy.solve().expect("window solvable");
+    let mut worst = 0.0f64;
+    for c in 0..CHANNELS {
+        let scale = oracle[c].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        for j in 0..4 {
+            worst = worst.max((got.x[c][j] - oracle[c][j]).abs() / scale);
+        }
+    }
+    within_rounding(worst);
+}
