@@ -11,7 +11,7 @@ use anyhow::{Context, Result};
 use crossbeam_channel::{bounded, Receiver, Sender};
 pub use rlg_report::{AxisStep, AxisStrip, Method, Strippers};
 use rlg_source::{open_recording, InputFormat, RecordingOptions, SampleSource, SourceStats};
-use rlg_types::{Axis, RawSample, StrippedRow};
+use rlg_types::{Axis, RawSample};
 use rlg_wire::StrippedCsvWriter;
 
 use rlg_config::Config;
@@ -302,24 +302,16 @@ fn write_rows<W: std::io::Write>(
         }
         let mut extra = [0.0f64; 15];
         for (i, s) in x.raw.iter().enumerate() {
-            let mut row = StrippedRow {
-                seq: s.seq,
-                t_s: s.t_s,
-                dtheta_rad: [0.0; 3],
-                valid: 0,
-            };
+            let steps = axes.map(|b| b.steps[i]);
             for (a, b) in axes.iter().enumerate() {
-                let step = b.steps[i];
-                row.dtheta_rad[a] = step.dtheta_rad;
-                row.valid |= u8::from(step.valid) << a;
-                sum.valid[a] += u64::from(step.valid);
+                sum.valid[a] += u64::from(steps[a].valid);
                 if diagnostics {
                     for (c, v) in b.diag[i].iter().enumerate() {
                         extra[3 * c + a] = *v;
                     }
                 }
             }
-            w.write_row(&row, &extra[..n_extra])?;
+            w.write_row(&AxisStep::row(s, steps), &extra[..n_extra])?;
         }
         sum.rows += n as u64;
         if let Some(b) = bar {

@@ -41,6 +41,20 @@ pub struct AxisStep {
     pub valid: bool,
 }
 
+impl AxisStep {
+    /// The stripped row of `s` from its axes' steps (x, y, z): increment
+    /// `a` and valid bit `a` are axis `a`'s.
+    #[inline]
+    pub fn row(s: &RawSample, steps: [AxisStep; 3]) -> StrippedRow {
+        StrippedRow {
+            seq: s.seq,
+            t_s: s.t_s,
+            dtheta_rad: steps.map(|st| st.dtheta_rad),
+            valid: (0..3).fold(0, |v, a| v | u8::from(steps[a].valid) << a),
+        }
+    }
+}
+
 impl AxisStrip {
     /// The method's stripper for one axis configured by `cfg`.
     pub fn new(cfg: &EstimatorConfig, method: Method) -> Self {
@@ -112,19 +126,12 @@ impl Strippers {
         s: &RawSample,
         w_rlg_rad: &[f64; 3],
     ) -> (StrippedRow, Option<[AxisOutput; 3]>) {
-        let mut row = StrippedRow {
-            seq: s.seq,
-            t_s: s.t_s,
-            dtheta_rad: [0.0; 3],
-            valid: 0,
-        };
+        let mut steps = [AxisStep::default(); 3];
         let mut outs = [None; 3];
-        for (a, (strip, out)) in self.0.iter_mut().zip(&mut outs).enumerate() {
-            let (step, o) = strip.step(s, Axis::ALL[a], w_rlg_rad[a]);
-            row.dtheta_rad[a] = step.dtheta_rad;
-            row.valid |= u8::from(step.valid) << a;
-            *out = o;
+        for (a, strip) in self.0.iter_mut().enumerate() {
+            (steps[a], outs[a]) = strip.step(s, Axis::ALL[a], w_rlg_rad[a]);
         }
+        let row = AxisStep::row(s, steps);
         let outs = match outs {
             [Some(x), Some(y), Some(z)] => Some([x, y, z]),
             _ => None,
