@@ -317,10 +317,12 @@ fn write_rows<W: std::io::Write>(
         if let Some(b) = bar {
             b.set_position(sum.rows);
         }
+        // each axis' buffers go back to it; of the three handles to the
+        // samples two are dropped here, and the last (then the only one)
+        // gives the reader its buffer back
         let mut last = None;
         for (tx, AxisBatch { raw, steps, diag }) in back_txs.iter().zip([x, y, z]) {
             let _ = tx.try_send((steps, diag));
-            // the other axes' handles to the samples go here
             last = Some(raw);
         }
         if let Some(Ok(raw)) = last.map(Arc::try_unwrap) {

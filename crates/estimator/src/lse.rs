@@ -9,8 +9,9 @@
 //! period rows. With `P = 3` the ramp column is dropped: the paper's model.
 //!
 //! The window keeps `M = sum h h^T` and `r_c = sum h z_c` for the channels
-//! `c in {vf, rlg}`; `x_c = M^-1 r_c` (paper eq. 11) is one Cholesky
-//! factorisation and two triangular solves. Sliding one period:
+//! `c in {vf, rlg}`; `x_c = M^-1 r_c` (paper eq. 11) is one `L D L^T`
+//! factorisation (Cholesky without square roots) and two triangular solves
+//! per channel. Sliding one period:
 //!
 //! * the ramp origin moves: every row becomes `T h` with `T = I - delta e_3 e_2^T`
 //!   (`delta = periods / n`), so `M <- T M T^T`, `r <- T r` (O(1));
@@ -285,10 +286,12 @@ impl<const P: usize> Sums<P> {
     }
 }
 
-/// `x as f64` for a row count (far below `2^53`): exact, in one
-/// instruction (the signed conversion).
+/// `x as f64` for a count that is far below `2^53` (a window length, a
+/// row count): exact, as the unsigned conversion is, in one instruction
+/// (the signed one) instead of the five of an unsigned 64-bit one.
 #[inline(always)]
-fn count_f64(x: usize) -> f64 {
+pub(crate) fn count_f64(x: usize) -> f64 {
+    debug_assert!(x < (1usize << 53));
     x as i64 as f64
 }
 
@@ -408,9 +411,7 @@ impl<const P: usize> SlidingFit<P> {
     /// first).
     #[inline(always)]
     pub fn push(&mut self, row: Row<P>) {
-        if self.fresh > 0 || self.shift > 0 {
-            self.bring_up_to_date();
-        }
+        self.catch_up();
         let periods = row.end.saturating_sub(self.now).max(1);
         self.advance(periods);
         self.now = row.end;
@@ -471,6 +472,15 @@ impl<const P: usize> SlidingFit<P> {
         }
     }
 
+    /// [`Self::bring_up_to_date`] if rows wait (the sums are then the
+    /// eager ones).
+    #[inline(always)]
+    fn catch_up(&mut self) {
+        if self.fresh > 0 || self.shift > 0 {
+            self.bring_up_to_date();
+        }
+    }
+
     /// The deferred rows into the sums: shifted by the periods since, the
     /// rows that left the window out and the new ones in, relative to now
     /// ([`Sums::add_rows`]).
@@ -515,9 +525,7 @@ impl<const P: usize> SlidingFit<P> {
         if self.len < P + 1 {
             return Err(SolveError::TooFewRows);
         }
-        if self.fresh > 0 || self.shift > 0 {
-            self.bring_up_to_date();
-        }
+        self.catch_up();
         let sums = &self.sums;
         // M = L D L^T (unit L, no square roots: the pivot chain is one
         // reciprocal per column); `inv` holds 1 / D_ii
@@ -615,9 +623,7 @@ impl<const P: usize> SlidingFit<P> {
         self.shift = other.shift;
         self.since_refresh = other.since_refresh;
         self.now = other.now;
-        if self.fresh > 0 || self.shift > 0 {
-            self.bring_up_to_date();
-        }
+        self.catch_up();
         self.kind = kind;
     }
 

@@ -45,7 +45,7 @@ use num_complex::Complex64;
 
 use crate::config::{EstimatorConfig, WindowKind};
 use crate::fit::{Fit, Fitted, Row4};
-use crate::lse::{RLG, VF};
+use crate::lse::{count_f64, RLG, VF};
 use crate::osc::Osc;
 use bias::Bias;
 pub(crate) use bias::SETTLE_S;
@@ -143,10 +143,10 @@ pub struct AxisEstimator {
 /// later at 2 kHz. Measured on the random
 /// gyros (seeds 1-20, the worst excess over the oracle's max; bound 0.5
 /// pulse): every period 0.45, every 4th 0.45, every 8th 0.45, every 16th
-/// 0.58 (seed 14 z: 3.40 pulses against the oracle's 2.82). Solving every
-/// 8th period took the per-sample update from 1516 to 1036 instructions,
-/// and the fit's sums deferred to the solve between (`push_row`,
-/// [`crate::lse::SlidingFit::push_deferred`]) to 983 (`benches/README.md`).
+/// 0.58 (seed 14 z: 3.40 pulses against the oracle's 2.82). Between
+/// solves the fit's sums wait for the next one (`push_row`,
+/// [`crate::lse::SlidingFit::push_deferred`]); the instructions this saves
+/// are in `benches/README.md`.
 pub(crate) const SOLVE_EVERY: u64 = 8;
 
 /// The periods a learning step over `periods` counts as evidence for: as
@@ -191,15 +191,6 @@ struct Window {
     m: f64,
     /// The row's ramp sum (zero for a row left out of the fit).
     tau_rel: f64,
-}
-
-/// `x as f64` for a count that is far below `2^53` (a window length, a
-/// row count): exact, as the unsigned conversion is, in one instruction
-/// (the signed one) instead of the five of an unsigned 64-bit one.
-#[inline(always)]
-pub(crate) fn count_f64(x: usize) -> f64 {
-    debug_assert!(x < (1usize << 53));
-    x as i64 as f64
 }
 
 /// Builds the row of a sample: advances the oscillator over the missing

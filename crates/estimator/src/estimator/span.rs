@@ -28,7 +28,7 @@ impl SpanState {
     /// changes over windows).
     #[inline]
     pub fn track_centre(&mut self, theta: f64, f: &Fitted, osc: &Osc, n: usize) {
-        let a = (2 * GAIN_EVERY) as f64 / super::count_f64(n);
+        let a = (2 * GAIN_EVERY) as f64 / crate::lse::count_f64(n);
         let dm = theta - model_angle(f, osc);
         self.centre += a * (dm - self.centre);
     }
