@@ -140,7 +140,7 @@ pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
 }
 
 /// The most samples of a run on the shipped defaults that fusion may stand
-/// in for, as a fraction of the run.
+/// in for, as a fraction of the run, besides one stall of the VM.
 ///
 /// The end-to-end tests run the shipped `[fusion] late_ms` (100 ms): fusion
 /// strips an axis itself when its worker's output is later than that
@@ -149,6 +149,16 @@ pub fn child_pids(pid: u32, words: &[&str]) -> Vec<libc::pid_t> {
 /// a sample says so (flag `STAND_IN`, the axis not valid) and is within the
 /// stand-in's error, so a test accepts it. Beyond 2 % of a run (0.2 s of a
 /// 10 s run) the pipeline, not the VM, is at fault.
+///
+/// Not counted: the longest stretch of stand-ins, if the workers' output
+/// was used again after it. Now and then a stage of this VM runs late by
+/// most of a second, and fusion stands in for it, as designed. Seen once
+/// in CI: 1535 samples (0.77 s) in one stretch of an 8851-sample run, as a
+/// worker stopped for 0.9 s gives. The host takes time from this VM's CPUs
+/// (`/proc/stat` counts it as steal: up to 30 ms in 100 ms on both CPUs
+/// for a second of a build, seen here). A pipeline that cannot keep up
+/// stands in again and again, and one that never hands back has no worker
+/// output after its stretch: both fail.
 pub const MAX_STAND_IN_FRACTION: f64 = 0.02;
 
 /// True if fusion stood in for an axis of `m` (flag `STAND_IN`).
@@ -156,22 +166,74 @@ pub fn stood_in(m: &StrippedRate) -> bool {
     m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN)
 }
 
+/// The stand-ins of a run.
+#[derive(Debug)]
+pub struct StandIns {
+    /// Samples stood in for.
+    pub n: usize,
+    /// Of those, outside the longest stretch if the workers' output was
+    /// used again after it (else all).
+    pub besides: usize,
+    /// The stretches of consecutive stood-in messages: first and last seq.
+    pub stretches: Vec<(u64, u64)>,
+}
+
+impl StandIns {
+    /// Of the messages `msgs`.
+    pub fn of(msgs: &[StrippedRate]) -> Self {
+        // (first index, length)
+        let mut runs: Vec<(usize, usize)> = Vec::new();
+        for (k, m) in msgs.iter().enumerate() {
+            if !stood_in(m) {
+                continue;
+            }
+            match runs.last_mut() {
+                Some((first, len)) if *first + *len == k => *len += 1,
+                _ => runs.push((k, 1)),
+            }
+        }
+        let n = runs.iter().map(|r| r.1).sum();
+        let handed_back = runs
+            .iter()
+            .max_by_key(|r| r.1)
+            .filter(|&&(k, len)| k + len < msgs.len());
+        Self {
+            n,
+            besides: n - handed_back.map_or(0, |r| r.1),
+            stretches: runs
+                .iter()
+                .map(|&(k, len)| (msgs[k].seq, msgs[k + len - 1].seq))
+                .collect(),
+        }
+    }
+
+    /// True if at most [`MAX_STAND_IN_FRACTION`] of `len` messages were
+    /// stood in for, besides one stall of the VM.
+    pub fn few(&self, len: usize) -> bool {
+        self.besides as f64 <= MAX_STAND_IN_FRACTION * len as f64
+    }
+}
+
 /// The samples of `msgs` stood in for, printed, and at most
-/// [`MAX_STAND_IN_FRACTION`] of them.
+/// [`MAX_STAND_IN_FRACTION`] of them besides their longest stretch, if the
+/// workers' output follows it ([`StandIns::few`]).
 pub fn assert_few_stand_ins(msgs: &[StrippedRate], what: &str) -> usize {
-    let n = msgs.iter().filter(|m| stood_in(m)).count();
-    let seqs = msgs.iter().filter(|m| stood_in(m)).map(|m| m.seq);
-    let (first, last) = (seqs.clone().min(), seqs.max());
+    let s = StandIns::of(msgs);
     eprintln!(
-        "{what}: {n} of {} samples stood in for (seq {first:?}..={last:?})",
-        msgs.len()
+        "{what}: {} of {} samples stood in for, {} besides one stall handed back (stretches, seq: {:?})",
+        s.n,
+        msgs.len(),
+        s.besides,
+        s.stretches
     );
     assert!(
-        n as f64 <= MAX_STAND_IN_FRACTION * msgs.len() as f64,
-        "{what}: {n} of {} samples stood in for",
-        msgs.len()
+        s.few(msgs.len()),
+        "{what}: {} of {} samples stood in for, {} besides one stall handed back",
+        s.n,
+        msgs.len(),
+        s.besides
     );
-    n
+    s.n
 }
 
 /// Collects `rlg/rate` until `n` messages arrived or the child exited.
@@ -266,4 +328,49 @@ pub fn rlgmon_bin() -> std::path::PathBuf {
         p.display()
     );
     p
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run of `n` messages, stood in for on the seqs `from..to` of each
+    /// `(from, to)` of `stretches`.
+    fn run(n: u64, stretches: &[(u64, u64)]) -> Vec<StrippedRate> {
+        (0..n)
+            .map(|seq| {
+                let mut m = StrippedRate {
+                    seq,
+                    span: 1,
+                    ..Default::default()
+                };
+                if stretches
+                    .iter()
+                    .any(|&(from, to)| (from..to).contains(&seq))
+                {
+                    m.insert_flags(rlg_ipc::RateFlags::STAND_IN);
+                }
+                m
+            })
+            .collect()
+    }
+
+    fn passes(msgs: &[StrippedRate]) -> bool {
+        StandIns::of(msgs).few(msgs.len())
+    }
+
+    #[test]
+    fn one_stall_of_the_vm_passes_a_pipeline_that_cannot_keep_up_fails() {
+        // none; 2 % in short stretches; the CI run's 0.77 s stall
+        assert!(passes(&run(10_000, &[])));
+        assert!(passes(&run(10_000, &[(100, 150), (5000, 5150)])));
+        assert!(passes(&run(8851, &[(5397, 6932)])));
+        // ... with 2 % more besides it
+        assert!(passes(&run(8851, &[(100, 277), (5397, 6932)])));
+        // beyond: stand-ins again and again; a stall never handed back; two stalls
+        let again: Vec<_> = (0..40).map(|k| (k * 250, k * 250 + 10)).collect();
+        assert!(!passes(&run(10_000, &again)));
+        assert!(!passes(&run(10_000, &[(7000, 10_000)])));
+        assert!(!passes(&run(10_000, &[(1000, 1300), (5000, 5300)])));
+    }
 }

@@ -192,6 +192,9 @@ enum Fault {
     KillDriver,
     /// `kill -9` of fusion.
     KillFusion,
+    /// `kill -STOP` of every stage (as a VM freeze), `kill -CONT` this much
+    /// later (s).
+    FreezeAll(f64),
 }
 
 impl Fault {
@@ -202,16 +205,19 @@ impl Fault {
             Fault::StallWorkerZ(_) => &["estimator", "z"],
             Fault::KillDriver => &["driver"],
             Fault::KillFusion => &["fusion"],
+            Fault::FreezeAll(_) => &[],
         }
     }
 
-    /// Its index in `rlg_ipc::STAGE_NAMES`.
+    /// Its victim's index in `rlg_ipc::STAGE_NAMES` (`usize::MAX`: every
+    /// stage's, none restarted).
     fn stage(self) -> usize {
         match self {
             Fault::KillFusion => 0,
             Fault::KillWorkerY => 2,
             Fault::StallWorkerZ(_) => 3,
             Fault::KillDriver => 4,
+            Fault::FreezeAll(_) => usize::MAX,
         }
     }
 
@@ -244,6 +250,8 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
     let mut msgs: Vec<StrippedRate> = Vec::with_capacity(n as usize);
     let t0 = Instant::now();
     let mut done = false;
+    // the first sample period not yet published when the fault was done
+    let mut faulted_at = 0u64;
     let covered = |msgs: &[StrippedRate]| msgs.last().map(|m| m.seq + 1).unwrap_or(0);
     // health and stages are read as they come: a killed fusion's buffered
     // health messages vanish with its shared memory
@@ -263,15 +271,21 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         let t_run = covered(&msgs) as f64 / 2000.0;
         if !done && t_run >= at_s {
             done = true;
+            faulted_at = covered(&msgs);
             let sig = match fault {
-                Fault::StallWorkerZ(_) => libc::SIGSTOP,
+                Fault::StallWorkerZ(_) | Fault::FreezeAll(_) => libc::SIGSTOP,
                 _ => libc::SIGKILL,
             };
             // the shutdown check below sees the running pipeline's files
             assert!(iox2_leftovers(&p).len() > 20, "{:?}", iox2_leftovers(&p));
             let pids = child_pids(sup, fault.victim());
-            assert_eq!(pids.len(), 1, "one process {:?}: {pids:?}", fault.victim());
-            eprintln!("{fault:?} at {t_run:.2} s of samples: pid {}", pids[0]);
+            let want = if matches!(fault, Fault::FreezeAll(_)) {
+                5
+            } else {
+                1
+            };
+            assert_eq!(pids.len(), want, "processes {:?}: {pids:?}", fault.victim());
+            eprintln!("{fault:?} at {t_run:.2} s of samples: pids {pids:?}");
             if fault == Fault::KillWorkerY {
                 // a kill -9 alone races the deadline: the supervisor has a
                 // worker back in 80-200 ms (20 ms back-off, start, warm
@@ -289,9 +303,11 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
                     }
                 }
             }
-            // SAFETY: signalling a process of this test's pipeline.
-            unsafe { libc::kill(pids[0], sig) };
-            if let Fault::StallWorkerZ(d) = fault {
+            for &pid in &pids {
+                // SAFETY: signalling a process of this test's pipeline.
+                unsafe { libc::kill(pid, sig) };
+            }
+            if let Fault::StallWorkerZ(d) | Fault::FreezeAll(d) = fault {
                 let c = Instant::now() + Duration::from_secs_f64(d);
                 while Instant::now() < c {
                     inbox.wait(Duration::from_millis(20)).expect("wait");
@@ -299,8 +315,10 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
                         msgs.push(m);
                     }
                 }
-                // SAFETY: as above.
-                unsafe { libc::kill(pids[0], libc::SIGCONT) };
+                for &pid in &pids {
+                    // SAFETY: as above.
+                    unsafe { libc::kill(pid, libc::SIGCONT) };
+                }
             }
         }
         if let Ok(Some(_)) = g.0.try_wait() {
@@ -401,6 +419,18 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         }
         None => {
             common::assert_few_stand_ins(&msgs, &format!("{fault:?}"));
+            if let Fault::FreezeAll(d) = fault {
+                // lateness counts from a raw sample's arrival at fusion
+                // (docs/daemon.md): after a freeze the driver's backlog and
+                // the workers' output arrive together, so none of the
+                // samples of the freeze or the catch-up after it is stood in
+                let catch_up = faulted_at..faulted_at + ((d + 0.5) * 2000.0) as u64;
+                let stood = msgs
+                    .iter()
+                    .filter(|m| catch_up.contains(&m.seq) && common::stood_in(m))
+                    .count();
+                assert_eq!(stood, 0, "stood in for after the freeze, seq {catch_up:?}");
+            }
             assert_eq!(
                 msgs.last().map(|m| m.valid),
                 Some(0b111),
@@ -409,7 +439,8 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
             match fault {
                 // no driver for a while: its successor's first sample covers the gap
                 Fault::KillDriver => assert_eq!(merged.len(), 1, "{merged:?}"),
-                // fusion's successor publishes the missed samples from the history
+                // fusion's successor publishes the missed samples from the
+                // history; a frozen driver publishes its backlog sample by sample
                 _ => assert!(merged.is_empty(), "{merged:?}"),
             }
         }
@@ -547,6 +578,12 @@ fn a_killed_worker_is_stood_in_for_restarted_and_no_pulse_is_lost() {
 fn a_stalled_worker_is_stood_in_for_and_no_pulse_is_lost() {
     let _s = common::turn();
     run_with_fault(Fault::StallWorkerZ(1.0), 8.0, "s");
+}
+
+#[test]
+fn a_pipeline_frozen_for_a_second_catches_up_without_a_stand_in_and_no_pulse_is_lost() {
+    let _s = common::turn();
+    run_with_fault(Fault::FreezeAll(1.0), 8.0, "z");
 }
 
 #[test]

@@ -135,6 +135,11 @@ impl Fusion {
         }
     }
 
+    /// The deadline of a late axis, ns of [`RunClock`] time.
+    pub fn late_ns(&self) -> u64 {
+        self.late_ns
+    }
+
     /// Continues after sample `seq` (a restarted fusion: the last sample its
     /// predecessor published), republishing the [`rlg_ipc::REPUBLISH`]
     /// samples up to `seq` from the services' history, flagged `REPEAT`: a
@@ -147,7 +152,8 @@ impl Fusion {
         self.resumed = Some(seq);
     }
 
-    /// Adds a raw sample (the driver's), received at `now_ns`.
+    /// Adds a raw sample (the driver's), received at `now_ns` ([`RunClock`]
+    /// time).
     pub fn push_raw(&mut self, m: RawMsg, now_ns: u64) {
         if self.floor.is_some_and(|f| m.seq <= f) {
             return;
@@ -184,9 +190,10 @@ impl Fusion {
     }
 
     /// The next sample to publish, if all axes have it, or the deadline
-    /// passed (counted from the raw sample's arrival at fusion, so that a
-    /// driver catching up after a freeze is not mistaken for late workers),
-    /// or a worker skipped it.
+    /// passed at `now_ns` (counted from the raw sample's arrival at fusion,
+    /// so that a driver catching up after a freeze is not mistaken for late
+    /// workers, in [`RunClock`] time, so that neither is a pause of fusion
+    /// itself), or a worker skipped it.
     pub fn pop(&mut self, now_ns: u64) -> Option<StrippedRate> {
         let (r, arrived) = *self.raw.front()?;
         let mut ready = true;
@@ -467,6 +474,52 @@ impl HealthState {
 /// Health period, ms (~10 Hz).
 pub const HEALTH_MS: u64 = 100;
 
+/// Fusion's running time, the clock of its deadline: CLOCK_MONOTONIC, with
+/// each pause of the stage counted as at most `cap` ns.
+///
+/// A worker is late when its output is [`Fusion`]'s deadline behind the raw
+/// sample's arrival *while fusion ran*. A pause of fusion itself (the VM
+/// frozen, its CPU taken by the host, a `SIGSTOP`) stops the workers too,
+/// or at least does not tell that they are late; on the wall clock, the
+/// samples that were waiting at the pause would be past their deadline at
+/// its end and stood in for before the workers could run. With passes of
+/// the stage's loop at `t_k`, the running time is
+///
+/// `v_k = v_{k-1} + min(t_k - t_{k-1}, cap)`,
+///
+/// so a pause costs at most `cap` of a deadline. Invariants: `v` never
+/// exceeds the wall time elapsed, and it advances by `min(gap, cap)` at
+/// every pass, so a deadline `D` passes within `ceil(D / cap)` passes
+/// whatever the loop's cadence: a dead worker is always stood in for. The
+/// stage passes at least every `cap` (its tick), so that `v` runs with the
+/// wall clock while it is not paused.
+#[derive(Debug, Clone)]
+pub struct RunClock {
+    last_ns: u64,
+    run_ns: u64,
+    cap_ns: u64,
+}
+
+impl RunClock {
+    /// Starting at wall time `now_ns`, pauses counted as at most `cap_ns`.
+    pub fn new(now_ns: u64, cap_ns: u64) -> Self {
+        Self {
+            last_ns: now_ns,
+            run_ns: 0,
+            cap_ns,
+        }
+    }
+
+    /// The running time at a pass at wall time `now_ns` (a time before the
+    /// last pass counts as that pass).
+    pub fn now(&mut self, now_ns: u64) -> u64 {
+        let gap = now_ns.saturating_sub(self.last_ns);
+        self.last_ns = self.last_ns.max(now_ns);
+        self.run_ns += gap.min(self.cap_ns);
+        self.run_ns
+    }
+}
+
 /// Paces publishing after an outage: a token bucket that refills at
 /// `CATCH_UP` times the sample rate and holds `BURST` samples.
 ///
@@ -660,6 +713,42 @@ mod tests {
         assert_eq!((r.valid, r.flags), (0b111, 0));
         assert_eq!(r.dtheta_rad[2], 3.0 * c[2].rlg_pulse_rad);
         assert_eq!(sut.source(2), AxisSource::Worker);
+    }
+
+    #[test]
+    fn a_pause_of_fusion_is_not_taken_for_late_workers() {
+        const MS: u64 = 1_000_000;
+        let mut sut = Fusion::new(&cfgs(), 16, None);
+        let mut clock = RunClock::new(0, sut.late_ns() / 2);
+        // sample 1 arrives; fusion passes every 10 ms, then stops for 1 s
+        sut.push_raw(raw(1), clock.now(0));
+        for a in 0..2 {
+            sut.push(m(a, 1));
+        }
+        for t in [10, 20, 30] {
+            assert!(sut.pop(clock.now(t * MS)).is_none(), "{t} ms");
+        }
+        // 1 s later: 30 + 50 ms of running time, within the deadline; the
+        // worker's output arrives at the next pass
+        assert!(sut.pop(clock.now(1030 * MS)).is_none(), "after the pause");
+        sut.push(m(2, 1));
+        let r = sut.pop(clock.now(1031 * MS)).expect("complete");
+        assert_eq!((r.valid, r.flags), (0b111, 0));
+        // a dead worker is stood in for whatever the cadence: with a pass
+        // only every 1 s, after ceil(100 / 50) = 2 passes
+        sut.push_raw(raw(2), clock.now(2031 * MS));
+        for a in 0..2 {
+            sut.push(m(a, 2));
+        }
+        assert!(sut.pop(clock.now(3031 * MS)).is_none());
+        let r = sut.pop(clock.now(4031 * MS)).expect("deadline passed");
+        assert_eq!(r.valid, 0b011);
+        assert!(r.rate_flags().contains(RateFlags::STAND_IN));
+        // and on the wall clock while fusion passes often
+        let mut wall = RunClock::new(0, sut.late_ns() / 2);
+        assert_eq!(wall.now(40 * MS), 40 * MS);
+        assert_eq!(wall.now(80 * MS), 80 * MS);
+        assert_eq!(wall.now(70 * MS), 80 * MS, "a time before the last pass");
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use anyhow::Result;
 use rlg_config::Config;
-use rlg_fusion::{Fusion, HealthState, Pacer};
+use rlg_fusion::{Fusion, HealthState, Pacer, RunClock};
 use rlg_ipc::{
     AxisMsg, IpcContext, Outbox, Qos, SourceHealth, Subscription, AXIS, HEALTH, RATE, RAW, SOURCE,
 };
@@ -18,8 +18,9 @@ use super::event_loop::{self, Wake};
 use crate::daemon::realtime::monotonic_ns;
 
 /// Runs fusion until SIGINT/SIGTERM in the [`super::event_loop`]:
-/// in a WaitSet woken by the workers' output and a 50 ms tick, or
-/// busy-polling with `[realtime.fusion] spin = true`.
+/// in a WaitSet woken by the workers' output and a tick of 50 ms (at most
+/// half the deadline, so that the deadline's [`RunClock`] runs with the
+/// wall clock), or busy-polling with `[realtime.fusion] spin = true`.
 ///
 /// `resume_after`: the last sample a predecessor published (the supervisor
 /// restarting fusion passes it); publishing continues with the next one,
@@ -46,14 +47,19 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
         fusion.resume_after(seq);
     }
     let mut pacer = Pacer::new(cfg.rate_hz, monotonic_ns());
+    // the deadline's clock: a pause of this stage longer than half the
+    // deadline counts as half of it (no worker is late for it)
+    let tick_ns = (fusion.late_ns() / 2).min(50_000_000);
+    let mut clock = RunClock::new(monotonic_ns(), tick_ns);
     // one pass: raw first (an axis message never arrives before its raw
     // sample), the axes, the source counters; publish what is complete or
     // late (ICD §7: notify after every publish), health every HEALTH_MS;
     // true if anything arrived
     let step = |axes: [&Subscription<AxisMsg>; 3]| -> Result<bool, rlg_ipc::IpcError> {
         let mut any = false;
+        let arrived = clock.now(monotonic_ns());
         while let Some(m) = raw_in.receive()? {
-            fusion.push_raw(m, monotonic_ns());
+            fusion.push_raw(m, arrived);
             any = true;
         }
         for sub in axes {
@@ -67,8 +73,11 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
             source = s;
         }
         let now = monotonic_ns();
+        let run_now = clock.now(now);
         while pacer.ready(now) {
-            let Some(msg) = fusion.pop(now) else { break };
+            let Some(msg) = fusion.pop(run_now) else {
+                break;
+            };
             pacer.spend();
             rate.send(msg)?;
             health.published(&msg, monotonic_ns());
@@ -82,7 +91,7 @@ pub fn run(ipc: &IpcContext, cfg: &Config, resume_after: Option<u64>) -> Result<
         stage: "fusion",
         axis: None,
         spin: rt.spin,
-        tick: Duration::from_millis(50),
+        tick: Duration::from_nanos(tick_ns),
     };
     event_loop::run(&node, [&AXIS[0], &AXIS[1], &AXIS[2]], how, step)
 }
