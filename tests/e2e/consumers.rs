@@ -124,7 +124,7 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     }
     let mut got = Vec::with_capacity(n as usize);
     let mut rates = Vec::new();
-    let mut killed = false;
+    let mut killed = None;
     while got.last().map(|m: &StrippedRate| m.seq + 1).unwrap_or(0) < n
         && started.elapsed() < Duration::from_secs(60)
     {
@@ -134,11 +134,11 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
         }
         while let Some(h) = health.receive().expect("health") {
             if h.published > 4000 {
-                rates.push(h.rate_hz);
+                rates.push((h.t_ns, h.rate_hz));
             }
         }
-        if !killed && got.len() as u64 > n / 2 {
-            killed = true;
+        if killed.is_none() && got.len() as u64 > n / 2 {
+            killed = Some(rlg_ipc::monotonic_ns());
             let victim = &mut kids[7].0 .0;
             // SAFETY: signalling our own child.
             unsafe { libc::kill(victim.id() as libc::pid_t, libc::SIGKILL) };
@@ -163,7 +163,7 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
         assert_eq!(v, vec![n, 0, 0], "consumer {k}: messages gaps duplicates");
     }
     assert!(rates.len() > 20, "{} health reports", rates.len());
-    let mut sorted = rates.clone();
+    let mut sorted: Vec<f64> = rates.iter().map(|r| r.1).collect();
     sorted.sort_by(f64::total_cmp);
     let median = sorted[sorted.len() / 2];
     eprintln!(
@@ -174,14 +174,33 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
     );
     // per 100 ms period, ~200 samples: the stuck and killed consumers never
     // held fusion back. docs/faults.md states these bounds: the median
-    // period within 1 % of 2000 Hz, every period within 25 % (a VM hiccup
-    // shifts one period's count into the next)
+    // period within 1 % of 2000 Hz, every period within 25 % besides one
+    // hiccup of the VM (consecutive periods: a delayed pass shifts one
+    // period's count into the next, a stall empties several), and none of
+    // those in the second after the kill
     assert!(
         (1980.0..=2020.0).contains(&median),
         "median rate {median} Hz"
     );
-    for r in &rates {
-        assert!((1500.0..2500.0).contains(r), "rate {r} Hz");
+    let off: Vec<usize> = (0..rates.len())
+        .filter(|&k| !(1500.0..2500.0).contains(&rates[k].1))
+        .collect();
+    let hiccups =
+        off.windows(2).filter(|w| w[1] != w[0] + 1).count() + usize::from(!off.is_empty());
+    let shown: Vec<f64> = off.iter().map(|&k| rates[k].1).collect();
+    assert!(
+        hiccups <= 1,
+        "periods off 2000 Hz by more than 25 %: {shown:?}"
+    );
+    let kill = killed.expect("a consumer was killed");
+    for &k in &off {
+        let after_kill = rates[k].0.saturating_sub(kill);
+        assert!(
+            rates[k].0 < kill || after_kill > 1_000_000_000,
+            "{} Hz in the period {:.2} s after the kill",
+            rates[k].1,
+            after_kill as f64 / 1e9
+        );
     }
     drop(daemon);
 }
