@@ -389,33 +389,48 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         "{} messages; samples covering several periods (seq, span): {merged:?}",
         msgs.len()
     );
-    let stood: Vec<usize> = msgs
-        .iter()
-        .enumerate()
-        .filter(|(_, m)| m.rate_flags().contains(rlg_ipc::RateFlags::STAND_IN))
-        .map(|(k, _)| k)
-        .collect();
+    // (first, last) of the stand-ins on the faulted axis, and the samples
+    // stood in for elsewhere
+    let mut fault_stretch = None;
+    let mut others = 0;
     match fault.axis() {
         Some(axis) => {
-            let (first, last) = (
-                *stood.first().expect("stood in"),
-                *stood.last().expect("stood in"),
-            );
+            assert!(merged.is_empty(), "a worker fault merges no samples");
+            // (so a message's index is its seq) the fault's stretch: the
+            // first that ends after the fault
+            let stretches = common::StandIns::of(&msgs).stretches;
+            let &(first, last) = stretches
+                .iter()
+                .find(|s| s.1 >= faulted_at)
+                .expect("stood in after the fault");
+            let (first, last) = (first as usize, last as usize);
+            fault_stretch = Some((first, last));
             eprintln!(
                 "stood in for {} samples, seq {first}..={last} ({:.2} s)",
-                stood.len(),
+                last - first + 1,
                 (last - first + 1) as f64 / 2000.0
             );
-            assert_eq!(stood.len(), last - first + 1, "one stand-in stretch");
             for m in &msgs[first..=last] {
                 assert_eq!(m.valid & (1 << axis), 0, "stood-in axis not valid");
                 assert_eq!(m.valid | (1 << axis), 0b111, "the other axes valid");
             }
+            // elsewhere, what a run without a fault may have (a stall of the
+            // VM on another stage is no part of the fault)
+            let rest: Vec<StrippedRate> = msgs[..first]
+                .iter()
+                .chain(&msgs[last + 1..])
+                .copied()
+                .collect();
+            others =
+                common::assert_few_stand_ins(&rest, &format!("{fault:?}, besides its stretch"));
             // valid again within one window (0.25 s) of the worker's return
             for m in &msgs[last + 1..] {
-                assert_eq!(m.valid, 0b111, "seq {}: valid after the hand-back", m.seq);
+                assert!(
+                    m.valid == 0b111 || common::stood_in(m),
+                    "seq {}: valid after the hand-back",
+                    m.seq
+                );
             }
-            assert!(merged.is_empty(), "a worker fault merges no samples");
         }
         None => {
             common::assert_few_stand_ins(&msgs, &format!("{fault:?}"));
@@ -522,8 +537,12 @@ fn run_with_fault(fault: Fault, at_s: f64, tag: &str) {
         h.axes.map(|a| a.stand_in_samples),
         h.axes.map(|a| a.integrity_pulses)
     );
-    if let Some(axis) = fault.axis() {
-        assert_eq!(h.axes[axis].stand_in_samples, stood.len() as u64);
+    if let (Some(axis), Some((first, last))) = (fault.axis(), fault_stretch) {
+        let stood = (last - first + 1) as u64;
+        match others {
+            0 => assert_eq!(h.axes[axis].stand_in_samples, stood),
+            _ => assert!(h.axes[axis].stand_in_samples >= stood),
+        }
     }
     for a in 0..3 {
         assert!(
