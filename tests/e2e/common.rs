@@ -178,20 +178,25 @@ pub struct StandIns {
     pub stretches: Vec<(u64, u64)>,
 }
 
+/// The stretches of consecutive `true`s of `flags`: (first index, length).
+pub fn stretches(flags: impl IntoIterator<Item = bool>) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (k, on) in flags.into_iter().enumerate() {
+        if !on {
+            continue;
+        }
+        match runs.last_mut() {
+            Some((first, len)) if *first + *len == k => *len += 1,
+            _ => runs.push((k, 1)),
+        }
+    }
+    runs
+}
+
 impl StandIns {
     /// Of the messages `msgs`.
     pub fn of(msgs: &[StrippedRate]) -> Self {
-        // (first index, length)
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        for (k, m) in msgs.iter().enumerate() {
-            if !stood_in(m) {
-                continue;
-            }
-            match runs.last_mut() {
-                Some((first, len)) if *first + *len == k => *len += 1,
-                _ => runs.push((k, 1)),
-            }
-        }
+        let runs = stretches(msgs.iter().map(stood_in));
         let n = runs.iter().map(|r| r.1).sum();
         let handed_back = runs
             .iter()

@@ -182,23 +182,18 @@ fn stuck_and_killed_consumers_do_not_block_the_daemon() {
         (1980.0..=2020.0).contains(&median),
         "median rate {median} Hz"
     );
-    let off: Vec<usize> = (0..rates.len())
-        .filter(|&k| !(1500.0..2500.0).contains(&rates[k].1))
-        .collect();
-    let hiccups =
-        off.windows(2).filter(|w| w[1] != w[0] + 1).count() + usize::from(!off.is_empty());
-    let shown: Vec<f64> = off.iter().map(|&k| rates[k].1).collect();
+    let off = |r: &(u64, f64)| !(1500.0..2500.0).contains(&r.1);
+    let shown: Vec<f64> = rates.iter().filter(|r| off(r)).map(|r| r.1).collect();
     assert!(
-        hiccups <= 1,
+        common::stretches(rates.iter().map(off)).len() <= 1,
         "periods off 2000 Hz by more than 25 %: {shown:?}"
     );
     let kill = killed.expect("a consumer was killed");
-    for &k in &off {
-        let after_kill = rates[k].0.saturating_sub(kill);
+    for &(t_ns, hz) in rates.iter().filter(|r| off(r)) {
+        let after_kill = t_ns.saturating_sub(kill);
         assert!(
-            rates[k].0 < kill || after_kill > 1_000_000_000,
-            "{} Hz in the period {:.2} s after the kill",
-            rates[k].1,
+            t_ns < kill || after_kill > 1_000_000_000,
+            "{hz} Hz in the period {:.2} s after the kill",
             after_kill as f64 / 1e9
         );
     }
